@@ -1,0 +1,150 @@
+"""The `rotipbot` command line: benchmarks, calibration and sensor inspection."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated, Optional
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.progress import track
+from rich.table import Table
+
+from rotipbot.exceptions import RotipbotError
+from rotipbot.sensor.calibration import DEFAULT_SENSOR, load_calibration, save_calibration, shipped_sensors
+
+app = typer.Typer(help="RoTipBot: thin, flexible object handling with rotatable tactile fingertips.", no_args_is_help=True)
+bench = typer.Typer(help="Reproduce the paper's measurements; each writes JSON and PNG into --out.", no_args_is_help=True)
+calibrate = typer.Typer(help="Calibrate a RoTip sensor (paper Appendix D).", no_args_is_help=True)
+sensor = typer.Typer(help="Inspect sensor calibrations.", no_args_is_help=True)
+app.add_typer(bench, name="bench")
+app.add_typer(calibrate, name="calibrate")
+app.add_typer(sensor, name="sensor")
+console = Console()
+
+CalibrationOpt = Annotated[str, typer.Option("--calibration", "-c", help="Calibration file, sensor folder, or shipped sensor name.")]
+OutDir = Annotated[Path, typer.Option("--out", "-o", help="Output directory.")]
+
+
+def _fail(exc: Exception) -> None:
+    console.print(f"[bold red]error:[/] {exc}")
+    raise typer.Exit(code=2)
+
+
+@bench.command("plane")
+def bench_plane(
+    out: OutDir = Path("results/plane"),
+    calibration: CalibrationOpt = DEFAULT_SENSOR,
+    seed: Annotated[int, typer.Option(help="Seed of masks, imperfections and RANSAC.")] = 0,
+) -> None:
+    """Plane-estimation sweep, -45..45 deg (paper Sec. V-B-1, Fig. 9)."""
+    from rotipbot.experiments.plane import PlaneSweepConfig, run_plane_sweep, write_plane_results
+
+    try:
+        model = load_calibration(calibration)
+        result = run_plane_sweep(model, PlaneSweepConfig(seed=seed), progress=lambda xs: track(xs, description="plane sweep", console=console))
+    except RotipbotError as exc:
+        _fail(exc)
+    json_path, png_path = write_plane_results(result, out)
+    table = Table(title="Tactile contact-plane estimation (91 poses, -45..45 deg)")
+    for col in ("", "ours", "paper"):
+        table.add_column(col)
+    table.add_row("mean error (deg)", f"{result['mean_error_deg']:.3f}", "1.51")
+    table.add_row("max error (deg)", f"{result['max_error_deg']:.3f}", "-")
+    table.add_row("masks / s", f"{result['frames_per_second']:.0f}", "-")
+    console.print(table)
+    console.print(f"wrote {json_path} and {png_path}")
+
+
+@calibrate.command("intrinsics")
+def calibrate_intrinsics_cmd(
+    images: Annotated[Path, typer.Argument(help="Folder of checkerboard images (PNG/JPG).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Calibration file to write.")],
+    base: Annotated[str, typer.Option(help="Calibration whose membrane parameters are kept.")] = DEFAULT_SENSOR,
+    square_mm: Annotated[float, typer.Option(help="Checkerboard square side in mm.")] = 3.0,
+    pattern: Annotated[str, typer.Option(help="Inner corners, COLSxROWS.")] = "7x8",
+) -> None:
+    """Camera intrinsics from checkerboard views (OpenCV)."""
+    import cv2
+
+    from rotipbot.sensor.calibrate import calibrate_intrinsics
+
+    try:
+        cols, rows = (int(v) for v in pattern.lower().split("x"))
+    except ValueError:
+        _fail(ValueError(f"--pattern must look like 7x8, got {pattern!r}"))
+    files = sorted(p for p in images.glob("*") if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp"))
+    imgs = [cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in files]
+    try:
+        model = load_calibration(base)
+        res = calibrate_intrinsics(imgs, (cols, rows), square_mm / 1000.0)
+    except RotipbotError as exc:
+        _fail(exc)
+    save_calibration(replace(model, intrinsics=res.intrinsics), out, notes=f"intrinsics from {res.views_used} checkerboard views of {images}")
+    i = res.intrinsics
+    console.print(f"fx={i.fx:.2f} fy={i.fy:.2f} cx={i.cx:.2f} cy={i.cy:.2f}  reprojection rms {res.rms_px:.3f} px, {res.views_used} views used, {res.views_rejected} rejected")
+    console.print(f"wrote {out}")
+
+
+@calibrate.command("offsets")
+def calibrate_offsets_cmd(
+    manifest: Annotated[Path, typer.Argument(help="offsets manifest.json (vertical masks, tilted masks + known normals).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Calibration file to write.")],
+    base: Annotated[str, typer.Option(help="Calibration to start from (its intrinsics are kept).")] = DEFAULT_SENSOR,
+) -> None:
+    """Membrane offsets (ox, oy, oz) from flat contacts: vertical and tilted +-45 deg."""
+    from rotipbot.sensor.calibrate import calibrate_offsets, load_offset_data
+
+    try:
+        model = load_calibration(base)
+        vertical, tilted = load_offset_data(manifest)
+        res = calibrate_offsets(model, vertical, tilted)
+    except RotipbotError as exc:
+        _fail(exc)
+    save_calibration(res.model, out, notes=f"offsets from {manifest}")
+    o = np.array(res.model.membrane.offset) * 1e3
+    console.print(f"offset (mm): ox={o[0]:.3f} oy={o[1]:.3f} oz={o[2]:.3f}")
+    console.print(f"contact-centre error (mm): {max(res.initial_centre_errors_mm):.3f} -> {max(res.centre_errors_mm):.3f} (max)")
+    console.print(f"tilted-plane error (deg): {max(res.initial_normal_errors_deg):.3f} -> {max(res.normal_errors_deg):.3f} (max)")
+    console.print(f"wrote {out}")
+
+
+@calibrate.command("synthetic")
+def calibrate_synthetic_cmd(
+    out: OutDir = Path("results/calibration-set"),
+    offset_mm: Annotated[tuple[float, float, float], typer.Option(help="True (ox, oy, oz) in mm.")] = (0.4, -0.3, 22.6),
+    focal_px: Annotated[tuple[float, float], typer.Option(help="True (fx, fy).")] = (246.0, 238.0),
+    seed: int = 0,
+) -> None:
+    """Write a synthetic calibration set of a known sensor, to try the calibration commands on."""
+    from rotipbot.sensor.synthetic import calibration_set, write_calibration_set
+
+    nominal = load_calibration(DEFAULT_SENSOR)
+    truth = replace(nominal.with_offset(np.array(offset_mm) / 1000.0), name="synthetic_truth")
+    truth = replace(truth, intrinsics=replace(truth.intrinsics, fx=focal_px[0], fy=focal_px[1]))
+    manifest = write_calibration_set(calibration_set(truth, np.random.default_rng(seed)), truth, out)
+    console.print(f"wrote {out}/checkerboard/*.png, {manifest} and the ground truth {out}/truth.json")
+
+
+@sensor.command("info")
+def sensor_info(calibration: CalibrationOpt = DEFAULT_SENSOR) -> None:
+    """Print a calibration's parameters."""
+    try:
+        m = load_calibration(calibration)
+    except RotipbotError as exc:
+        _fail(exc)
+    i, mem = m.intrinsics, m.membrane
+    console.print(f"[bold]{m.name}[/]  (shipped sensors: {', '.join(shipped_sensors())})")
+    console.print(f"image {i.width}x{i.height}, fx={i.fx} fy={i.fy} cx={i.cx} cy={i.cy}, distortion {list(i.distortion)}")
+    o = np.array(mem.offset) * 1e3
+    console.print(f"membrane r={mem.radius * 1e3:.2f} mm, cylinder {mem.cylinder_length * 1e3:.2f} mm, offset ({o[0]:.3f}, {o[1]:.3f}, {o[2]:.3f}) mm")
+
+
+def main() -> None:  # pragma: no cover
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

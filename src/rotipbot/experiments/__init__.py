@@ -1,0 +1,1 @@
+"""The paper's experiments as reproducible benchmarks that write JSON and plots."""

@@ -1,0 +1,129 @@
+"""Plane-estimation sweep of paper Sec. V-B-1 / Fig. 9, with geometric contact masks.
+
+The end-effector is tilted about its x-axis from -45 to 45 deg in 1-deg steps and a tip
+is pressed into a horizontal table (ground-truth normal (0, 0, 1) in the world). Each
+contact mask is computed from the sensor geometry and then degraded like a real
+segmentation (boundary jitter, spurious blobs, partial occlusion); the tip's spin angle
+advances by an irrational step so the sweep covers many unrestricted turns.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rotipbot._atomic import write_atomic, write_json
+from rotipbot.geometry import angle_between, rotation_about, se3
+from rotipbot.perception import estimate_contact_plane
+from rotipbot.sensor.model import RoTipModel
+from rotipbot.sensor.mount import FingerMount
+from rotipbot.sensor.synthetic import MaskImperfections, perturb_mask, plane_press_mask
+
+PAPER_MEAN_ERROR_DEG = {"tactile": 1.51, "vision": 7.82, "force": 11.14}
+
+
+@dataclass(frozen=True)
+class PlaneSweepConfig:
+    angles_deg: tuple[float, ...] = tuple(float(a) for a in range(-45, 46))
+    spin_step_deg: float = 137.508  # golden angle: spins spread evenly over many turns
+    depth_range_m: tuple[float, float] = (0.001, 0.0025)
+    imperfections: MaskImperfections = field(default_factory=MaskImperfections)
+    finger_position_m: tuple[float, float, float] = (0.02, 0.0, 0.0)
+    seed: int = 0
+    timing_repeats: int = 5
+
+
+@dataclass(frozen=True)
+class PlanePose:
+    angle_deg: float
+    spin_rad: float
+    T_W_E: np.ndarray
+    mask: np.ndarray
+
+
+def sweep_poses(model: RoTipModel, cfg: PlaneSweepConfig) -> list[PlanePose]:
+    rng = np.random.default_rng(cfg.seed)
+    mount = FingerMount.at(cfg.finger_position_m)
+    up = np.array([0.0, 0.0, 1.0])
+    poses = []
+    for i, ang in enumerate(cfg.angles_deg):
+        spin = np.radians(cfg.spin_step_deg) * i
+        T_W_E = se3.make(rotation_about("x", np.pi) @ rotation_about("x", np.radians(ang)))
+        R_W_C = T_W_E[:3, :3] @ mount.T_E_C(model, spin)[:3, :3]
+        truth = plane_press_mask(model, R_W_C.T @ up, rng.uniform(*cfg.depth_range_m))
+        poses.append(PlanePose(ang, spin, T_W_E, perturb_mask(truth, rng, cfg.imperfections)))
+    return poses
+
+
+def estimate_world_normal(model: RoTipModel, mount: FingerMount, pose: PlanePose, rng: np.random.Generator) -> np.ndarray:
+    """The tactile pipeline end to end: mask -> camera-frame plane -> end-effector -> world."""
+    n_C = estimate_contact_plane(pose.mask, model, rng).normal
+    return pose.T_W_E[:3, :3] @ mount.direction_to_ee(n_C, pose.spin_rad)
+
+
+def run_plane_sweep(
+    model: RoTipModel,
+    cfg: PlaneSweepConfig = PlaneSweepConfig(),
+    progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x,
+) -> dict[str, Any]:
+    mount = FingerMount.at(cfg.finger_position_m)
+    poses = sweep_poses(model, cfg)
+    rng = np.random.default_rng(cfg.seed + 1)
+    normals = np.array([estimate_world_normal(model, mount, p, rng) for p in progress(poses)])
+    errors = np.degrees([angle_between(n, [0.0, 0.0, 1.0]) for n in normals])
+    t0 = time.perf_counter()
+    for _ in range(cfg.timing_repeats):
+        for p in poses:
+            estimate_world_normal(model, mount, p, rng)
+    fps = cfg.timing_repeats * len(poses) / (time.perf_counter() - t0)
+    return {
+        "source": "geometry",
+        "sensor": model.name,
+        "angles_deg": list(cfg.angles_deg),
+        "spin_deg": [float(np.degrees(p.spin_rad)) for p in poses],
+        "errors_deg": errors.tolist(),
+        "estimated_normals": normals.tolist(),
+        "mean_error_deg": float(errors.mean()),
+        "median_error_deg": float(np.median(errors)),
+        "max_error_deg": float(errors.max()),
+        "frames_per_second": float(fps),
+        "paper_mean_error_deg": PAPER_MEAN_ERROR_DEG,
+        "config": asdict(cfg),
+    }
+
+
+def plot_plane_sweep(result: dict[str, Any], path: Path) -> Path:
+    """Fig. 9 style: estimated normals (top view of the unit sphere) and error per angle."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = np.array(result["estimated_normals"])
+    ang = np.array(result["angles_deg"])
+    err = np.array(result["errors_deg"])
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 4.5))
+    sc = a0.scatter(n[:, 0], n[:, 1], c=ang, cmap="coolwarm", s=18)
+    a0.scatter([0], [0], marker="+", s=200, c="k", label="ground truth (0, 0, 1)")
+    lim = max(0.05, float(np.abs(n[:, :2]).max()) * 1.2)
+    a0.set(xlim=(-lim, lim), ylim=(-lim, lim), xlabel="n_x", ylabel="n_y", aspect="equal", title="Estimated normals (world, top view)")
+    a0.legend(loc="upper right", fontsize=8)
+    fig.colorbar(sc, ax=a0, label="end-effector tilt (deg)")
+    a1.bar(ang, err, width=0.8, color="tab:blue")
+    a1.axhline(result["mean_error_deg"], color="tab:blue", ls="--", label=f"mean {result['mean_error_deg']:.2f} deg")
+    a1.axhline(PAPER_MEAN_ERROR_DEG["tactile"], color="tab:red", ls=":", label="paper, tactile: 1.51 deg")
+    a1.set(xlabel="end-effector tilt (deg)", ylabel="angle error e_n (deg)", title=f"Tactile plane error ({result['source']})")
+    a1.legend(fontsize=8)
+    fig.tight_layout()
+    write_atomic(path, lambda p: fig.savefig(p, dpi=120, format="png"))
+    plt.close(fig)
+    return path
+
+
+def write_plane_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
+    return write_json(out / "plane.json", result), plot_plane_sweep(result, out / "plane.png")

@@ -1,0 +1,35 @@
+import json
+
+from typer.testing import CliRunner
+
+from rotipbot.cli import app
+from rotipbot.sensor import load_calibration
+
+runner = CliRunner()
+
+
+def test_calibration_workflow_end_to_end(tmp_path):
+    r = runner.invoke(app, ["calibrate", "synthetic", "--out", str(tmp_path / "set"), "--offset-mm", "0.5", "-0.2", "22.4"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["calibrate", "intrinsics", str(tmp_path / "set" / "checkerboard"), "--out", str(tmp_path / "intr.json")])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(
+        app, ["calibrate", "offsets", str(tmp_path / "set" / "offsets" / "manifest.json"), "--base", str(tmp_path / "intr.json"), "--out", str(tmp_path / "cal.json")]
+    )
+    assert r.exit_code == 0, r.output
+    cal = load_calibration(tmp_path / "cal.json")
+    truth = load_calibration(tmp_path / "set" / "truth.json")
+    assert abs(cal.intrinsics.fx - truth.intrinsics.fx) < 1.0
+    assert all(abs(a - b) < 1e-4 for a, b in zip(cal.membrane.offset, truth.membrane.offset))
+
+
+def test_bad_calibration_is_a_clear_error(tmp_path):
+    (tmp_path / "bad.json").write_text(json.dumps({"format": "rotipbot-sensor-calibration", "version": 1}))
+    r = runner.invoke(app, ["sensor", "info", "--calibration", str(tmp_path / "bad.json")])
+    assert r.exit_code == 2
+    assert "missing key 'image'" in r.output
+
+
+def test_sensor_info_default():
+    r = runner.invoke(app, ["sensor", "info"])
+    assert r.exit_code == 0 and "rotip_default" in r.output
