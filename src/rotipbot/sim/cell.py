@@ -1,0 +1,409 @@
+"""The simulated RoTipBot cell (MuJoCo), built from a config.
+
+Physics choices, all measured (see `rotipbot bench sim-speed`):
+
+* Sheets are **cross-section strips** along the line the fingers work on (the corner
+  bisector by default): each sheet is a chain of rigid segments joined by hinges whose
+  stiffness is the beam's bending rigidity E h^3/12 times the local width w(x) of the
+  sheet (paper Appendix B), so corner, edge and centre differ through w(x). Segments
+  collide with their **real thickness** h. Segment masses are scaled up (x1e4) with the
+  same fraction of gravity compensated: the weight stays real, the contact solver gets
+  well-conditioned bodies, and the quasi-static feeding is unaffected (inertia only
+  enters during accelerations of ~0.1 s).
+* Only the top sheets are deformable chains (two by default); the rest of the stack is a
+  rigid block whose top is the real stack height. When the top unfed sheet has been fed
+  past the active tip, the block gives up one more sheet as a chain.
+* Contacts: a tip touches only what it can physically reach (the passive tip the top
+  sheet; the active tip the top unfed sheet and the one just fed), sheets touch their
+  neighbours, every sheet touches the block.
+* The elastomer's compliance sits in three orthogonal spring joints under each tip
+  (``TipSpec.stiffness``, isotropic), not in soft contacts.
+* The stand tilts about the bisector, so gravity in the strip plane is g cos(tilt).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from rotipbot.exceptions import InvalidInputError, RotipbotError
+from rotipbot.geometry import rotation_about, se3
+from rotipbot.sensor.calibration import load_calibration
+from rotipbot.sim.materials import Material, get_material
+
+MAX_SHEETS = 15  # what the stand holds
+TIP_VARIANTS = ("rotip", "rigid", "tacrot")
+LOCATIONS = ("corner", "corner_edge", "edge", "centre")
+_BLOCK, _PASSIVE, _ACTIVE = 1 << 20, 1 << 21, 1 << 22
+STAND_ORIGIN = np.array([0.45, 0.0, 0.0])
+CAMERA_OFFSET = np.array([0.0, 0.07, -0.1])  # RGB-D optical centre in E: translation only (paper Sec. III-B)
+MARKER_POS_S = np.array([0.035, 0.0, 0.0])  # ArUco centre on the top sheet, corner frame  # corner of the stack in the world (UR5e base at the origin)
+GRIPPER_MASS = 0.925  # kg, Robotiq 2F-85
+GRIP_FORCE_RANGE = (20.0, 235.0)  # N, Robotiq 2F-85
+GRIP_FORCE_DEFAULT = 40.0
+GRIP_OVERDRIVE = 0.003  # m the position target lies beyond the commanded width: force builds when blocked
+TIP_AXIS_SPACING = 0.045  # m between the tip axes at slide position 0
+TIP_RADIUS_FOR_WIDTH = 0.012
+
+
+def _q_of_width(width: float) -> float:
+    """Active slide position for an opening ``width`` between the tip surfaces (2F-85 stroke 0-85 mm)."""
+    return (TIP_AXIS_SPACING - (width + 2 * TIP_RADIUS_FOR_WIDTH)) / 2
+TIP_MASS = 0.06  # kg per RoTip finger body
+
+
+@dataclass(frozen=True)
+class TipSpec:
+    """A fingertip; radius and length come from the sensor calibration."""
+
+    variant: str = "rotip"
+    stiffness: float = 2000.0  # N/m, isotropic: 4 N indents the elastomer 2 mm
+    damping: float = 30.0
+    rim_force_limit: float = 20.3  # N at the rim at 90 deg/s (paper Sec. III-A)
+    roll_speed: float = math.radians(90.0)
+
+    def __post_init__(self) -> None:
+        if self.variant not in TIP_VARIANTS:
+            raise InvalidInputError(f"unknown tip variant '{self.variant}' (known: {', '.join(TIP_VARIANTS)})")
+
+    @property
+    def friction(self) -> float | None:
+        """Override of the finger-sheet friction: the rigid ablation tip is hard, smooth plastic."""
+        return 0.15 if self.variant == "rigid" else None
+
+    @property
+    def roll_limit(self) -> float | None:
+        return math.radians(720.0) if self.variant == "tacrot" else None
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    material: str = "printer"
+    n_sheets: int = 10
+    stand_tilt_deg: float = 0.0
+    tip: TipSpec = field(default_factory=TipSpec)
+    location: str = "corner"
+    deformable: int | None = 2  # chains at a time; None: every sheet (the reference model)
+    strip_length: float = 0.15
+    segment: float = 0.006
+    bending_halfwidth: float = 0.05  # lateral extent that bends with the strip (m)
+    mass_scale: float = 1e4
+    placement_noise: float = 0.002  # std of the stack corner position (m)
+    timestep: float = 0.001
+    seed: int = 0
+    sensor: str = "rotip_default"
+
+    def __post_init__(self) -> None:
+        get_material(self.material)
+        if not 1 <= self.n_sheets <= MAX_SHEETS:
+            raise InvalidInputError(f"n_sheets must be 1..{MAX_SHEETS} (what the stand holds), got {self.n_sheets}")
+        if self.stand_tilt_deg < 0 or self.stand_tilt_deg > 75:
+            raise InvalidInputError(f"stand_tilt_deg must be in [0, 75], got {self.stand_tilt_deg}")
+        if self.location not in LOCATIONS:
+            raise InvalidInputError(f"unknown location '{self.location}' (known: {', '.join(LOCATIONS)})")
+        if self.deformable is not None and self.deformable < 1:
+            raise InvalidInputError("deformable must be >= 1 or None")
+
+
+def strip_start(location: str, length: float) -> float:
+    """Where the strip begins along its axis: at the sheet's corner/edge, or centred."""
+    return -length / 2 if location == "centre" else 0.0
+
+
+def width_profile(location: str, x: NDArray[np.float64] | float, halfwidth: float, seg: float) -> NDArray[np.float64]:
+    """Width w(x) of sheet that bends with the strip (Appendix B, Fig. 19).
+
+    Corner along the bisector: the corner's chord 2x; corner along an edge: one side of the
+    strip only; edge and centre: the full bending width.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    full = 2.0 * halfwidth
+    if location == "corner":
+        return np.clip(2.0 * x, 2.0 * seg, full)
+    if location == "corner_edge":
+        return np.full_like(x, halfwidth + 0.012)
+    return np.full_like(x, full)
+
+
+def _aruco_png(directory: Path) -> Path:
+    import cv2
+
+    path = directory / "aruco_4x4_50_id0.png"
+    if not path.exists():
+        dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+        img = cv2.aruco.generateImageMarker(dictionary, 0, 240)
+        img = cv2.copyMakeBorder(img, 40, 40, 40, 40, cv2.BORDER_CONSTANT, value=255)
+        cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_GRAY2RGB))
+    return path
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Positions the controller needs: where things are in the stand frame S."""
+
+    T_W_S: NDArray[np.float64]
+    segment_x0: NDArray[np.float64]  # start of each segment along the strip (S frame, at rest)
+    widths: NDArray[np.float64]
+
+
+def _fmt(v: NDArray[np.float64] | list[float] | tuple[float, ...]) -> str:
+    return " ".join(f"{float(a):.9g}" for a in v)
+
+
+def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tuple[str, Layout]:
+    mat = get_material(cfg.material)
+    sensor = load_calibration(cfg.sensor)
+    r, cyl = sensor.membrane.radius, sensor.membrane.cylinder_length
+    h, seg, N = mat.thickness, cfg.segment, cfg.n_sheets
+    nseg = int(round(cfg.strip_length / seg))
+    x0 = strip_start(cfg.location, cfg.strip_length)
+    xs = x0 + seg * np.arange(nseg)
+    widths = width_profile(cfg.location, xs + seg / 2, cfg.bending_halfwidth, seg)
+    origin = STAND_ORIGIN + np.array([rng.normal(0, cfg.placement_noise), rng.normal(0, cfg.placement_noise), 0.0])
+    R_WS = rotation_about("x", math.radians(cfg.stand_tilt_deg))
+    ms = cfg.mass_scale
+    gc = 1.0 - 1.0 / ms
+    n_chain0 = N if cfg.deformable is None else min(cfg.deformable, N)
+
+    def sheet_xml(i: int) -> str:
+        active = i >= N - n_chain0
+        ct = (1 << i) if active else 0
+        ca = ((1 << (i - 1)) if i > 0 else 0) | ((1 << (i + 1)) if i < N - 1 else 0) | _BLOCK if active else 0
+        z = (i + 0.5) * h
+        parts = [f'<body name="sheet{i}_0" pos="{xs[0]:.9g} 0 {z:.9g}" gravcomp="{gc if active else 1.0}">'
+                 f'<joint name="sheet{i}_x" type="slide" axis="1 0 0"/><joint name="sheet{i}_z" type="slide" axis="0 0 1"/>'
+                 f'<joint name="sheet{i}_r0" type="hinge" axis="0 1 0"/>']
+        for j in range(nseg):
+            if j > 0:
+                k = mat.bending_rigidity * widths[j] / seg
+                parts.append(f'<body name="sheet{i}_{j}" pos="{seg:.9g} 0 0" gravcomp="{gc if active else 1.0}">'
+                             f'<joint name="sheet{i}_r{j}" type="hinge" axis="0 1 0" stiffness="{k:.6g}" damping="{k * 0.02:.6g}"/>')
+            mass = mat.grammage * widths[j] * seg * ms
+            parts.append(f'<geom name="sheet{i}_c{j}" type="capsule" fromto="0 0 0 {seg:.9g} 0 0" size="{h / 2:.9g}" mass="{mass:.6g}" '
+                         f'contype="{ct}" conaffinity="{ca}" friction="{mat.mu_sheet}" group="3"/>')
+            parts.append(f'<geom name="sheet{i}_v{j}" type="box" pos="{seg / 2:.9g} 0 0" size="{seg / 2:.9g} {widths[j] / 2:.9g} {h / 2:.9g}" '
+                         f'contype="0" conaffinity="0" mass="0" rgba="{_fmt(mat.colour)} 1" group="1"/>')
+            if i == N - 1 and cfg.location == "corner" and abs(xs[j] + seg / 2 - MARKER_POS_S[0]) <= seg / 2:
+                parts.append(f'<geom name="marker" type="box" pos="{seg / 2:.9g} 0 {h / 2 + 1e-5:.9g}" size="0.015 0.015 1e-6" '
+                             'material="aruco" contype="0" conaffinity="0" mass="0" group="1"/>')
+        parts.append("</body>" * nseg)
+        return "".join(parts)
+
+    tip = cfg.tip
+    mu_f = tip.friction if tip.friction is not None else mat.mu_finger
+    tau = tip.rim_force_limit * r
+    block_top = (N - n_chain0) * h
+
+    def finger_xml(name: str, x: float, bit: int, affinity: int) -> str:
+        k, b, rng_ = (2e5, 200.0, 0.0005) if tip.variant == "rigid" else (tip.stiffness, tip.damping, 0.006)
+        comp = "".join(
+            f'<joint name="{name}_comp{ax}" type="slide" axis="{axis}" stiffness="{k}" damping="{b}" range="{-rng_} {rng_}"/>'
+            for ax, axis in (("x", "1 0 0"), ("y", "0 1 0"), ("z", "0 0 1"))
+        )
+        lim = f'limited="true" range="{-tip.roll_limit:.6g} {tip.roll_limit:.6g}"' if tip.roll_limit else 'limited="false"'
+        return (
+            f'<body name="finger_{name}" pos="{x:.6g} 0 0"><joint name="{name}_slide" type="slide" axis="1 0 0" damping="50"/>'
+            f'<geom type="box" pos="0 0 {-cyl - 0.02:.6g}" size="0.012 0.011 0.02" mass="0.05" contype="0" conaffinity="0" rgba="0.2 0.2 0.22 1"/>'
+            f'<body name="tip_{name}"><inertial pos="0 0 0" mass="{TIP_MASS}" diaginertia="2e-5 2e-5 1e-5"/>{comp}'
+            f'<body name="roll_{name}"><joint name="{name}_roll" type="hinge" axis="0 0 1" damping="0.002" {lim}/>'
+            f'<geom name="tip_{name}" type="capsule" fromto="0 0 {-cyl:.6g} 0 0 0" size="{r:.6g}" mass="0.01" friction="{mu_f}" priority="2" '
+            f'contype="{bit}" conaffinity="{affinity}" condim="3" rgba="0.95 0.85 0.7 1"/>'
+            f'<site name="tipsite_{name}" pos="0 0 0"/></body></body></body>'
+        )
+
+    top_bit = 1 << (N - 1)
+    aruco = _aruco_png(asset_dir)
+    tilt_q = _quat(R_WS)
+    block_len = cfg.strip_length + 0.2
+    xml = f"""<mujoco model="rotipbot_cell">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{cfg.timestep}" integrator="implicitfast" cone="elliptic" impratio="100" solver="Newton" noslip_iterations="10"/>
+  <visual><global offwidth="640" offheight="480"/><quality shadowsize="1024"/></visual>
+  <default><geom solref="0.002 1" solimp="0.999 0.99999 0.0001"/></default>
+  <asset>
+    <texture name="aruco" type="2d" file="{aruco}"/>
+    <material name="aruco" texture="aruco"/>
+    <texture name="grid" type="2d" builtin="checker" width="256" height="256" rgb1="0.55 0.5 0.45" rgb2="0.5 0.45 0.4"/>
+    <material name="table" texture="grid" texrepeat="8 8"/>
+  </asset>
+  <worldbody>
+    <light pos="0.4 0 1.2" dir="0.2 0.1 -1" directional="true" diffuse="0.8 0.8 0.8" ambient="0.25 0.25 0.25"/>
+    <geom name="table" type="plane" pos="0.4 0 -0.03" size="0.6 0.6 0.01" material="table" contype="0" conaffinity="0"/>
+    <body name="stand" pos="{_fmt(origin)}" quat="{_fmt(tilt_q)}">
+      <geom name="board" type="box" pos="{x0 + cfg.strip_length / 2:.6g} 0 -0.006" size="{block_len / 2:.6g} 0.16 0.006" rgba="0.3 0.3 0.32 1" contype="0" conaffinity="0"/>
+      <geom name="block" type="box" pos="{x0 + cfg.strip_length / 2:.6g} 0 {(block_top - 0.01) / 2:.9g}" size="{block_len / 2:.6g} 0.16 {(block_top + 0.01) / 2:.9g}"
+            friction="{mat.mu_sheet if N > n_chain0 else mat.mu_table}" priority="1" contype="{_BLOCK}" conaffinity="{_PASSIVE | _ACTIVE}" rgba="{_fmt(mat.colour)} 1" group="1"/>
+      {"".join(sheet_xml(i) for i in range(N))}
+    </body>
+    <body name="ee" mocap="true" pos="{_fmt(origin + [0.045, 0, 0.1])}" quat="0 1 0 0">
+      <body name="gripper"><inertial pos="0 0 -0.08" mass="{GRIPPER_MASS}" diaginertia="2e-3 2e-3 1e-3"/>
+        <site name="ft" pos="0 0 -0.15"/>
+        <geom type="cylinder" pos="0 0 -0.11" size="0.04 0.04" contype="0" conaffinity="0" mass="0" rgba="0.15 0.15 0.17 1"/>
+        <camera name="wrist_rgbd" pos="{_fmt(CAMERA_OFFSET)}" xyaxes="1 0 0 0 -1 0" fovy="{math.degrees(2 * math.atan(240 / 615.0)):.6g}"/>
+        {finger_xml("active", -0.0225, _ACTIVE, top_bit | _BLOCK | _PASSIVE)}
+        {finger_xml("passive", 0.0225, _PASSIVE, top_bit | _BLOCK | _ACTIVE)}
+      </body>
+    </body>
+  </worldbody>
+  <equality><joint joint1="passive_slide" joint2="active_slide" polycoef="0 -1 0 0 0"/></equality>
+  <actuator>
+    <position name="grip" joint="active_slide" kp="20000" dampratio="1" forcerange="-{GRIP_FORCE_DEFAULT} {GRIP_FORCE_DEFAULT}" ctrlrange="{_q_of_width(0.085):.6g} {_q_of_width(-GRIP_OVERDRIVE):.6g}"/>
+    <position name="roll_active" joint="active_roll" kp="2" kv="0.05" forcerange="{-tau:.6g} {tau:.6g}"/>
+    <position name="roll_passive" joint="passive_roll" kp="2" kv="0.05" forcerange="{-tau:.6g} {tau:.6g}"/>
+  </actuator>
+  <sensor><force name="ft_force" site="ft"/><torque name="ft_torque" site="ft"/></sensor>
+</mujoco>"""
+    T_W_S = se3.make(R_WS, origin)
+    return xml, Layout(T_W_S=T_W_S, segment_x0=xs, widths=widths)
+
+
+def _quat(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, R.ravel())
+    return q
+
+
+class SimCell:
+    """A running cell: MuJoCo model + data + the bookkeeping of the reduced sheet stack."""
+
+    def __init__(self, cfg: CellConfig = CellConfig()) -> None:
+        self.cfg = cfg
+        self.material: Material = get_material(cfg.material)
+        self.rng = np.random.default_rng(cfg.seed)
+        self._assets = tempfile.TemporaryDirectory(prefix="rotipbot-assets-")
+        xml, self.layout = build_mjcf(cfg, self.rng, Path(self._assets.name))
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self.sensor_model = load_calibration(cfg.sensor)
+        m = self.model
+        self.n_seg = len(self.layout.segment_x0)
+        N = cfg.n_sheets
+        self._capsules = np.array([[m.geom(f"sheet{i}_c{j}").id for j in range(self.n_seg)] for i in range(N)])
+        self._bodies = np.array([[m.body(f"sheet{i}_{j}").id for j in range(self.n_seg)] for i in range(N)])
+        self._block = m.geom("block").id
+        self.tip_geom = {n: m.geom(f"tip_{n}").id for n in ("active", "passive")}
+        self.roll_joint = {n: m.joint(f"{n}_roll").id for n in ("active", "passive")}
+        self.roll_actuator = {n: m.actuator(f"roll_{n}").id for n in ("active", "passive")}
+        self.grip_actuator = m.actuator("grip").id
+        self.mocap = m.body("ee").mocapid[0]
+        n_chain0 = N if cfg.deformable is None else min(cfg.deformable, N)
+        self.lowest_active = N - n_chain0
+        self.top_unfed = N - 1
+        self.fed: list[int] = []
+        self._hooks: list = []
+        mujoco.mj_forward(m, self.data)
+
+    # ---- time -------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def add_hook(self, fn) -> None:
+        """``fn(cell)`` runs before every physics step (device servo loops)."""
+        self._hooks.append(fn)
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(n):
+            for fn in self._hooks:
+                fn(self)
+            mujoco.mj_step(self.model, self.data)
+            if self.data.time * 1000 % 10 < self.model.opt.timestep * 1000:  # every 10 ms
+                self._update_stack()
+        if not np.all(np.isfinite(self.data.qpos)):
+            raise RotipbotError(f"simulation diverged at t = {self.time:.3f} s")
+
+    def ee_pose(self) -> NDArray[np.float64]:
+        """T_W^E of the (kinematic) end-effector."""
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, self.data.mocap_quat[self.mocap])
+        return se3.make(R.reshape(3, 3), self.data.mocap_pos[self.mocap])
+
+    # ---- geometry in the stand frame ---------------------------------------------------
+    @cached_property
+    def T_S_W(self) -> NDArray[np.float64]:
+        return se3.inverse(self.layout.T_W_S)
+
+    def to_stand(self, p_W: NDArray[np.float64]) -> NDArray[np.float64]:
+        return p_W @ self.T_S_W[:3, :3].T + self.T_S_W[:3, 3]
+
+    def sheet_polyline(self, i: int) -> NDArray[np.float64]:
+        """Segment joints and free end of sheet ``i`` (0 = bottom), (n_seg + 1, 3) in S."""
+        starts = self.data.xpos[self._bodies[i]]
+        R_last = self.data.xmat[self._bodies[i][-1]].reshape(3, 3)
+        end = starts[-1] + R_last[:, 0] * self.cfg.segment
+        return self.to_stand(np.vstack([starts, end]))
+
+    def edge_x(self, i: int) -> float:
+        """Position of sheet ``i``'s corner edge (the strip's start) along the strip axis."""
+        return float(self.to_stand(self.data.xpos[self._bodies[i][0]][None])[0, 0])
+
+    def tip_centre(self, name: str) -> NDArray[np.float64]:
+        """Hemisphere centre of a tip in S."""
+        return self.to_stand(self.data.site(f"tipsite_{name}").xpos[None])[0]
+
+    # ---- the reduced stack -------------------------------------------------------------
+    def _set_contacts(self, i: int, on: bool) -> None:
+        N = self.cfg.n_sheets
+        ca = ((1 << (i - 1)) if i > 0 else 0) | ((1 << (i + 1)) if i < N - 1 else 0) | _BLOCK
+        self.model.geom_contype[self._capsules[i]] = (1 << i) if on else 0
+        self.model.geom_conaffinity[self._capsules[i]] = ca if on else 0
+
+    def _set_block_top(self, top: float) -> None:
+        self.model.geom_size[self._block, 2] = (top + 0.01) / 2
+        self.model.geom_pos[self._block, 2] = (top - 0.01) / 2
+        if self.lowest_active == 0:
+            self.model.geom_friction[self._block, 0] = self.material.mu_table
+
+    def _activate(self, i: int) -> None:
+        self._set_contacts(i, True)
+        self.model.body_gravcomp[self._bodies[i]] = 1.0 - 1.0 / self.cfg.mass_scale
+        self.lowest_active = i
+        self._set_block_top(i * self.material.thickness)
+
+    def _update_stack(self) -> None:
+        u = self.top_unfed
+        if u < 0 or self.edge_x(u) <= self.tip_centre("active")[0]:
+            return
+        self.fed.append(u)
+        self.top_unfed = u - 1
+        reach = ((1 << (u - 1)) if u > 0 else 0) | (1 << u) | _BLOCK | _PASSIVE
+        self.model.geom_conaffinity[self.tip_geom["active"]] = reach
+        if self.cfg.deformable is not None:
+            nxt = u - self.cfg.deformable
+            if nxt >= 0 and nxt < self.lowest_active:
+                self._activate(nxt)
+
+    def enable_grasp_contacts(self) -> None:
+        """Let both tips touch every active sheet: closing pinches the fed sheets."""
+        bits = sum(1 << i for i in range(self.lowest_active, self.cfg.n_sheets)) | _BLOCK
+        self.model.geom_conaffinity[self.tip_geom["active"]] = bits | _PASSIVE
+        self.model.geom_conaffinity[self.tip_geom["passive"]] = bits | _ACTIVE
+
+    def sheets_between_fingers(self) -> int:
+        """Ground truth: sheets whose edge has been fed past the active tip."""
+        return len(self.fed)
+
+    # ---- forces -------------------------------------------------------------------------
+    def tip_contact_force(self, name: str) -> NDArray[np.float64]:
+        """Total contact force the environment applies to a tip, world frame."""
+        g = self.tip_geom[name]
+        total = np.zeros(3)
+        f6 = np.zeros(6)
+        for k in range(self.data.ncon):
+            c = self.data.contact[k]
+            if c.geom1 != g and c.geom2 != g:
+                continue
+            mujoco.mj_contactForce(self.model, self.data, k, f6)
+            f = c.frame.reshape(3, 3).T @ f6[:3]  # contact frame -> world; force on geom2 from geom1
+            total += f if c.geom2 == g else -f
+        return total
+
+    def close(self) -> None:
+        self._assets.cleanup()

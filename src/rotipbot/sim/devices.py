@@ -1,0 +1,384 @@
+"""Simulated devices: the hardware interfaces, implemented on a SimCell.
+
+Every device registers its servo loop as a hook of the cell, so commands take effect
+as simulated time passes (``SimClock.sleep``), exactly as real devices act between reads.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from rotipbot.exceptions import InvalidInputError, InvalidPoseError
+from rotipbot.geometry import rotation_about, se3
+from rotipbot.geometry.checks import finite_array, transform
+from rotipbot.hardware.interfaces import (
+    Arm,
+    ArmState,
+    Gripper,
+    GripperState,
+    ProtectiveStopError,
+    RGBDCamera,
+    RGBDFrame,
+    TactileReading,
+    TactileSensor,
+    TipMotor,
+    TipMotorState,
+    WrenchSensor,
+)
+from rotipbot.sensor.synthetic import membrane_map
+from rotipbot.sim.cell import GRIP_FORCE_RANGE, GRIP_OVERDRIVE, TIP_AXIS_SPACING, TIP_RADIUS_FOR_WIDTH, SimCell, _q_of_width
+
+
+class SimClock:
+    """Time for controllers: sleeping advances the physics."""
+
+    def __init__(self, cell: SimCell) -> None:
+        self.cell = cell
+
+    def now(self) -> float:
+        return self.cell.time
+
+    def sleep(self, seconds: float) -> None:
+        self.cell.step(max(1, int(round(seconds / self.cell.model.opt.timestep))))
+
+
+class _SimDevice:
+    def __init__(self, cell: SimCell) -> None:
+        self.cell = cell
+        self._connected = False
+
+    def connect(self) -> None:
+        self._connected = True
+
+    def disconnect(self) -> None:
+        self._connected = False
+
+    @property
+    def is_connected(self) -> bool:
+        return self._connected
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """UR5e-like Cartesian limits. Reach from the base: 0.85 m (UR5e datasheet)."""
+
+    max_speed: float = 0.25  # m/s (UR5e TCP max 1 m/s)
+    max_accel: float = 1.2  # m/s^2
+    max_angular_speed: float = 1.0  # rad/s
+    max_angular_accel: float = 4.0  # rad/s^2
+    force_limit: float = 150.0  # N: protective stop (UR5e default)
+    reach: float = 0.85
+
+
+class SimArm(_SimDevice, Arm):
+    """The end-effector as a kinematic (mocap) body moved within speed/acceleration limits."""
+
+    def __init__(self, cell: SimCell, config: ArmConfig = ArmConfig()) -> None:
+        super().__init__(cell)
+        self.config = config
+        self._target: NDArray[np.float64] | None = None
+        self._twist_cmd: NDArray[np.float64] | None = None
+        self._vel = np.zeros(6)  # world (v, w)
+        self._stopped = False
+        cell.add_hook(self._servo)
+
+    def pose(self) -> NDArray[np.float64]:
+        return self.cell.ee_pose()
+
+    def read(self) -> ArmState:
+        self._require_connected()
+        return ArmState(pose=self.pose(), twist=self._vel.copy(), protective_stop=self._stopped)
+
+    def _check(self) -> None:
+        self._require_connected()
+        if self._stopped:
+            raise ProtectiveStopError("arm is in protective stop: call reset_protective_stop()")
+
+    def send_pose(self, T_W_E: NDArray[np.float64]) -> None:
+        self._check()
+        T = transform(T_W_E, "T_W_E")
+        if np.linalg.norm(T[:3, 3]) > self.config.reach:
+            raise InvalidPoseError(f"pose at {np.round(T[:3, 3], 3).tolist()} m is beyond the arm's reach of {self.config.reach} m")
+        self._target, self._twist_cmd = T, None
+
+    def send_twist(self, twist: NDArray[np.float64]) -> None:
+        self._check()
+        self._twist_cmd, self._target = finite_array(twist, "twist", (6,)), None
+
+    def reset_protective_stop(self) -> None:
+        self._stopped = False
+
+    def _error(self, T: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Straight-line translation and world-frame rotation vector to the target."""
+        assert self._target is not None
+        dR = Rotation.from_matrix(self._target[:3, :3] @ T[:3, :3].T).as_rotvec()
+        return np.concatenate([self._target[:3, 3] - T[:3, 3], dR])
+
+    def at_target(self, tol: float = 1e-5) -> bool:
+        if self._stopped:
+            raise ProtectiveStopError("arm is in protective stop: call reset_protective_stop()")
+        return self._target is None or float(np.linalg.norm(self._error(self.pose()))) < tol
+
+    def _servo(self, cell: SimCell) -> None:
+        dt = cell.model.opt.timestep
+        if np.linalg.norm(cell.data.sensor("ft_force").data) > self.config.force_limit:
+            self._stopped = True
+        T = self.pose()
+        c = self.config
+        if self._stopped:
+            desired = np.zeros(6)
+        elif self._target is not None:
+            e = self._error(T)
+            desired = np.zeros(6)
+            for sl, vmax, amax in ((slice(0, 3), c.max_speed, c.max_accel), (slice(3, 6), c.max_angular_speed, c.max_angular_accel)):
+                dist = np.linalg.norm(e[sl])
+                if dist > 1e-12:
+                    speed = min(vmax, math.sqrt(2 * amax * dist), dist / dt)
+                    desired[sl] = e[sl] / dist * speed
+        elif self._twist_cmd is not None:
+            desired = self._twist_cmd.copy()
+            for sl, vmax in ((slice(0, 3), c.max_speed), (slice(3, 6), c.max_angular_speed)):
+                n = np.linalg.norm(desired[sl])
+                if n > vmax:
+                    desired[sl] *= vmax / n
+        else:
+            desired = np.zeros(6)
+        for sl, amax in ((slice(0, 3), c.max_accel), (slice(3, 6), c.max_angular_accel)):
+            dv = desired[sl] - self._vel[sl]
+            n = np.linalg.norm(dv)
+            if n > amax * dt:
+                dv *= amax * dt / n
+            self._vel[sl] += dv
+        if self._target is not None and np.linalg.norm(self._error(T)) < 1e-9:
+            self._vel[:] = 0
+        R_new = Rotation.from_rotvec(self._vel[3:] * dt).as_matrix() @ T[:3, :3]
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, R_new.ravel())
+        cell.data.mocap_pos[cell.mocap] = T[:3, 3] + self._vel[:3] * dt
+        cell.data.mocap_quat[cell.mocap] = q
+
+
+class SimGripper(_SimDevice, Gripper):
+    """Robotiq 2F-85-like: opening 0-85 mm between the tip surfaces, grip force 20-235 N."""
+
+    def read(self) -> GripperState:
+        self._require_connected()
+        d, m = self.cell.data, self.cell.model
+        q = d.qpos[m.jnt_qposadr[m.joint("active_slide").id]]
+        width = TIP_AXIS_SPACING - 2 * q - 2 * TIP_RADIUS_FOR_WIDTH
+        return GripperState(width=float(width), force=float(abs(d.actuator_force[self.cell.grip_actuator])))
+
+    def send(self, width: float, force_limit: float | None = None) -> None:
+        self._require_connected()
+        if not 0.0 <= width <= 0.085:
+            raise InvalidInputError(f"gripper width must be within the 2F-85 stroke 0..0.085 m, got {width}")
+        if force_limit is not None:
+            lo, hi = GRIP_FORCE_RANGE
+            if not lo <= force_limit <= hi:
+                raise InvalidInputError(f"grip force limit must be {lo}..{hi} N (2F-85), got {force_limit}")
+            self.cell.model.actuator_forcerange[self.cell.grip_actuator] = (-force_limit, force_limit)
+        self.cell.data.ctrl[self.cell.grip_actuator] = _q_of_width(width - GRIP_OVERDRIVE)
+
+
+class SimTipMotor(_SimDevice, TipMotor):
+    """Velocity servo on the tip's roll joint (position loop on an integrated target)."""
+
+    WINDUP = 0.3  # rad the target may lead a stalled tip
+
+    def __init__(self, cell: SimCell, finger: str) -> None:
+        super().__init__(cell)
+        self.finger = finger
+        self._jq = cell.model.jnt_qposadr[cell.roll_joint[finger]]
+        self._jv = cell.model.jnt_dofadr[cell.roll_joint[finger]]
+        self._act = cell.roll_actuator[finger]
+        self._velocity = 0.0
+        cell.data.ctrl[self._act] = cell.data.qpos[self._jq]
+        cell.add_hook(self._servo)
+
+    def read(self) -> TipMotorState:
+        self._require_connected()
+        d = self.cell.data
+        return TipMotorState(angle=float(d.qpos[self._jq]), velocity=float(d.qvel[self._jv]), torque=float(d.actuator_force[self._act]))
+
+    def send_velocity(self, velocity: float) -> None:
+        self._require_connected()
+        self._velocity = float(finite_array(velocity, "velocity"))
+
+    def hold(self) -> None:
+        self._require_connected()
+        self._velocity = 0.0
+        self.cell.data.ctrl[self._act] = self.cell.data.qpos[self._jq]
+
+    def _servo(self, cell: SimCell) -> None:
+        if self._velocity == 0.0:
+            return
+        d = cell.data
+        target = d.ctrl[self._act] + self._velocity * cell.model.opt.timestep
+        angle = d.qpos[self._jq]
+        target = float(np.clip(target, angle - self.WINDUP, angle + self.WINDUP))
+        lim = cell.cfg.tip.roll_limit
+        d.ctrl[self._act] = float(np.clip(target, -lim, lim)) if lim else target
+
+
+@dataclass(frozen=True)
+class WrenchConfig:
+    """UR5e built-in F/T: payload compensation with a mis-estimated tool, plus noise."""
+
+    payload_error: float = 0.08  # relative error of the configured tool mass
+    cog_error: tuple[float, float, float] = (0.004, -0.003, 0.005)  # m
+    force_noise: float = 0.6  # N (std)
+    torque_noise: float = 0.03  # N m (std)
+
+
+class SimWrenchSensor(_SimDevice, WrenchSensor):
+    def __init__(self, cell: SimCell, config: WrenchConfig = WrenchConfig(), seed: int = 0) -> None:
+        super().__init__(cell)
+        self.config = config
+        self.rng = np.random.default_rng(seed)
+        m = cell.model
+        body = m.body("gripper").id
+        self.tool_mass = float(m.body_subtreemass[body])
+        self.site = m.site("ft").id
+
+    def true_external(self) -> NDArray[np.float64]:
+        """External wrench on the tool (contacts) in the end-effector frame, no bias or noise."""
+        return self._external(self.tool_mass, np.zeros(3))
+
+    def _external(self, mass: float, cog_offset: NDArray[np.float64]) -> NDArray[np.float64]:
+        d = self.cell.data
+        R = d.site_xmat[self.site].reshape(3, 3)
+        g_site = R.T @ (self.cell.model.opt.gravity)
+        f_parent = d.sensor("ft_force").data.copy()
+        t_parent = d.sensor("ft_torque").data.copy()
+        cog = self._cog() + cog_offset
+        # the parent holds the tool against gravity and the contacts: f_parent + m g + f_ext = 0
+        return np.concatenate([-f_parent - mass * g_site, -t_parent - np.cross(cog, mass * g_site)])
+
+    def _cog(self) -> NDArray[np.float64]:
+        d, m = self.cell.data, self.cell.model
+        body = m.body("gripper").id
+        R = d.site_xmat[self.site].reshape(3, 3)
+        return R.T @ (d.subtree_com[body] - d.site_xpos[self.site])
+
+    def read(self) -> NDArray[np.float64]:
+        self._require_connected()
+        c = self.config
+        w = self._external(self.tool_mass * (1 + c.payload_error), np.asarray(c.cog_error))
+        noise = np.concatenate([self.rng.normal(0, c.force_noise, 3), self.rng.normal(0, c.torque_noise, 3)])
+        return w + noise
+
+
+@dataclass(frozen=True)
+class DepthNoise:
+    """D435-like depth: noise growing with range, dropouts, and a minimum range."""
+
+    sigma_at_1m: float = 0.002
+    dropout: float = 0.01
+    min_range: float = 0.1
+    max_range: float = 3.0
+
+
+class SimRGBDCamera(_SimDevice, RGBDCamera):
+    WIDTH, HEIGHT, FOCAL = 640, 480, 615.0
+
+    def __init__(self, cell: SimCell, noise: DepthNoise = DepthNoise(), seed: int = 0) -> None:
+        super().__init__(cell)
+        self.noise = noise
+        self.rng = np.random.default_rng(seed)
+        self._renderer: mujoco.Renderer | None = None
+
+    def connect(self) -> None:
+        self._renderer = mujoco.Renderer(self.cell.model, self.HEIGHT, self.WIDTH)
+        super().connect()
+
+    def disconnect(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().disconnect()
+
+    @property
+    def K(self) -> NDArray[np.float64]:
+        return np.array([[self.FOCAL, 0, (self.WIDTH - 1) / 2], [0, self.FOCAL, (self.HEIGHT - 1) / 2], [0, 0, 1.0]])
+
+    def read(self) -> RGBDFrame:
+        self._require_connected()
+        r = self._renderer
+        r.update_scene(self.cell.data, camera="wrist_rgbd")
+        rgb = r.render().copy()
+        r.enable_depth_rendering()
+        depth = r.render().astype(np.float32)
+        r.disable_depth_rendering()
+        n = self.noise
+        depth = depth + self.rng.normal(0, 1, depth.shape).astype(np.float32) * (n.sigma_at_1m * depth**2)
+        holes = (self.rng.random(depth.shape) < n.dropout) | (depth < n.min_range) | (depth > n.max_range)
+        depth[holes] = 0.0
+        return RGBDFrame(rgb=rgb, depth=depth, K=self.K)
+
+
+class SimTactileSensor(_SimDevice, TactileSensor):
+    """Per-pixel membrane indentation of one RoTip, from the sheets' geometry.
+
+    The tip's rigid capsule barely penetrates (its compliance is a joint), so the
+    indentation is measured against the *undeformed* membrane: the tip pose with the
+    compliance joint's deflection taken out, i.e. as the elastomer would be if it had not
+    yielded.
+    """
+
+    def __init__(self, cell: SimCell, finger: str, stride: int = 4) -> None:
+        super().__init__(cell)
+        self.finger = finger
+        self.stride = stride
+        model = cell.sensor_model
+        pts, valid = membrane_map(model)
+        self._pts = pts[::stride, ::stride]
+        self._valid = valid[::stride, ::stride]
+        self._tip_frame_pts = (self._pts[self._valid] - model.membrane.centre)
+        m = cell.model
+        self._finger_body = m.body(f"finger_{finger}").id
+        self._roll_q = m.jnt_qposadr[cell.roll_joint[finger]]
+
+    def _undeformed_pose(self) -> NDArray[np.float64]:
+        d = self.cell.data
+        T_W_F = se3.make(d.xmat[self._finger_body].reshape(3, 3), d.xpos[self._finger_body])
+        return T_W_F @ se3.make(rotation_about("z", float(d.qpos[self._roll_q])))
+
+    def read(self) -> TactileReading:
+        self._require_connected()
+        cell = self.cell
+        T = self._undeformed_pose()
+        p_S = cell.to_stand(self._tip_frame_pts @ T[:3, :3].T + T[:3, 3])
+        surface = np.full(len(p_S), -np.inf)
+        owner = np.full(len(p_S), -1, dtype=np.int16)
+        lay = cell.layout
+        h = cell.material.thickness
+        block_top = cell.lowest_active * h
+        lateral = np.abs(p_S[:, 1])
+        on_block = lateral < 0.16
+        surface[on_block] = block_top
+        owner[on_block] = -2
+        for i in range(cell.lowest_active, cell.cfg.n_sheets):
+            poly = cell.sheet_polyline(i)
+            inside = (p_S[:, 0] >= poly[0, 0]) & (p_S[:, 0] <= poly[-1, 0])
+            w = np.interp(p_S[:, 0], lay.segment_x0, lay.widths)
+            inside &= lateral <= w / 2
+            z = np.interp(p_S[:, 0], poly[:, 0], poly[:, 2]) + h / 2
+            top = inside & (z > surface)
+            surface[top] = z[top]
+            owner[top] = i
+        depth = np.clip(surface - p_S[:, 2], 0.0, None)
+        owner[depth <= 0] = -1
+        shape = self._valid.shape
+        dmap = np.zeros(shape, np.float32)
+        omap = np.full(shape, -1, np.int16)
+        dmap[self._valid] = depth
+        omap[self._valid] = owner
+        f_W = cell.tip_contact_force(self.finger)
+        R_W_E = cell.ee_pose()[:3, :3]
+        return TactileReading(depth=dmap, object_id=omap, stride=self.stride, force=R_W_E.T @ f_W, spin=float(cell.data.qpos[self._roll_q]))

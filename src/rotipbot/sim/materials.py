@@ -1,0 +1,63 @@
+"""Sheet materials with documented parameters.
+
+Mechanics enter the strip model through the bending rigidity per unit width
+D = E h^3 / 12 and the areal density; friction is given per pair of surfaces.
+Sources: printer paper from the paper's Appendix C (E = 828 MPa, nu = 0.3, after Lee et
+al. 2016) and Appendix B (finger-sheet 0.5, sheet-table 0.1, after Skedung et al. 2011);
+paper-on-paper friction ~0.3-0.4 (TAPPI T 549 ranges); coated paper: thinner and denser,
+glossy (lower friction), bending rigidity below printer paper as the paper reports it
+least elastic; polypropylene pocket sheet: E ~1.5 GPa, density 905 kg/m^3; fabrics:
+bending rigidities in the range of Kawabata KES-FB2 measurements (silk ~1e-6, cotton
+shirting ~5e-6, felt ~3e-5, denim ~1e-4 N m), expressed as an equivalent E for the
+thickness, with fabric-on-fabric friction 0.5-0.8.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rotipbot.exceptions import InvalidInputError
+
+
+@dataclass(frozen=True)
+class Material:
+    name: str
+    thickness: float  # m
+    grammage: float  # kg/m^2
+    young: float  # Pa (equivalent, for fabrics)
+    poisson: float
+    mu_finger: float  # silicone tip on the sheet
+    mu_sheet: float  # sheet on sheet
+    mu_table: float  # sheet on the stand
+    texture: str  # for tactile rendering: smooth | woven | knit | felted
+    colour: tuple[float, float, float]
+
+    @property
+    def bending_rigidity(self) -> float:
+        """D = E h^3 / 12 (N m): bending moment per unit width per unit curvature."""
+        return self.young * self.thickness**3 / 12.0
+
+
+def _fabric(name: str, h: float, D: float, gsm: float, mu_ss: float, texture: str, colour: tuple[float, float, float]) -> Material:
+    return Material(name, h, gsm / 1000.0, 12.0 * D / h**3, 0.3, 0.6, mu_ss, 0.3, texture, colour)
+
+
+MATERIALS: dict[str, Material] = {
+    m.name: m
+    for m in (
+        Material("printer", 1.0e-4, 0.080, 828e6, 0.3, 0.5, 0.3, 0.1, "smooth", (0.97, 0.97, 0.95)),
+        Material("coated", 7.0e-5, 0.090, 1.2e9, 0.3, 0.4, 0.2, 0.1, "smooth", (0.92, 0.9, 0.85)),
+        Material("plastic", 8.0e-5, 0.072, 1.5e9, 0.4, 0.6, 0.3, 0.15, "smooth", (0.85, 0.92, 0.97)),
+        _fabric("silk", 1.0e-4, 1.0e-6, 60.0, 0.5, "woven", (0.9, 0.3, 0.3)),
+        _fabric("cotton", 3.0e-4, 5.0e-6, 120.0, 0.6, "woven", (0.3, 0.5, 0.9)),
+        _fabric("felt", 1.0e-3, 3.0e-5, 250.0, 0.8, "felted", (0.4, 0.7, 0.4)),
+        _fabric("denim", 7.0e-4, 1.0e-4, 400.0, 0.7, "woven", (0.2, 0.25, 0.5)),
+    )
+}
+
+
+def get_material(name: str) -> Material:
+    try:
+        return MATERIALS[name]
+    except KeyError:
+        raise InvalidInputError(f"unknown material '{name}' (known: {', '.join(MATERIALS)})") from None

@@ -1,0 +1,44 @@
+import numpy as np
+import pytest
+
+
+def test_tactile_depth_where_the_tip_presses(pressed_rig):
+    reading = pressed_rig.tactile["active"].read()
+    assert reading.depth.shape == (120, 160) and reading.stride == 4
+    d = reading.depth[reading.depth > 0]
+    assert d.size > 20
+    # the elastomer yielded ~2 mm under ~4.4 N (k = 2000 N/m): that is the deepest indentation
+    assert 1.0e-3 < d.max() < 3.5e-3
+    assert set(np.unique(reading.object_id[reading.depth > 0])) <= {2}  # only the top sheet touches it
+    assert reading.force[2] < -3.5 or np.linalg.norm(reading.force) > 4.0
+
+
+def test_tactile_empty_in_free_air(make_rig):
+    rig = make_rig(n_sheets=1)
+    r = rig.tactile["passive"].read()
+    assert not r.depth.any() and (r.object_id == -1).all()
+
+
+def test_rgbd_sees_the_aruco_marker(make_rig):
+    import cv2
+
+    from rotipbot.sim.devices import SimRGBDCamera
+
+    from rotipbot.sim.cell import MARKER_POS_S
+    from rotipbot.sim.scenarios import camera_view_pose, move_to
+
+    rig = make_rig(n_sheets=2)
+    move_to(rig, camera_view_pose(rig.cell, MARKER_POS_S, 0.25))
+    cam = SimRGBDCamera(rig.cell)
+    try:
+        cam.connect()
+    except Exception as exc:  # pragma: no cover - machines without EGL
+        pytest.skip(f"offscreen rendering unavailable: {exc}")
+    frame = cam.read()
+    cam.disconnect()
+    assert frame.rgb.shape == (480, 640, 3) and frame.rgb.dtype == np.uint8
+    valid = frame.depth[frame.depth > 0]
+    assert 0.9 < valid.size / frame.depth.size and 0.2 < np.median(valid) < 0.3
+    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50))
+    _, ids, _ = det.detectMarkers(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY))
+    assert ids is not None and 0 in ids.ravel()
