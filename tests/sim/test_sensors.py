@@ -28,17 +28,21 @@ def test_rgbd_sees_the_aruco_marker(make_rig):
     from rotipbot.sim.scenarios import camera_view_pose, move_to
 
     rig = make_rig(n_sheets=2)
-    move_to(rig, camera_view_pose(rig.cell, MARKER_POS_S, 0.25))
     cam = SimRGBDCamera(rig.cell)
     try:
         cam.connect()
     except Exception as exc:  # pragma: no cover - machines without EGL
         pytest.skip(f"offscreen rendering unavailable: {exc}")
-    frame = cam.read()
-    cam.disconnect()
-    assert frame.rgb.shape == (480, 640, 3) and frame.rgb.dtype == np.uint8
-    valid = frame.depth[frame.depth > 0]
-    assert 0.9 < valid.size / frame.depth.size and 0.2 < np.median(valid) < 0.3
     det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50))
-    _, ids, _ = det.detectMarkers(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY))
-    assert ids is not None and 0 in ids.ravel()
+    found = 0
+    for distance in (0.15, 0.2, 0.25, 0.3):
+        move_to(rig, camera_view_pose(rig.cell, MARKER_POS_S, distance))
+        frame = cam.read()
+        assert frame.rgb.shape == (480, 640, 3) and frame.rgb.dtype == np.uint8
+        valid = frame.depth[frame.depth > 0]
+        assert valid.size / frame.depth.size > 0.9
+        assert np.median(valid) == pytest.approx(distance, abs=0.005)  # the stack seen square-on at that range
+        _, ids, _ = det.detectMarkers(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY))
+        found += ids is not None and 0 in ids.ravel()
+    cam.disconnect()
+    assert found >= 3

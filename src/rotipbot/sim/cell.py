@@ -11,8 +11,10 @@ Physics choices, all measured (see `rotipbot bench sim-speed`):
   well-conditioned bodies, and the quasi-static feeding is unaffected (inertia only
   enters during accelerations of ~0.1 s).
 * Only the top sheets are deformable chains (two by default); the rest of the stack is a
-  rigid block whose top is the real stack height. When the top unfed sheet has been fed
-  past the active tip, the block gives up one more sheet as a chain.
+  rigid block, fixed to the stand, whose top is the real stack height. The reduction
+  assumes the lower stack does not slide: true on a grippy stand (``stand_friction`` >= the
+  sheet-sheet friction) or against a stop, not on a slippery one. When the top unfed sheet has been fed past the active tip, the block gives up one
+  more sheet as a chain.
 * Contacts: a tip touches only what it can physically reach (the passive tip the top
   sheet; the active tip the top unfed sheet and the one just fed), sheets touch their
   neighbours, every sheet touches the block.
@@ -41,7 +43,8 @@ from rotipbot.sim.materials import Material, get_material
 MAX_SHEETS = 15  # what the stand holds
 TIP_VARIANTS = ("rotip", "rigid", "tacrot")
 LOCATIONS = ("corner", "corner_edge", "edge", "centre")
-_BLOCK, _PASSIVE, _ACTIVE = 1 << 20, 1 << 21, 1 << 22
+_BLOCK, _PASSIVE, _ACTIVE, _STAND = 1 << 20, 1 << 21, 1 << 22, 1 << 23
+BLOCK_BASE = 0.003  # m of block below the bottom sheet: the block never vanishes
 STAND_ORIGIN = np.array([0.45, 0.0, 0.0])
 CAMERA_OFFSET = np.array([0.0, 0.07, -0.1])  # RGB-D optical centre in E: translation only (paper Sec. III-B)
 MARKER_POS_S = np.array([0.035, 0.0, 0.0])  # ArUco centre on the top sheet, corner frame  # corner of the stack in the world (UR5e base at the origin)
@@ -97,6 +100,7 @@ class CellConfig:
     mass_scale: float = 1e4
     placement_noise: float = 0.002  # std of the stack corner position (m)
     timestep: float = 0.001
+    stand_friction: float | None = None  # sheet-on-stand friction; None: the material's mu_table
     seed: int = 0
     sensor: str = "rotip_default"
 
@@ -222,10 +226,13 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
     aruco = _aruco_png(asset_dir)
     tilt_q = _quat(R_WS)
     block_len = cfg.strip_length + 0.2
+    mu_stand = mat.mu_table if cfg.stand_friction is None else cfg.stand_friction
+    block_mass = (N - n_chain0) * float(np.sum(mat.grammage * widths * seg * ms))
+
     xml = f"""<mujoco model="rotipbot_cell">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{cfg.timestep}" integrator="implicitfast" cone="elliptic" impratio="100" solver="Newton" noslip_iterations="10"/>
-  <visual><global offwidth="640" offheight="480"/><quality shadowsize="1024"/></visual>
+  <visual><global offwidth="640" offheight="480"/><quality shadowsize="1024" offsamples="16"/><map znear="0.01"/></visual>
   <default><geom solref="0.002 1" solimp="0.999 0.99999 0.0001"/></default>
   <asset>
     <texture name="aruco" type="2d" file="{aruco}"/>
@@ -237,10 +244,13 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
     <light pos="0.4 0 1.2" dir="0.2 0.1 -1" directional="true" diffuse="0.8 0.8 0.8" ambient="0.25 0.25 0.25"/>
     <geom name="table" type="plane" pos="0.4 0 -0.03" size="0.6 0.6 0.01" material="table" contype="0" conaffinity="0"/>
     <body name="stand" pos="{_fmt(origin)}" quat="{_fmt(tilt_q)}">
-      <geom name="board" type="box" pos="{x0 + cfg.strip_length / 2:.6g} 0 -0.006" size="{block_len / 2:.6g} 0.16 0.006" rgba="0.3 0.3 0.32 1" contype="0" conaffinity="0"/>
-      <geom name="block" type="box" pos="{x0 + cfg.strip_length / 2:.6g} 0 {(block_top - 0.01) / 2:.9g}" size="{block_len / 2:.6g} 0.16 {(block_top + 0.01) / 2:.9g}"
-            friction="{mat.mu_sheet if N > n_chain0 else mat.mu_table}" priority="1" contype="{_BLOCK}" conaffinity="{_PASSIVE | _ACTIVE}" rgba="{_fmt(mat.colour)} 1" group="1"/>
-      {"".join(sheet_xml(i) for i in range(N))}
+      <geom name="board" type="box" pos="{x0 + cfg.strip_length / 2:.6g} 0 {-BLOCK_BASE - 0.006:.6g}" size="{block_len / 2:.6g} 0.16 0.006" rgba="0.3 0.3 0.32 1"
+            friction="{mu_stand}" priority="3" contype="{_STAND}" conaffinity="0"/>
+      <body name="block">
+        <geom name="block" type="box" pos="{x0 + cfg.strip_length / 2:.6g} 0 {(block_top - BLOCK_BASE) / 2:.9g}" size="{block_len / 2:.6g} 0.16 {(block_top + BLOCK_BASE) / 2:.9g}"
+              mass="{max(block_mass, 1e-3):.6g}" friction="{mat.mu_sheet if N > n_chain0 else mu_stand}" priority="1" contype="{_BLOCK}" conaffinity="{_PASSIVE | _ACTIVE | _STAND}" rgba="{_fmt(mat.colour)} 1" group="1"/>
+        {"".join(sheet_xml(i) for i in range(N))}
+      </body>
     </body>
     <body name="ee" mocap="true" pos="{_fmt(origin + [0.045, 0, 0.1])}" quat="0 1 0 0">
       <body name="gripper"><inertial pos="0 0 -0.08" mass="{GRIPPER_MASS}" diaginertia="2e-3 2e-3 1e-3"/>
@@ -276,6 +286,7 @@ class SimCell:
     def __init__(self, cfg: CellConfig = CellConfig()) -> None:
         self.cfg = cfg
         self.material: Material = get_material(cfg.material)
+        self.stand_friction = self.material.mu_table if cfg.stand_friction is None else cfg.stand_friction
         self.rng = np.random.default_rng(cfg.seed)
         self._assets = tempfile.TemporaryDirectory(prefix="rotipbot-assets-")
         xml, self.layout = build_mjcf(cfg, self.rng, Path(self._assets.name))
@@ -356,10 +367,15 @@ class SimCell:
         self.model.geom_conaffinity[self._capsules[i]] = ca if on else 0
 
     def _set_block_top(self, top: float) -> None:
-        self.model.geom_size[self._block, 2] = (top + 0.01) / 2
-        self.model.geom_pos[self._block, 2] = (top - 0.01) / 2
-        if self.lowest_active == 0:
-            self.model.geom_friction[self._block, 0] = self.material.mu_table
+        self.model.geom_size[self._block, 2] = (top + BLOCK_BASE) / 2
+        self.model.geom_pos[self._block, 2] = (top - BLOCK_BASE) / 2
+        if self.lowest_active == 0:  # no sheet left in the block: it is the stand's surface now
+            self.model.geom_friction[self._block, 0] = self.stand_friction
+
+    def block_top(self) -> float:
+        """Height of the block's top surface in S (the stack below the deformable sheets)."""
+        g = self._block
+        return float(self.to_stand(self.data.geom_xpos[g][None])[0, 2] + self.model.geom_size[g, 2])
 
     def _activate(self, i: int) -> None:
         self._set_contacts(i, True)

@@ -358,7 +358,7 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         owner = np.full(len(p_S), -1, dtype=np.int16)
         lay = cell.layout
         h = cell.material.thickness
-        block_top = cell.lowest_active * h
+        block_top = cell.block_top()
         lateral = np.abs(p_S[:, 1])
         on_block = lateral < 0.16
         surface[on_block] = block_top

@@ -1,0 +1,142 @@
+"""How fast the simulated cell runs, and whether the reduced stack changes the physics.
+
+Real-time factor = simulated seconds / wall seconds while the active tip feeds; the
+fidelity check runs one scenario with the reduced stack (two deformable sheets on a
+rigid block) and with every sheet deformable, and compares what moved and the forces.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rotipbot._atomic import write_atomic, write_json
+from rotipbot.sim.cell import CellConfig
+from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
+
+
+@dataclass(frozen=True)
+class SimSpeedConfig:
+    stack_sizes: tuple[int, ...] = (1, 5, 10, 15)
+    roll_time: float = 2.0
+    episode_sheets: int = 10
+    episode_roll_time: float = 12.0
+    fidelity_material: str = "coated"
+    fidelity_sheets: int = 3
+    fidelity_roll_time: float = 3.0
+    fidelity_stand_friction: float = 0.4  # a rubber mat: where the reduction's fixed lower stack is valid
+    moved_threshold: float = 5e-4  # m of edge travel that counts as "moved"
+    seed: int = 0
+
+
+def _feed(cfg: CellConfig, roll_time: float) -> dict[str, Any]:
+    """Press, then roll; wall time and outcome of the rolling phase."""
+    rig = SimRig.create(cfg)
+    try:
+        t0 = time.perf_counter()
+        press(rig)
+        t_press = time.perf_counter() - t0
+        cell = rig.cell
+        R_S_W = cell.T_S_W[:3, :3]
+        edges0 = np.array([cell.edge_x(i) for i in range(cfg.n_sheets)])
+        forces: list[np.ndarray] = []
+        t1, s1 = time.perf_counter(), cell.time
+        roll(rig, PressRoll(roll_time=roll_time), on_step=lambda r: forces.append(
+            np.concatenate([R_S_W @ r.cell.tip_contact_force("active"), R_S_W @ r.cell.tip_contact_force("passive")])))
+        wall = time.perf_counter() - t1
+        moved = np.array([cell.edge_x(i) for i in range(cfg.n_sheets)]) - edges0
+        f = np.array(forces)
+        return {
+            "sim_s": cell.time - s1,
+            "wall_s": wall,
+            "press_wall_s": t_press,
+            "real_time_factor": (cell.time - s1) / wall,
+            "edge_travel_mm": (moved * 1e3).tolist(),
+            "sheets_fed": cell.sheets_between_fingers(),
+            "active_normal_n": float(f[:, 2].mean()),
+            "active_tangential_n": float(np.abs(f[:, 0]).mean()),
+            "passive_normal_n": float(f[:, 5].mean()),
+        }
+    finally:
+        rig.close()
+
+
+def _rel(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(b), 1e-9)
+
+
+def run_sim_speed(cfg: SimSpeedConfig = SimSpeedConfig(), progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x) -> dict[str, Any]:
+    jobs = [("speed", n) for n in cfg.stack_sizes] + [("episode", cfg.episode_sheets), ("reduced", cfg.fidelity_sheets), ("full", cfg.fidelity_sheets)]
+    out: dict[str, Any] = {"real_time_factor": {}, "runs": {}}
+    for kind, n in progress(jobs):
+        if kind == "speed":
+            r = _feed(CellConfig(n_sheets=n, seed=cfg.seed), cfg.roll_time)
+            out["real_time_factor"][str(n)] = r["real_time_factor"]
+        elif kind == "episode":
+            t0 = time.perf_counter()
+            r = _feed(CellConfig(n_sheets=n, seed=cfg.seed), cfg.episode_roll_time)
+            out["episode_wall_s"] = time.perf_counter() - t0
+            out["episode_sheets_fed"] = r["sheets_fed"]
+            out["episode_sim_s"] = cfg.episode_roll_time
+        else:
+            deformable = 2 if kind == "reduced" else None
+            cell_cfg = CellConfig(n_sheets=n, material=cfg.fidelity_material, deformable=deformable, stand_friction=cfg.fidelity_stand_friction, seed=cfg.seed)
+            r = _feed(cell_cfg, cfg.fidelity_roll_time)
+        out["runs"][f"{kind}-{n}"] = r
+    red, full = out["runs"][f"reduced-{cfg.fidelity_sheets}"], out["runs"][f"full-{cfg.fidelity_sheets}"]
+    moved = lambda r: [i for i, d in enumerate(r["edge_travel_mm"]) if abs(d) > cfg.moved_threshold * 1e3]  # noqa: E731
+    top = cfg.fidelity_sheets - 1
+    fid = {
+        "scenario": f"{cfg.fidelity_sheets} {cfg.fidelity_material} sheets on a stand with friction {cfg.fidelity_stand_friction}, press 4 N, roll {cfg.fidelity_roll_time} s at 90 deg/s",
+        "moved_sheets_reduced": moved(red),
+        "moved_sheets_full": moved(full),
+        "same_sheets_move": moved(red) == moved(full),
+        "feed_mm_reduced": red["edge_travel_mm"][top],
+        "feed_mm_full": full["edge_travel_mm"][top],
+        "feed_rel_diff": _rel(red["edge_travel_mm"][top], full["edge_travel_mm"][top]),
+        "force_rel_diff": {k: _rel(red[k], full[k]) for k in ("active_normal_n", "active_tangential_n", "passive_normal_n")},
+    }
+    fid["within_20_percent"] = bool(fid["same_sheets_move"] and fid["feed_rel_diff"] <= 0.2 and max(fid["force_rel_diff"].values()) <= 0.2)
+    out["fidelity"] = fid
+    out["config"] = {k: getattr(cfg, k) for k in cfg.__dataclass_fields__}
+    out["targets"] = {"episode_wall_s_max": 60.0}
+    return out
+
+
+def plot_sim_speed(result: dict[str, Any], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 4))
+    ns = list(result["real_time_factor"])
+    a0.bar(ns, [result["real_time_factor"][n] for n in ns], color="tab:blue")
+    a0.axhline(1.0, color="k", ls=":", lw=1)
+    a0.set(xlabel="sheets in the stack", ylabel="real-time factor", title="Simulation speed while feeding (2 cores)")
+    fid = result["fidelity"]
+    labels = ["feed (mm)", "active N (N)", "active T (N)", "passive N (N)"]
+    red = result["runs"][f"reduced-{result['config']['fidelity_sheets']}"]
+    full = result["runs"][f"full-{result['config']['fidelity_sheets']}"]
+    top = result["config"]["fidelity_sheets"] - 1
+    vals_r = [red["edge_travel_mm"][top], red["active_normal_n"], red["active_tangential_n"], red["passive_normal_n"]]
+    vals_f = [full["edge_travel_mm"][top], full["active_normal_n"], full["active_tangential_n"], full["passive_normal_n"]]
+    x = np.arange(len(labels))
+    a1.bar(x - 0.2, vals_r, 0.4, label="reduced (2 deformable + block)")
+    a1.bar(x + 0.2, vals_f, 0.4, label="every sheet deformable")
+    a1.set_xticks(x, labels)
+    a1.set(title=f"Fidelity: {fid['scenario']}")
+    a1.legend(fontsize=8)
+    fig.tight_layout()
+    write_atomic(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+    return path
+
+
+def write_sim_speed(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
+    return write_json(out / "sim-speed.json", result), plot_sim_speed(result, out / "sim-speed.png")
