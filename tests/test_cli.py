@@ -33,3 +33,17 @@ def test_bad_calibration_is_a_clear_error(tmp_path):
 def test_sensor_info_default():
     r = runner.invoke(app, ["sensor", "info"])
     assert r.exit_code == 0 and "rotip_default" in r.output
+
+
+def test_sim_record_gif(tmp_path):
+    out = tmp_path / "clip.gif"
+    r = runner.invoke(app, ["sim", "record", "--out", str(out), "--sheets", "1", "--roll-time", "0.3"])
+    assert r.exit_code == 0, r.output
+    assert out.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+    r = runner.invoke(app, ["sim", "record", "--out", str(tmp_path / "clip.avi"), "--sheets", "1"])
+    assert r.exit_code == 2 and ".mp4 or .gif" in r.output
+
+
+def test_sim_rejects_unknown_material(tmp_path):
+    r = runner.invoke(app, ["sim", "record", "--out", str(tmp_path / "x.gif"), "--material", "cardboard"])
+    assert r.exit_code == 2 and "unknown material" in r.output

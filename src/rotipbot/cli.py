@@ -19,9 +19,11 @@ app = typer.Typer(help="RoTipBot: thin, flexible object handling with rotatable 
 bench = typer.Typer(help="Reproduce the paper's measurements; each writes JSON and PNG into --out.", no_args_is_help=True)
 calibrate = typer.Typer(help="Calibrate a RoTip sensor (paper Appendix D).", no_args_is_help=True)
 sensor = typer.Typer(help="Inspect sensor calibrations.", no_args_is_help=True)
+sim = typer.Typer(help="The simulated cell (MuJoCo).", no_args_is_help=True)
 app.add_typer(bench, name="bench")
 app.add_typer(calibrate, name="calibrate")
 app.add_typer(sensor, name="sensor")
+app.add_typer(sim, name="sim")
 console = Console()
 
 CalibrationOpt = Annotated[str, typer.Option("--calibration", "-c", help="Calibration file, sensor folder, or shipped sensor name.")]
@@ -56,6 +58,56 @@ def bench_plane(
     table.add_row("masks / s", f"{result['frames_per_second']:.0f}", "-")
     console.print(table)
     console.print(f"wrote {json_path} and {png_path}")
+
+
+@bench.command("sim-speed")
+def bench_sim_speed(
+    out: OutDir = Path("results/sim-speed"),
+    seed: Annotated[int, typer.Option(help="Seed of the stack placement.")] = 0,
+) -> None:
+    """Real-time factor for 1/5/10/15-sheet stacks, a 10-sheet episode, reduced-vs-full fidelity."""
+    from rotipbot.experiments.sim_speed import SimSpeedConfig, run_sim_speed, write_sim_speed
+
+    try:
+        result = run_sim_speed(SimSpeedConfig(seed=seed), progress=lambda xs: track(xs, description="simulating", console=console))
+    except RotipbotError as exc:
+        _fail(exc)
+    json_path, png_path = write_sim_speed(result, out)
+    table = Table(title="Simulation speed while feeding")
+    table.add_column("sheets")
+    table.add_column("real-time factor")
+    for n, rtf in result["real_time_factor"].items():
+        table.add_row(n, f"{rtf:.2f}")
+    console.print(table)
+    fid = result["fidelity"]
+    console.print(f"10-sheet episode ({result['episode_sim_s']:.0f} s of rolling): {result['episode_wall_s']:.1f} s wall (target <= 60 s), {result['episode_sheets_fed']} sheets fed")
+    console.print(
+        f"fidelity ({fid['scenario']}): moved sheets reduced {fid['moved_sheets_reduced']} vs full {fid['moved_sheets_full']}, "
+        f"feed {fid['feed_mm_reduced']:.2f} vs {fid['feed_mm_full']:.2f} mm, forces within "
+        f"{100 * max(fid['force_rel_diff'].values()):.0f} % -> {'PASS' if fid['within_20_percent'] else 'FAIL'} (20 % criterion)"
+    )
+    console.print(f"wrote {json_path} and {png_path}")
+
+
+@sim.command("record")
+def sim_record(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Video file (.mp4 or .gif).")] = Path("results/press-and-roll.gif"),
+    material: str = "printer",
+    sheets: int = 5,
+    roll_time: float = 4.0,
+    tip: Annotated[str, typer.Option(help="rotip | rigid | tacrot")] = "rotip",
+    camera: Annotated[str, typer.Option(help="side | wrist_rgbd")] = "side",
+    seed: int = 0,
+) -> None:
+    """Record a scripted press-and-roll of the active tip."""
+    from rotipbot.sim.cell import CellConfig, TipSpec
+    from rotipbot.sim.record import record_press_and_roll
+
+    try:
+        info = record_press_and_roll(CellConfig(material=material, n_sheets=sheets, tip=TipSpec(variant=tip), seed=seed), out, roll_time, camera)
+    except (RotipbotError, ValueError) as exc:
+        _fail(exc)
+    console.print(f"wrote {out}: {info['frames']} frames; top sheet's corner moved {info['top_edge_travel_mm']:.1f} mm, {info['sheets_fed']} sheets fed")
 
 
 @calibrate.command("intrinsics")

@@ -244,6 +244,7 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
     <light pos="0.4 0 1.2" dir="0.2 0.1 -1" directional="true" diffuse="0.8 0.8 0.8" ambient="0.25 0.25 0.25"/>
     <geom name="table" type="plane" pos="0.4 0 -0.03" size="0.6 0.6 0.01" material="table" contype="0" conaffinity="0"/>
     <body name="stand" pos="{_fmt(origin)}" quat="{_fmt(tilt_q)}">
+      <camera name="side" pos="{x0 + 0.045:.6g} 0.16 0.012" xyaxes="-1 0 0 0 0 1" fovy="25"/>
       <geom name="board" type="box" pos="{x0 + cfg.strip_length / 2:.6g} 0 {-BLOCK_BASE - 0.006:.6g}" size="{block_len / 2:.6g} 0.16 0.006" rgba="0.3 0.3 0.32 1"
             friction="{mu_stand}" priority="3" contype="{_STAND}" conaffinity="0"/>
       <body name="block">
