@@ -60,6 +60,7 @@ def _q_of_width(width: float) -> float:
     """Active slide position for an opening ``width`` between the tip surfaces (2F-85 stroke 0-85 mm)."""
     return (TIP_AXIS_SPACING - (width + 2 * TIP_RADIUS_FOR_WIDTH)) / 2
 TIP_MASS = 0.06  # kg per RoTip finger body
+ROLL_ARMATURE = 1e-4  # kg m^2: motor + gearbox inertia reflected to the tip (a light rotor makes the servo chatter and the tip creep)
 
 
 @dataclass(frozen=True)
@@ -216,7 +217,7 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
             f'<body name="finger_{name}" pos="{x:.6g} 0 0"><joint name="{name}_slide" type="slide" axis="1 0 0" damping="50"/>'
             f'<geom type="box" pos="0 0 {-cyl - 0.02:.6g}" size="0.012 0.011 0.02" mass="0.05" contype="0" conaffinity="0" rgba="0.2 0.2 0.22 1"/>'
             f'<body name="tip_{name}"><inertial pos="0 0 0" mass="{TIP_MASS}" diaginertia="2e-5 2e-5 1e-5"/>{comp}'
-            f'<body name="roll_{name}"><joint name="{name}_roll" type="hinge" axis="0 0 1" damping="0.002" {lim}/>'
+            f'<body name="roll_{name}"><joint name="{name}_roll" type="hinge" axis="0 0 1" damping="0.002" armature="{ROLL_ARMATURE}" {lim}/>'
             f'<geom name="tip_{name}" type="capsule" fromto="0 0 {-cyl:.6g} 0 0 0" size="{r:.6g}" mass="0.01" friction="{mu_f}" priority="2" '
             f'contype="{bit}" conaffinity="{affinity}" condim="3" rgba="0.95 0.85 0.7 1"/>'
             f'<site name="tipsite_{name}" pos="0 0 0"/></body></body></body>'
