@@ -89,6 +89,29 @@ def bench_sim_speed(
     console.print(f"wrote {json_path} and {png_path}")
 
 
+@bench.command("squeeze")
+def bench_squeeze(
+    out: OutDir = Path("results/squeeze"),
+    seed: Annotated[int, typer.Option(help="Seed of the stack placement.")] = 0,
+) -> None:
+    """Squeezing force by location and sheets fed in 5 s (paper Figs. 7-8, Appendix C)."""
+    from rotipbot.experiments.squeeze import LABELS, SqueezeConfig, run_squeeze, write_squeeze
+
+    try:
+        result = run_squeeze(SqueezeConfig(seed=seed), progress=lambda xs: track(xs, description="squeezing", console=console))
+    except RotipbotError as exc:
+        _fail(exc)
+    json_path, png_path = write_squeeze(result, out)
+    table = Table(title="Squeezing one sheet: force on the active tip (N), and sheets fed in 5 s")
+    for col in ("location", "peak (sim)", "mean (sim)", "paper peak", "sheets fed"):
+        table.add_column(col)
+    for loc in result["max_force_n"]:
+        table.add_row(LABELS[loc], f"{result['max_force_n'][loc]:.3f}", f"{result['mean_force_n'][loc]:.3f}", f"{result['paper_max_force_n'][loc]:.3f}", str(result["sheets_fed"][loc]))
+    console.print(table)
+    console.print(f"paper ordering {' > '.join(result['paper_force_order'])}: peak {'reproduced' if result['ordering_reproduced'] else 'NOT reproduced'}, mean {'reproduced' if result['mean_ordering_reproduced'] else 'NOT reproduced'}")
+    console.print(f"wrote {json_path} and {png_path}")
+
+
 @sim.command("record")
 def sim_record(
     out: Annotated[Path, typer.Option("--out", "-o", help="Video file (.mp4 or .gif).")] = Path("results/press-and-roll.gif"),

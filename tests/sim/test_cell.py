@@ -64,12 +64,13 @@ def test_wrist_reading_is_contacts_plus_gravity_bias(pressed_rig):
 
 
 def test_rolling_moves_top_sheet_towards_passive_tip_only(make_rig):
-    rig = make_rig(n_sheets=3, material="coated")
+    rig = make_rig(n_sheets=3, material="printer")
     press(rig, PressRoll())
     edges0 = [rig.cell.edge_x(i) for i in range(3)]
     roll(rig, PressRoll(roll_time=2.0))
     moved = [rig.cell.edge_x(i) - e for i, e in zip(range(3), edges0)]
-    assert moved[2] > 1e-3  # the top sheet's corner was pulled towards the passive tip (+x)
+    assert moved[2] > 0.015  # the corner was pulled under the active tip, towards the passive one
+    assert rig.cell.fed == [2]  # and past it: the top sheet counts as fed
     assert abs(moved[0]) < 1e-4  # the bottom sheet stays
     assert moved[2] > 2 * abs(moved[1])  # the sheet under the top one lags far behind it
     assert math.degrees(abs(rig.motors["active"].read().angle)) > 150  # the tip kept turning at ~90 deg/s

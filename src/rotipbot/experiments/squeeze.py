@@ -1,0 +1,128 @@
+"""Where to squeeze a sheet (paper Sec. V-A, Appendix B/C, Figs. 7-8), in the simulated cell.
+
+Force study: both tips press one 30 x 30 cm printer sheet with 4 N, then the active tip
+turns at 2 rad/s for 1 s (Appendix B's load) and the tangential force the sheet exerts on
+it is recorded (peak of its 50 ms running mean after spin-up), at the centre, an edge, a corner along the edge (case 1) and a corner along
+its bisector (case 2). Feeding study (Fig. 8): a 10-sheet stack, the active tip turning
+at 90 deg/s for 5 s; how many sheets were fed between the fingers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rotipbot._atomic import write_atomic, write_json
+from rotipbot.sim.cell import CellConfig
+from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
+
+PAPER_MAX_FORCE_N = {"centre": 1.246, "edge": 0.753, "corner_edge": 0.731, "corner": 0.419}
+LABELS = {"centre": "centre", "edge": "edge", "corner_edge": "corner, case 1 (along the edge)", "corner": "corner, case 2 (bisector)"}
+
+
+@dataclass(frozen=True)
+class SqueezeConfig:
+    locations: tuple[str, ...] = ("centre", "edge", "corner_edge", "corner")
+    sheet_halfwidth: float = 0.15  # a 30 cm sheet (Appendix C)
+    squeeze_speed: float = 2.0  # rad/s (Appendix B)
+    squeeze_time: float = 1.0
+    spin_up: float = 0.15  # s excluded from the peak (see squeeze_force)
+    feed_sheets: int = 10
+    feed_speed: float = math.radians(90.0)
+    feed_time: float = 5.0
+    material: str = "printer"
+    seed: int = 0
+
+
+def _cell(cfg: SqueezeConfig, location: str, n_sheets: int) -> tuple[CellConfig, float]:
+    length = 0.3 if location == "centre" else 0.15
+    offset = length / 2 - 0.0225 if location == "centre" else 0.015
+    return CellConfig(material=cfg.material, n_sheets=n_sheets, location=location, strip_length=length,
+                      bending_halfwidth=cfg.sheet_halfwidth, seed=cfg.seed), offset
+
+
+def squeeze_force(cfg: SqueezeConfig, location: str) -> dict[str, Any]:
+    cell_cfg, offset = _cell(cfg, location, 1)
+    rig = SimRig.create(cell_cfg)
+    try:
+        p = PressRoll(active_offset=offset, roll_time=cfg.squeeze_time, roll_speed=cfg.squeeze_speed)
+        press(rig, p)
+        R = rig.cell.T_S_W[:3, :3]
+        t0 = rig.cell.time
+        trace: list[tuple[float, float]] = []
+        roll(rig, p, on_step=lambda r: trace.append((r.cell.time - t0, float(abs((R @ r.cell.tip_contact_force("active"))[0])))))
+        t = np.array([v for v, _ in trace])
+        f = np.array([v for _, v in trace])
+        # the peak of the 50 ms running mean once the tip is up to speed: the start-up jerk
+        # accelerates the (mass-scaled) sheet and is not the squeezing force
+        smooth = np.convolve(f, np.ones(5) / 5, mode="same")
+        steady = smooth[(t > cfg.spin_up) & (t < t[-1] - 0.03)]
+        return {"max_force_n": float(steady.max()), "mean_force_n": float(steady.mean()), "time_s": t.tolist(), "force_n": f.tolist()}
+    finally:
+        rig.close()
+
+
+def sheets_fed(cfg: SqueezeConfig, location: str) -> int:
+    cell_cfg, offset = _cell(cfg, location, cfg.feed_sheets)
+    rig = SimRig.create(cell_cfg)
+    try:
+        p = PressRoll(active_offset=offset, roll_time=cfg.feed_time, roll_speed=cfg.feed_speed)
+        press(rig, p)
+        roll(rig, p)
+        return rig.cell.sheets_between_fingers()
+    finally:
+        rig.close()
+
+
+def run_squeeze(cfg: SqueezeConfig = SqueezeConfig(), progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x) -> dict[str, Any]:
+    forces, fed = {}, {}
+    for kind, loc in progress([("force", loc) for loc in cfg.locations] + [("feed", loc) for loc in cfg.locations]):
+        if kind == "force":
+            forces[loc] = squeeze_force(cfg, loc)
+        else:
+            fed[loc] = sheets_fed(cfg, loc)
+    paper_order = sorted(cfg.locations, key=lambda loc: -PAPER_MAX_FORCE_N[loc])
+    order = {k: sorted(cfg.locations, key=lambda loc: -forces[loc][k]) for k in ("max_force_n", "mean_force_n")}
+    return {
+        "max_force_n": {loc: forces[loc]["max_force_n"] for loc in cfg.locations},
+        "mean_force_n": {loc: forces[loc]["mean_force_n"] for loc in cfg.locations},
+        "paper_max_force_n": {loc: PAPER_MAX_FORCE_N[loc] for loc in cfg.locations},
+        "paper_force_order": paper_order,
+        "force_order": order["max_force_n"],
+        "mean_force_order": order["mean_force_n"],
+        "ordering_reproduced": order["max_force_n"] == paper_order,
+        "mean_ordering_reproduced": order["mean_force_n"] == paper_order,
+        "sheets_fed": fed,
+        "traces": {loc: {"time_s": forces[loc]["time_s"], "force_n": forces[loc]["force_n"]} for loc in cfg.locations},
+        "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
+    }
+
+
+def plot_squeeze(result: dict[str, Any], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 4))
+    for loc, tr in result["traces"].items():
+        smooth = np.convolve(tr["force_n"], np.ones(5) / 5, mode="same")
+        a0.plot(tr["time_s"], smooth, label=f"{LABELS[loc]} (paper max {PAPER_MAX_FORCE_N[loc]} N)")
+    a0.set(xlabel="time since the squeeze began (s)", ylabel="force on the active tip (N), 50 ms mean", title="Squeezing one sheet (sim)")
+    a0.legend(fontsize=7)
+    locs = list(result["sheets_fed"])
+    a1.bar([LABELS[loc].split(" (")[0] for loc in locs], [result["sheets_fed"][loc] for loc in locs], color="tab:green")
+    a1.set(ylabel="sheets fed in 5 s at 90 deg/s", title="Grasp location trial (Fig. 8)")
+    fig.tight_layout()
+    write_atomic(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+    return path
+
+
+def write_squeeze(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
+    return write_json(out / "squeeze.json", result), plot_squeeze(result, out / "squeeze.png")
