@@ -80,7 +80,11 @@ def bench_sim_speed(
         table.add_row(n, f"{rtf:.2f}")
     console.print(table)
     fid = result["fidelity"]
-    console.print(f"10-sheet episode ({result['episode_sim_s']:.0f} s of rolling): {result['episode_wall_s']:.1f} s wall (target <= 60 s), {result['episode_sheets_fed']} sheets fed")
+    times = result["episode_feed_times_s"]
+    console.print(
+        f"10-sheet feeding episode: {result['episode_sheets_fed']} sheets fed in {result['episode_sim_s']:.1f} s of rolling "
+        f"({np.mean(times) if times else float('nan'):.2f} s per sheet), {result['episode_wall_s']:.1f} s wall (target <= 60 s)"
+    )
     console.print(
         f"fidelity ({fid['scenario']}): moved sheets reduced {fid['moved_sheets_reduced']} vs full {fid['moved_sheets_full']}, "
         f"feed {fid['feed_mm_reduced']:.2f} vs {fid['feed_mm_full']:.2f} mm, forces within "

@@ -67,13 +67,22 @@ def test_rolling_moves_top_sheet_towards_passive_tip_only(make_rig):
     rig = make_rig(n_sheets=3, material="printer")
     press(rig, PressRoll())
     edges0 = [rig.cell.edge_x(i) for i in range(3)]
-    roll(rig, PressRoll(roll_time=2.0))
+    roll(rig, PressRoll(roll_time=2.0), until=lambda r: len(r.cell.fed) == 1)
     moved = [rig.cell.edge_x(i) - e for i, e in zip(range(3), edges0)]
     assert moved[2] > 0.015  # the corner was pulled under the active tip, towards the passive one
     assert rig.cell.fed == [2]  # and past it: the top sheet counts as fed
     assert abs(moved[0]) < 1e-4  # the bottom sheet stays
     assert moved[2] > 2 * abs(moved[1])  # the sheet under the top one lags far behind it
-    assert math.degrees(abs(rig.motors["active"].read().angle)) > 150  # the tip kept turning at ~90 deg/s
+    assert math.degrees(abs(rig.motors["active"].read().angle)) > 60  # the tip turned at ~90 deg/s
+
+
+def test_stack_fed_one_sheet_at_a_time(make_rig):
+    rig = make_rig(n_sheets=4)
+    press(rig, PressRoll())
+    roll(rig, PressRoll(roll_time=4.0), until=lambda r: len(r.cell.fed) >= 3)
+    assert rig.cell.fed == [3, 2, 1]  # top first, in order, each past the active tip
+    assert rig.cell.lowest_active == 0  # the block handed over every sheet it held
+    assert all(rig.cell.edge_x(i) > rig.cell.tip_centre("active")[0] for i in (1, 2, 3))
 
 
 def test_gripper_force_limit_respected(make_rig):

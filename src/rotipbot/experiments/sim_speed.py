@@ -25,7 +25,7 @@ class SimSpeedConfig:
     stack_sizes: tuple[int, ...] = (1, 5, 10, 15)
     roll_time: float = 2.0
     episode_sheets: int = 10
-    episode_roll_time: float = 12.0
+    episode_roll_time: float = 20.0  # at most; the episode ends when every sheet is fed
     fidelity_material: str = "coated"
     fidelity_sheets: int = 3
     fidelity_roll_time: float = 3.0
@@ -34,7 +34,7 @@ class SimSpeedConfig:
     seed: int = 0
 
 
-def _feed(cfg: CellConfig, roll_time: float) -> dict[str, Any]:
+def _feed(cfg: CellConfig, roll_time: float, target: int | None = None) -> dict[str, Any]:
     """Press, then roll; wall time and outcome of the rolling phase."""
     rig = SimRig.create(cfg)
     try:
@@ -46,8 +46,13 @@ def _feed(cfg: CellConfig, roll_time: float) -> dict[str, Any]:
         edges0 = np.array([cell.edge_x(i) for i in range(cfg.n_sheets)])
         forces: list[np.ndarray] = []
         t1, s1 = time.perf_counter(), cell.time
-        roll(rig, PressRoll(roll_time=roll_time), on_step=lambda r: forces.append(
-            np.concatenate([R_S_W @ r.cell.tip_contact_force("active"), R_S_W @ r.cell.tip_contact_force("passive")])))
+        fed_at: list[float] = []
+
+        def record(r: SimRig) -> None:
+            forces.append(np.concatenate([R_S_W @ r.cell.tip_contact_force("active"), R_S_W @ r.cell.tip_contact_force("passive")]))
+            fed_at.extend([r.cell.time - s1] * (len(r.cell.fed) - len(fed_at)))
+
+        roll(rig, PressRoll(roll_time=roll_time), on_step=record, until=None if target is None else lambda r: len(r.cell.fed) >= target)
         wall = time.perf_counter() - t1
         moved = np.array([cell.edge_x(i) for i in range(cfg.n_sheets)]) - edges0
         f = np.array(forces)
@@ -58,6 +63,7 @@ def _feed(cfg: CellConfig, roll_time: float) -> dict[str, Any]:
             "real_time_factor": (cell.time - s1) / wall,
             "edge_travel_mm": (moved * 1e3).tolist(),
             "sheets_fed": cell.sheets_between_fingers(),
+            "fed_at_s": fed_at,
             "active_normal_n": float(f[:, 2].mean()),
             "active_tangential_n": float(np.abs(f[:, 0]).mean()),
             "passive_normal_n": float(f[:, 5].mean()),
@@ -79,10 +85,11 @@ def run_sim_speed(cfg: SimSpeedConfig = SimSpeedConfig(), progress: Callable[[It
             out["real_time_factor"][str(n)] = r["real_time_factor"]
         elif kind == "episode":
             t0 = time.perf_counter()
-            r = _feed(CellConfig(n_sheets=n, seed=cfg.seed), cfg.episode_roll_time)
+            r = _feed(CellConfig(n_sheets=n, seed=cfg.seed), cfg.episode_roll_time, target=n)
             out["episode_wall_s"] = time.perf_counter() - t0
             out["episode_sheets_fed"] = r["sheets_fed"]
-            out["episode_sim_s"] = cfg.episode_roll_time
+            out["episode_sim_s"] = r["sim_s"]
+            out["episode_feed_times_s"] = np.diff([0.0, *r["fed_at_s"]]).tolist()
         else:
             deformable = 2 if kind == "reduced" else None
             cell_cfg = CellConfig(n_sheets=n, material=cfg.fidelity_material, deformable=deformable, stand_friction=cfg.fidelity_stand_friction, seed=cfg.seed)

@@ -367,6 +367,9 @@ class SimCell:
         ca = ((1 << (i - 1)) if i > 0 else 0) | ((1 << (i + 1)) if i < N - 1 else 0) | _BLOCK
         self.model.geom_contype[self._capsules[i]] = (1 << i) if on else 0
         self.model.geom_conaffinity[self._capsules[i]] = ca if on else 0
+        # the broadphase filters body pairs by the OR of their geoms' bits, compiled once
+        self.model.body_contype[self._bodies[i]] = (1 << i) if on else 0
+        self.model.body_conaffinity[self._bodies[i]] = ca if on else 0
 
     def _set_block_top(self, top: float) -> None:
         self.model.geom_size[self._block, 2] = (top + BLOCK_BASE) / 2
@@ -392,7 +395,7 @@ class SimCell:
         self.fed.append(u)
         self.top_unfed = u - 1
         reach = ((1 << (u - 1)) if u > 0 else 0) | (1 << u) | _BLOCK | _PASSIVE
-        self.model.geom_conaffinity[self.tip_geom["active"]] = reach
+        self._set_tip_reach("active", reach)
         if self.cfg.deformable is not None:
             nxt = u - self.cfg.deformable
             if nxt >= 0 and nxt < self.lowest_active:
@@ -401,8 +404,13 @@ class SimCell:
     def enable_grasp_contacts(self) -> None:
         """Let both tips touch every active sheet: closing pinches the fed sheets."""
         bits = sum(1 << i for i in range(self.lowest_active, self.cfg.n_sheets)) | _BLOCK
-        self.model.geom_conaffinity[self.tip_geom["active"]] = bits | _PASSIVE
-        self.model.geom_conaffinity[self.tip_geom["passive"]] = bits | _ACTIVE
+        self._set_tip_reach("active", bits | _PASSIVE)
+        self._set_tip_reach("passive", bits | _ACTIVE)
+
+    def _set_tip_reach(self, name: str, bits: int) -> None:
+        g = self.tip_geom[name]
+        self.model.geom_conaffinity[g] = bits
+        self.model.body_conaffinity[self.model.geom_bodyid[g]] = bits
 
     def sheets_between_fingers(self) -> int:
         """Ground truth: sheets whose edge has been fed past the active tip."""

@@ -108,8 +108,8 @@ def press(rig: SimRig, p: PressRoll = PressRoll()) -> float:
     return cell.time
 
 
-def roll(rig: SimRig, p: PressRoll = PressRoll(), on_step=None) -> None:
-    """Spin the active tip for ``roll_time`` while the passive one holds."""
+def roll(rig: SimRig, p: PressRoll = PressRoll(), on_step=None, until=None) -> None:
+    """Spin the active tip for ``roll_time`` (or until ``until(rig)``) while the passive one holds."""
     rig.motors["passive"].hold()
     rig.motors["active"].send_velocity(feed_velocity(rig.cell, p.roll_speed))
     steps = int(round(p.roll_time / 0.01))
@@ -117,5 +117,7 @@ def roll(rig: SimRig, p: PressRoll = PressRoll(), on_step=None) -> None:
         rig.clock.sleep(0.01)
         if on_step is not None:
             on_step(rig)
+        if until is not None and until(rig):
+            break
     rig.motors["active"].send_velocity(0.0)
     rig.motors["active"].hold()
