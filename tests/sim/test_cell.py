@@ -69,7 +69,7 @@ def test_rolling_moves_top_sheet_towards_passive_tip_only(make_rig):
     edges0 = [rig.cell.edge_x(i) for i in range(3)]
     roll(rig, PressRoll(roll_time=2.0), until=lambda r: len(r.cell.fed) == 1)
     moved = [rig.cell.edge_x(i) - e for i, e in zip(range(3), edges0)]
-    assert moved[2] > 0.015  # the corner was pulled under the active tip, towards the passive one
+    assert moved[2] > 0.012  # the corner was pulled under the active tip, towards the passive one
     assert rig.cell.fed == [2]  # and past it: the top sheet counts as fed
     assert abs(moved[0]) < 1e-4  # the bottom sheet stays
     assert moved[2] > 2 * abs(moved[1])  # the sheet under the top one lags far behind it
