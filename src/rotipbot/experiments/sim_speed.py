@@ -121,7 +121,7 @@ def plot_sim_speed(result: dict[str, Any], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (a0, a2, a1) = plt.subplots(1, 3, figsize=(15, 4))
     ns = list(result["real_time_factor"])
     a0.bar(ns, [result["real_time_factor"][n] for n in ns], color="tab:blue")
     a0.axhline(1.0, color="k", ls=":", lw=1)
@@ -137,7 +137,10 @@ def plot_sim_speed(result: dict[str, Any], path: Path) -> Path:
     a1.bar(x - 0.2, vals_r, 0.4, label="reduced (2 deformable + block)")
     a1.bar(x + 0.2, vals_f, 0.4, label="every sheet deformable")
     a1.set_xticks(x, labels)
-    a1.set(title=f"Fidelity: {fid['scenario']}")
+    a1.set(title=f"Fidelity, {result['config']['fidelity_sheets']} sheets: reduced vs full model")
+    times = result.get("episode_feed_times_s", [])
+    a2.bar(np.arange(1, len(times) + 1), times, color="tab:green")
+    a2.set(xlabel="sheet", ylabel="feed time (s)", title=f"{len(times)}-sheet episode: {result['episode_wall_s']:.0f} s wall")
     a1.legend(fontsize=8)
     fig.tight_layout()
     write_atomic(path, lambda p: fig.savefig(p, dpi=110, format="png"))
