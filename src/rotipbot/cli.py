@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.progress import track
 from rich.table import Table
 
-from rotipbot.exceptions import RotipbotError
+from rotipbot.exceptions import CalibrationDataError, RotipbotError
 from rotipbot.sensor.calibration import DEFAULT_SENSOR, load_calibration, save_calibration, shipped_sensors
 
 app = typer.Typer(help="RoTipBot: thin, flexible object handling with rotatable tactile fingertips.", no_args_is_help=True)
@@ -35,6 +35,18 @@ def _fail(exc: Exception) -> None:
     raise typer.Exit(code=2)
 
 
+def _run(fn, *args, **kwargs):
+    """Call ``fn``, turning the package's own errors into a message and exit code 2."""
+    try:
+        return fn(*args, **kwargs)
+    except RotipbotError as exc:
+        _fail(exc)
+
+
+def _progress(description: str):
+    return lambda xs: track(xs, description=description, console=console)
+
+
 @bench.command("plane")
 def bench_plane(
     out: OutDir = Path("results/plane"),
@@ -44,11 +56,8 @@ def bench_plane(
     """Plane-estimation sweep, -45..45 deg (paper Sec. V-B-1, Fig. 9)."""
     from rotipbot.experiments.plane import PlaneSweepConfig, run_plane_sweep, write_plane_results
 
-    try:
-        model = load_calibration(calibration)
-        result = run_plane_sweep(model, PlaneSweepConfig(seed=seed), progress=lambda xs: track(xs, description="plane sweep", console=console))
-    except RotipbotError as exc:
-        _fail(exc)
+    model = _run(load_calibration, calibration)
+    result = _run(run_plane_sweep, model, PlaneSweepConfig(seed=seed), progress=_progress("plane sweep"))
     json_path, png_path = write_plane_results(result, out)
     table = Table(title="Tactile contact-plane estimation (91 poses, -45..45 deg)")
     for col in ("", "ours", "paper"):
@@ -68,10 +77,7 @@ def bench_sim_speed(
     """Real-time factor for 1/5/10/15-sheet stacks, a 10-sheet episode, reduced-vs-full fidelity."""
     from rotipbot.experiments.sim_speed import SimSpeedConfig, run_sim_speed, write_sim_speed
 
-    try:
-        result = run_sim_speed(SimSpeedConfig(seed=seed), progress=lambda xs: track(xs, description="simulating", console=console))
-    except RotipbotError as exc:
-        _fail(exc)
+    result = _run(run_sim_speed, SimSpeedConfig(seed=seed), progress=_progress("simulating"))
     json_path, png_path = write_sim_speed(result, out)
     table = Table(title="Simulation speed while feeding")
     table.add_column("sheets")
@@ -101,10 +107,7 @@ def bench_squeeze(
     """Squeezing force by location and sheets fed in 5 s (paper Figs. 7-8, Appendix C)."""
     from rotipbot.experiments.squeeze import LABELS, SqueezeConfig, run_squeeze, write_squeeze
 
-    try:
-        result = run_squeeze(SqueezeConfig(seed=seed), progress=lambda xs: track(xs, description="squeezing", console=console))
-    except RotipbotError as exc:
-        _fail(exc)
+    result = _run(run_squeeze, SqueezeConfig(seed=seed), progress=_progress("squeezing"))
     json_path, png_path = write_squeeze(result, out)
     table = Table(title="Squeezing one sheet: force on the active tip (N), and sheets fed in 5 s")
     for col in ("location", "peak (sim)", "mean (sim)", "paper peak", "sheets fed"):
@@ -130,10 +133,7 @@ def sim_record(
     from rotipbot.sim.cell import CellConfig, TipSpec
     from rotipbot.sim.record import record_press_and_roll
 
-    try:
-        info = record_press_and_roll(CellConfig(material=material, n_sheets=sheets, tip=TipSpec(variant=tip), seed=seed), out, roll_time, camera)
-    except (RotipbotError, ValueError) as exc:
-        _fail(exc)
+    info = _run(lambda: record_press_and_roll(CellConfig(material=material, n_sheets=sheets, tip=TipSpec(variant=tip), seed=seed), out, roll_time, camera))
     console.print(f"wrote {out}: {info['frames']} frames; top sheet's corner moved {info['top_edge_travel_mm']:.1f} mm, {info['sheets_fed']} sheets fed")
 
 
@@ -156,11 +156,11 @@ def calibrate_intrinsics_cmd(
         _fail(ValueError(f"--pattern must look like 7x8, got {pattern!r}"))
     files = sorted(p for p in images.glob("*") if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp"))
     imgs = [cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in files]
-    try:
-        model = load_calibration(base)
-        res = calibrate_intrinsics(imgs, (cols, rows), square_mm / 1000.0)
-    except RotipbotError as exc:
-        _fail(exc)
+    unreadable = [f.name for f, img in zip(files, imgs) if img is None]
+    if unreadable:
+        _fail(CalibrationDataError(f"cannot read images: {', '.join(unreadable)}"))
+    model = _run(load_calibration, base)
+    res = _run(calibrate_intrinsics, imgs, (cols, rows), square_mm / 1000.0)
     save_calibration(replace(model, intrinsics=res.intrinsics), out, notes=f"intrinsics from {res.views_used} checkerboard views of {images}")
     i = res.intrinsics
     console.print(f"fx={i.fx:.2f} fy={i.fy:.2f} cx={i.cx:.2f} cy={i.cy:.2f}  reprojection rms {res.rms_px:.3f} px, {res.views_used} views used, {res.views_rejected} rejected")
@@ -176,12 +176,9 @@ def calibrate_offsets_cmd(
     """Membrane offsets (ox, oy, oz) from flat contacts: vertical and tilted +-45 deg."""
     from rotipbot.sensor.calibrate import calibrate_offsets, load_offset_data
 
-    try:
-        model = load_calibration(base)
-        vertical, tilted = load_offset_data(manifest)
-        res = calibrate_offsets(model, vertical, tilted)
-    except RotipbotError as exc:
-        _fail(exc)
+    model = _run(load_calibration, base)
+    vertical, tilted = _run(load_offset_data, manifest)
+    res = _run(calibrate_offsets, model, vertical, tilted)
     save_calibration(res.model, out, notes=f"offsets from {manifest}")
     o = np.array(res.model.membrane.offset) * 1e3
     console.print(f"offset (mm): ox={o[0]:.3f} oy={o[1]:.3f} oz={o[2]:.3f}")
@@ -210,10 +207,7 @@ def calibrate_synthetic_cmd(
 @sensor.command("info")
 def sensor_info(calibration: CalibrationOpt = DEFAULT_SENSOR) -> None:
     """Print a calibration's parameters."""
-    try:
-        m = load_calibration(calibration)
-    except RotipbotError as exc:
-        _fail(exc)
+    m = _run(load_calibration, calibration)
     i, mem = m.intrinsics, m.membrane
     console.print(f"[bold]{m.name}[/]  (shipped sensors: {', '.join(shipped_sensors())})")
     console.print(f"image {i.width}x{i.height}, fx={i.fx} fy={i.fy} cx={i.cx} cy={i.cy}, distortion {list(i.distortion)}")

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from rotipbot._atomic import write_atomic, write_json
+from rotipbot._atomic import write_json
+from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.geometry import angle_between, rotation_about, se3
 from rotipbot.perception import estimate_contact_plane
 from rotipbot.sensor.model import RoTipModel
@@ -99,11 +100,7 @@ def run_plane_sweep(
 
 def plot_plane_sweep(result: dict[str, Any], path: Path) -> Path:
     """Fig. 9 style: estimated normals (top view of the unit sphere) and error per angle."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     n = np.array(result["estimated_normals"])
     ang = np.array(result["angles_deg"])
     err = np.array(result["errors_deg"])
@@ -119,10 +116,7 @@ def plot_plane_sweep(result: dict[str, Any], path: Path) -> Path:
     a1.axhline(PAPER_MEAN_ERROR_DEG["tactile"], color="tab:red", ls=":", label="paper, tactile: 1.51 deg")
     a1.set(xlabel="end-effector tilt (deg)", ylabel="angle error e_n (deg)", title=f"Tactile plane error ({result['source']})")
     a1.legend(fontsize=8)
-    fig.tight_layout()
-    write_atomic(path, lambda p: fig.savefig(p, dpi=120, format="png"))
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 def write_plane_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:

@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from rotipbot._atomic import write_atomic, write_json
+from rotipbot._atomic import write_json
+from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.sim.cell import CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 
@@ -116,11 +117,7 @@ def run_sim_speed(cfg: SimSpeedConfig = SimSpeedConfig(), progress: Callable[[It
 
 
 def plot_sim_speed(result: dict[str, Any], path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, (a0, a2, a1) = plt.subplots(1, 3, figsize=(15, 4))
     ns = list(result["real_time_factor"])
     a0.bar(ns, [result["real_time_factor"][n] for n in ns], color="tab:blue")
@@ -142,10 +139,7 @@ def plot_sim_speed(result: dict[str, Any], path: Path) -> Path:
     a2.bar(np.arange(1, len(times) + 1), times, color="tab:green")
     a2.set(xlabel="sheet", ylabel="feed time (s)", title=f"{len(times)}-sheet episode: {result['episode_wall_s']:.0f} s wall")
     a1.legend(fontsize=8)
-    fig.tight_layout()
-    write_atomic(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def write_sim_speed(result: dict[str, Any], out: Path) -> tuple[Path, Path]:

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from rotipbot._atomic import write_atomic, write_json
+from rotipbot._atomic import write_json
+from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.sim.cell import CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 
@@ -104,11 +105,7 @@ def run_squeeze(cfg: SqueezeConfig = SqueezeConfig(), progress: Callable[[Iterab
 
 
 def plot_squeeze(result: dict[str, Any], path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 4))
     for loc, tr in result["traces"].items():
         smooth = np.convolve(tr["force_n"], np.ones(5) / 5, mode="same")
@@ -118,10 +115,7 @@ def plot_squeeze(result: dict[str, Any], path: Path) -> Path:
     locs = list(result["sheets_fed"])
     a1.bar([LABELS[loc].split(" (")[0] for loc in locs], [result["sheets_fed"][loc] for loc in locs], color="tab:green")
     a1.set(ylabel="sheets fed in 5 s at 90 deg/s", title="Grasp location trial (Fig. 8)")
-    fig.tight_layout()
-    write_atomic(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def write_squeeze(result: dict[str, Any], out: Path) -> tuple[Path, Path]:

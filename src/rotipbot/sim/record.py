@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 
 from rotipbot._atomic import write_atomic
+from rotipbot.exceptions import InvalidInputError
 from rotipbot.sim.cell import CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 
@@ -17,7 +18,7 @@ FPS = 30
 def record_press_and_roll(cfg: CellConfig, out: Path, roll_time: float = 4.0, camera: str = "side", size: tuple[int, int] = (480, 640)) -> dict:
     """Press both tips onto the stack, spin the active one, and save what the camera saw."""
     if out.suffix.lower() not in (".mp4", ".gif"):
-        raise ValueError(f"output must end in .mp4 or .gif, got '{out.name}'")
+        raise InvalidInputError(f"output must end in .mp4 or .gif, got '{out.name}'")
     rig = SimRig.create(cfg)
     renderer = mujoco.Renderer(rig.cell.model, *size)
     frames: list[np.ndarray] = []
@@ -51,7 +52,7 @@ def _write_video(frames: list[np.ndarray], path: Path, kind: str) -> None:
     h, w = frames[0].shape[:2]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), FPS, (w, h))
     if not writer.isOpened():
-        raise RuntimeError("OpenCV could not open an MP4 writer here; record a .gif instead")
+        raise InvalidInputError("OpenCV could not open an MP4 writer on this machine; record a .gif instead")
     for f in frames:
         writer.write(f[:, :, ::-1])
     writer.release()
