@@ -363,10 +363,12 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         on_block = lateral < 0.16
         surface[on_block] = block_top
         owner[on_block] = -2
+        mid = cell.cfg.segment / 2
         for i in range(cell.lowest_active, cell.cfg.n_sheets):
             poly = cell.sheet_polyline(i)
             inside = (p_S[:, 0] >= poly[0, 0]) & (p_S[:, 0] <= poly[-1, 0])
-            w = np.interp(p_S[:, 0], lay.segment_x0, lay.widths)
+            # the width travels with the material: a corner's V-shaped edges move with the sheet
+            w = np.interp(p_S[:, 0], poly[:-1, 0] + mid, lay.widths)
             inside &= lateral <= w / 2
             z = np.interp(p_S[:, 0], poly[:, 0], poly[:, 2]) + h / 2
             top = inside & (z > surface)
