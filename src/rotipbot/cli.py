@@ -52,19 +52,26 @@ def bench_plane(
     out: OutDir = Path("results/plane"),
     calibration: CalibrationOpt = DEFAULT_SENSOR,
     seed: Annotated[int, typer.Option(help="Seed of masks, imperfections and RANSAC.")] = 0,
+    source: Annotated[str, typer.Option(help="geometry: degraded contact masks; images: rendered tactile images, segmented")] = "geometry",
 ) -> None:
     """Plane-estimation sweep, -45..45 deg (paper Sec. V-B-1, Fig. 9)."""
     from rotipbot.experiments.plane import PlaneSweepConfig, run_plane_sweep, write_plane_results
+    from rotipbot.tactile.optics import load_optics
 
+    if source not in ("geometry", "images"):
+        _fail(ValueError(f"--source must be geometry or images, got {source!r}"))
     model = _run(load_calibration, calibration)
-    result = _run(run_plane_sweep, model, PlaneSweepConfig(seed=seed), progress=_progress("plane sweep"))
+    optics = _run(load_optics, calibration) if source == "images" else None
+    result = _run(run_plane_sweep, model, PlaneSweepConfig(seed=seed), progress=_progress("plane sweep"), optics=optics)
     json_path, png_path = write_plane_results(result, out)
-    table = Table(title="Tactile contact-plane estimation (91 poses, -45..45 deg)")
+    table = Table(title=f"Tactile contact-plane estimation from {source} (91 poses, -45..45 deg)")
     for col in ("", "ours", "paper"):
         table.add_column(col)
     table.add_row("mean error (deg)", f"{result['mean_error_deg']:.3f}", "1.51")
     table.add_row("max error (deg)", f"{result['max_error_deg']:.3f}", "-")
-    table.add_row("masks / s", f"{result['frames_per_second']:.0f}", "-")
+    table.add_row("frames / s" if source == "images" else "masks / s", f"{result['frames_per_second']:.0f}", "-")
+    if source == "images":
+        table.add_row("rendered frames / s", f"{result['render_frames_per_second']:.0f}", "-")
     console.print(table)
     console.print(f"wrote {json_path} and {png_path}")
 

@@ -24,3 +24,12 @@ def test_sweep_is_reproducible(model):
     cfg = PlaneSweepConfig(angles_deg=(-30.0, 0.0, 30.0), timing_repeats=1, seed=3)
     a, b = run_plane_sweep(model, cfg), run_plane_sweep(model, cfg)
     assert a["errors_deg"] == b["errors_deg"]
+
+
+def test_sweep_through_rendered_images(model):
+    from rotipbot.tactile import load_optics
+
+    cfg = PlaneSweepConfig(angles_deg=(-40.0, -10.0, 20.0, 45.0), timing_repeats=1)
+    res = run_plane_sweep(model, cfg, optics=load_optics("rotip_default"))
+    assert res["source"] == "images" and res["render_frames_per_second"] > 0
+    assert res["mean_error_deg"] < 1.51

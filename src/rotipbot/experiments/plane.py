@@ -24,6 +24,10 @@ from rotipbot.perception import estimate_contact_plane
 from rotipbot.sensor.model import RoTipModel
 from rotipbot.sensor.mount import FingerMount
 from rotipbot.sensor.synthetic import MaskImperfections, perturb_mask, plane_press_mask
+from rotipbot.perception.segmentation import ClassicalSegmenter
+from rotipbot.tactile import scenes
+from rotipbot.tactile.optics import Optics
+from rotipbot.tactile.render import TactileRenderer
 
 PAPER_MEAN_ERROR_DEG = {"tactile": 1.51, "vision": 7.82, "force": 11.14}
 
@@ -44,10 +48,12 @@ class PlanePose:
     angle_deg: float
     spin_rad: float
     T_W_E: np.ndarray
-    mask: np.ndarray
+    mask: np.ndarray  # what the segmenter would give: degraded geometry, or a segmented rendering
+    image: np.ndarray | None = None  # the rendered tactile frame (source "images")
 
 
-def sweep_poses(model: RoTipModel, cfg: PlaneSweepConfig) -> list[PlanePose]:
+def sweep_poses(model: RoTipModel, cfg: PlaneSweepConfig, renderer: TactileRenderer | None = None) -> list[PlanePose]:
+    """The sweep's contacts; with a renderer they are tactile images instead of degraded masks."""
     rng = np.random.default_rng(cfg.seed)
     mount = FingerMount.at(cfg.finger_position_m)
     up = np.array([0.0, 0.0, 1.0])
@@ -55,15 +61,22 @@ def sweep_poses(model: RoTipModel, cfg: PlaneSweepConfig) -> list[PlanePose]:
     for i, ang in enumerate(cfg.angles_deg):
         spin = np.radians(cfg.spin_step_deg) * i
         T_W_E = se3.make(rotation_about("x", np.pi) @ rotation_about("x", np.radians(ang)))
-        R_W_C = T_W_E[:3, :3] @ mount.T_E_C(model, spin)[:3, :3]
-        truth = plane_press_mask(model, R_W_C.T @ up, rng.uniform(*cfg.depth_range_m))
-        poses.append(PlanePose(ang, spin, T_W_E, perturb_mask(truth, rng, cfg.imperfections)))
+        n_C = (T_W_E[:3, :3] @ mount.T_E_C(model, spin)[:3, :3]).T @ up
+        depth = rng.uniform(*cfg.depth_range_m)
+        if renderer is None:
+            poses.append(PlanePose(ang, spin, T_W_E, perturb_mask(plane_press_mask(model, n_C, depth), rng, cfg.imperfections)))
+        else:
+            frame = renderer.render(scenes.press(model, n_C, depth, scenes.flat()).depth, rng=rng)
+            poses.append(PlanePose(ang, spin, T_W_E, frame.mask, frame.image))
     return poses
 
 
-def estimate_world_normal(model: RoTipModel, mount: FingerMount, pose: PlanePose, rng: np.random.Generator) -> np.ndarray:
-    """The tactile pipeline end to end: mask -> camera-frame plane -> end-effector -> world."""
-    n_C = estimate_contact_plane(pose.mask, model, rng).normal
+def estimate_world_normal(
+    model: RoTipModel, mount: FingerMount, pose: PlanePose, rng: np.random.Generator, segment: Callable[[np.ndarray], np.ndarray] | None = None
+) -> np.ndarray:
+    """The tactile pipeline end to end: (image -> mask ->) camera-frame plane -> end-effector -> world."""
+    mask = pose.mask if segment is None else segment(pose.image)
+    n_C = estimate_contact_plane(mask, model, rng).normal
     return pose.T_W_E[:3, :3] @ mount.direction_to_ee(n_C, pose.spin_rad)
 
 
@@ -71,19 +84,30 @@ def run_plane_sweep(
     model: RoTipModel,
     cfg: PlaneSweepConfig = PlaneSweepConfig(),
     progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x,
+    optics: Optics | None = None,
 ) -> dict[str, Any]:
+    """The sweep from degraded geometric masks, or (with ``optics``) from rendered tactile images
+    segmented by the classical baseline; ``frames_per_second`` times everything after the sensor."""
     mount = FingerMount.at(cfg.finger_position_m)
-    poses = sweep_poses(model, cfg)
+    renderer = None if optics is None else TactileRenderer(model, optics)
+    t0 = time.perf_counter()
+    poses = sweep_poses(model, cfg, renderer)
+    render_fps = len(poses) / (time.perf_counter() - t0) if renderer else None
+    segment = None
+    if renderer is not None:
+        segment = ClassicalSegmenter(renderer.render(np.zeros(model.image_shape, np.float32), rng=np.random.default_rng(cfg.seed)).image)
     rng = np.random.default_rng(cfg.seed + 1)
-    normals = np.array([estimate_world_normal(model, mount, p, rng) for p in progress(poses)])
+    normals = np.array([estimate_world_normal(model, mount, p, rng, segment) for p in progress(poses)])
     errors = np.degrees([angle_between(n, [0.0, 0.0, 1.0]) for n in normals])
     t0 = time.perf_counter()
     for _ in range(cfg.timing_repeats):
         for p in poses:
-            estimate_world_normal(model, mount, p, rng)
+            estimate_world_normal(model, mount, p, rng, segment)
     fps = cfg.timing_repeats * len(poses) / (time.perf_counter() - t0)
+    extra = {} if renderer is None else {"segmenter": "classical (background difference)", "render_frames_per_second": render_fps}
     return {
-        "source": "geometry",
+        **extra,
+        "source": "geometry" if renderer is None else "images",
         "sensor": model.name,
         "angles_deg": list(cfg.angles_deg),
         "spin_deg": [float(np.degrees(p.spin_rad)) for p in poses],

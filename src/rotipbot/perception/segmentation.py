@@ -1,0 +1,52 @@
+"""Contact segmentation of tactile images.
+
+``ClassicalSegmenter`` is the baseline of Appendix A's comparison: difference to the
+sensor's no-contact frame, threshold, morphology, and hole filling (a flat press changes
+the shading most at its rim, little at its centre).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from rotipbot.exceptions import InvalidInputError
+
+
+def check_image(image: NDArray, shape: tuple[int, int]) -> NDArray[np.uint8]:
+    """A HxWx3 uint8 tactile frame of the sensor's size, or an error saying what is wrong."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise InvalidInputError(f"tactile image must be uint8, got {img.dtype}")
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise InvalidInputError(f"tactile image must be HxWx3 (RGB), got shape {img.shape}")
+    if img.shape[:2] != shape:
+        raise InvalidInputError(f"tactile image must be {shape[0]}x{shape[1]}, got {img.shape[0]}x{img.shape[1]}")
+    return img
+
+
+@dataclass
+class ClassicalSegmenter:
+    background: NDArray[np.uint8]  # the sensor's no-contact frame
+    threshold: float = 14.0  # grey levels of summed channel difference
+    min_area_px: int = 60
+
+    def __post_init__(self) -> None:
+        self.background = check_image(self.background, self.background.shape[:2])
+        self._bg = cv2.GaussianBlur(self.background.astype(np.int16), (5, 5), 0)
+
+    def __call__(self, image: NDArray[np.uint8]) -> NDArray[np.bool_]:
+        img = check_image(image, self.background.shape[:2])
+        diff = np.abs(cv2.GaussianBlur(img.astype(np.int16), (5, 5), 0) - self._bg).sum(axis=2)
+        m = (diff > self.threshold).astype(np.uint8)
+        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9)))
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)))
+        contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        filled = np.zeros_like(m)
+        for c in contours:
+            if cv2.contourArea(c) >= self.min_area_px:
+                cv2.drawContours(filled, [c], -1, 1, thickness=-1)
+        return filled.astype(bool)

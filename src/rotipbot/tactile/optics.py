@@ -1,0 +1,54 @@
+"""A sensor's optical parameters, shipped beside its geometric calibration (``optics.json``)."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from rotipbot.exceptions import CalibrationError
+from rotipbot.sensor.calibration import _resolve
+
+FORMAT = "rotipbot-sensor-optics"
+
+
+@dataclass(frozen=True)
+class Led:
+    angle_deg: float  # position on the ring around the camera
+    rgb: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Optics:
+    leds: tuple[Led, ...]
+    led_ring_radius: float
+    ambient: float
+    diffuse: float
+    specular: float
+    shininess: float
+    membrane_rgb: tuple[float, float, float]
+    vignetting: float
+    noise_std: float  # grey levels
+    smoothing_px: float  # the elastomer rounds sharp indenters over this many pixels
+    contact_threshold: float  # m of indentation that counts as contact
+
+
+def load_optics(sensor: str | os.PathLike[str] = "rotip_default") -> Optics:
+    """Optics of a sensor folder, or of the shipped sensor of that name."""
+    path = Path(_resolve(sensor)).parent / "optics.json"
+    if not path.is_file():
+        raise CalibrationError(f"no optics.json beside the calibration of '{sensor}' ({path})")
+    try:
+        doc = json.loads(path.read_text())
+        if doc.get("format") != FORMAT or doc.get("version") != 1:
+            raise CalibrationError(f"{path}: expected format '{FORMAT}' version 1")
+        leds = tuple(Led(float(l["angle_deg"]), tuple(float(c) for c in l["rgb"])) for l in doc["leds"])  # type: ignore[misc]
+        keys = ("led_ring_radius", "ambient", "diffuse", "specular", "shininess", "vignetting", "noise_std", "smoothing_px", "contact_threshold")
+        vals = {k: float(doc[k]) for k in keys}
+        rgb = tuple(float(c) for c in doc["membrane_rgb"])
+    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
+        raise CalibrationError(f"{path}: malformed optics ({exc})") from exc
+    if not leds or len(rgb) != 3 or any(len(l.rgb) != 3 for l in leds):
+        raise CalibrationError(f"{path}: need at least one LED and RGB triples")
+    return Optics(leds=leds, membrane_rgb=rgb, **vals)  # type: ignore[arg-type]
