@@ -20,10 +20,12 @@ bench = typer.Typer(help="Reproduce the paper's measurements; each writes JSON a
 calibrate = typer.Typer(help="Calibrate a RoTip sensor (paper Appendix D).", no_args_is_help=True)
 sensor = typer.Typer(help="Inspect sensor calibrations.", no_args_is_help=True)
 sim = typer.Typer(help="The simulated cell (MuJoCo).", no_args_is_help=True)
+data = typer.Typer(help="Write tactile datasets with exact ground truth.", no_args_is_help=True)
 app.add_typer(bench, name="bench")
 app.add_typer(calibrate, name="calibrate")
 app.add_typer(sensor, name="sensor")
 app.add_typer(sim, name="sim")
+app.add_typer(data, name="data")
 console = Console()
 
 CalibrationOpt = Annotated[str, typer.Option("--calibration", "-c", help="Calibration file, sensor folder, or shipped sensor name.")]
@@ -142,6 +144,40 @@ def sim_record(
 
     info = _run(lambda: record_press_and_roll(CellConfig(material=material, n_sheets=sheets, tip=TipSpec(variant=tip), seed=seed), out, roll_time, camera))
     console.print(f"wrote {out}: {info['frames']} frames; top sheet's corner moved {info['top_edge_travel_mm']:.1f} mm, {info['sheets_fed']} sheets fed")
+
+
+@data.command("segmentation")
+def data_segmentation(
+    out: OutDir = Path("results/data/segmentation"),
+    calibration: CalibrationOpt = DEFAULT_SENSOR,
+    base_images: int = 400,
+    augmentations: int = 10,
+    seed: int = 0,
+) -> None:
+    """Contact-segmentation images + PNG masks (Appendix A), split 70:30."""
+    from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_set
+    from rotipbot.tactile.optics import load_optics
+
+    model, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
+    cfg = SegmentationSetConfig(base_images=base_images, augmentations=augmentations, seed=seed)
+    manifest = _run(write_segmentation_set, model, optics, out, cfg, progress=_progress("rendering"))
+    console.print(f"wrote {manifest['counts']['train']} training and {manifest['counts']['val']} validation images to {out}")
+
+
+@data.command("edges")
+def data_edges(
+    out: OutDir = Path("results/data/edges"),
+    calibration: CalibrationOpt = DEFAULT_SENSOR,
+    sequences: int = 12,
+    seed: int = 0,
+) -> None:
+    """Sheet edge/corner frames during feeding with YOLO labels (printer, coated, plastic; 1x-3x speed)."""
+    from rotipbot.tactile.datasets import EdgeSetConfig, write_edge_set
+    from rotipbot.tactile.optics import load_optics
+
+    model, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
+    manifest = _run(write_edge_set, model, optics, out, EdgeSetConfig(sequences=sequences, seed=seed), progress=_progress("rendering"))
+    console.print(f"wrote {manifest['counts']['train']} training and {manifest['counts']['val']} validation frames to {out} (YOLO layout, data.yaml)")
 
 
 @calibrate.command("intrinsics")

@@ -159,30 +159,29 @@ class TactileRenderer:
 
 
 def sheet_boxes(object_id: NDArray[np.integer], mask: NDArray[np.bool_], min_pixels: int = 30) -> tuple[Box, ...]:
-    """Boxes of the places inside the contact where one sheet ends on another.
+    """One box per visible end of a sheet inside the contact, where it lies on what is below.
 
-    A straight boundary is an edge; a boundary that bends by more than 30 degrees (the
-    corner of a sheet) is a corner.
+    A straight end is an edge; one that bends by a right angle (a sheet's corner) is a corner.
     """
     ids = np.where(mask, object_id.astype(np.int32), -1)
-    step = np.zeros(ids.shape, bool)
-    for a, b, sl in ((ids[:, :-1], ids[:, 1:], np.s_[:, :-1]), (ids[:-1, :], ids[1:, :], np.s_[:-1, :])):
-        step[sl] |= (a != b) & (a != -1) & (b != -1)  # both sides touch the membrane: a step, not the contact's rim
-    if not step.any():
-        return ()
-    step = cv2.dilate(step.astype(np.uint8), np.ones((3, 3), np.uint8))
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(step)
+    h, w = ids.shape
     boxes = []
-    for k in range(1, n):
-        x, y, bw, bh, area = stats[k]
-        if area < min_pixels:
-            continue
-        ys, xs = np.nonzero(labels == k)
-        pts = np.column_stack([xs, ys]).astype(np.float32)
-        c = pts - pts.mean(axis=0)
-        ev = np.linalg.eigvalsh(c.T @ c / len(c))
-        label = "corner" if ev[0] > 0.02 * ev[1] and ev[0] > 4.0 else "edge"
-        h, w = ids.shape
-        pad = BOX_PAD
-        boxes.append(Box(max(0, int(x) - pad), max(0, int(y) - pad), min(w, int(x + bw) + pad), min(h, int(y + bh) + pad), label))
+    for k in np.unique(ids[ids >= 0]):
+        own = ids == k
+        step = np.zeros(ids.shape, bool)
+        for a, b, sl in ((ids[:, :-1], ids[:, 1:], np.s_[:, :-1]), (ids[:-1, :], ids[1:, :], np.s_[:-1, :])):
+            step[sl] |= ((a == k) & (b != k) & (b != -1)) | ((b == k) & (a != k) & (a != -1))
+        step &= own | np.roll(own, 1, 0) | np.roll(own, 1, 1)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(cv2.dilate(step.astype(np.uint8), np.ones((3, 3), np.uint8)))
+        for c in range(1, n):
+            x, y, bw, bh, area = stats[c]
+            if area < min_pixels:
+                continue
+            ys, xs = np.nonzero(labels == c)
+            pts = np.column_stack([xs, ys]).astype(np.float32)
+            cov = np.cov((pts - pts.mean(axis=0)).T)
+            ev = np.linalg.eigvalsh(cov)
+            label = "corner" if ev[0] > 0.02 * ev[1] and ev[0] > 4.0 else "edge"
+            pad = BOX_PAD
+            boxes.append(Box(max(0, int(x) - pad), max(0, int(y) - pad), min(w, int(x + bw) + pad), min(h, int(y + bh) + pad), label))
     return tuple(boxes)

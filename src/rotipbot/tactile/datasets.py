@@ -1,0 +1,154 @@
+"""Tactile datasets with exact ground truth, written reproducibly from a seed.
+
+Segmentation (Appendix A): contacts with smooth paper and textured fabrics at varied
+angles, augmented (flip, rotation, crop, contrast), split 70:30 by base image so that no
+augmentation of a validation image is trained on. Edges (Sec. IV-C): frames of sheet
+edges and corners sliding over the active tip while it feeds, with YOLO labels, for
+printer, coated and plastic sheets and several rotation speeds (motion blur).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from rotipbot._atomic import write_json
+from rotipbot.geometry import rotation_about
+from rotipbot.sensor.model import RoTipModel
+from rotipbot.sim.materials import get_material
+from rotipbot.tactile import scenes
+from rotipbot.tactile.optics import Optics
+from rotipbot.tactile.render import TactileRenderer
+
+Progress = Callable[[Iterable[Any]], Iterable[Any]]
+
+
+def _normal(rng: np.random.Generator, max_tilt_deg: float) -> NDArray[np.float64]:
+    tilt = math.radians(rng.uniform(0.0, max_tilt_deg))
+    return rotation_about("z", rng.uniform(0, 2 * math.pi)) @ rotation_about("x", tilt) @ np.array([0.0, 0.0, -1.0])
+
+
+def _write_png(path: Path, img: NDArray) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ok = cv2.imwrite(str(path), img[:, :, ::-1] if img.ndim == 3 else img)
+    if not ok:
+        raise OSError(f"could not write {path}")
+
+
+@dataclass(frozen=True)
+class SegmentationSetConfig:
+    base_images: int = 400
+    augmentations: int = 10  # images per base image, the original included
+    val_fraction: float = 0.3
+    max_tilt_deg: float = 50.0
+    press_range: tuple[float, float] = (0.0008, 0.0025)
+    fabric_fraction: float = 0.4
+    empty_fraction: float = 0.05
+    seed: int = 0
+
+
+def augment(img: NDArray[np.uint8], mask: NDArray[np.uint8], rng: np.random.Generator) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """Flip, rotation, crop and contrast, applied alike to image and mask."""
+    h, w = mask.shape
+    if rng.random() < 0.5:
+        img, mask = img[:, ::-1], mask[:, ::-1]
+    if rng.random() < 0.5:
+        img, mask = img[::-1], mask[::-1]
+    scale = rng.uniform(1.0, 1.18)  # a crop of 85-100 % of the frame, resized back
+    M = cv2.getRotationMatrix2D((w / 2 + rng.uniform(-20, 20), h / 2 + rng.uniform(-15, 15)), rng.uniform(-20, 20), scale)
+    img = cv2.warpAffine(np.ascontiguousarray(img), M, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    mask = cv2.warpAffine(np.ascontiguousarray(mask), M, (w, h), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REFLECT)
+    alpha, beta = rng.uniform(0.8, 1.25), rng.uniform(-20, 20)
+    img = np.clip(img.astype(np.float32) * alpha + beta, 0, 255).astype(np.uint8)
+    return img, mask
+
+
+def write_segmentation_set(model: RoTipModel, optics: Optics, out: Path, cfg: SegmentationSetConfig = SegmentationSetConfig(), progress: Progress = lambda x: x) -> dict[str, Any]:
+    rng = np.random.default_rng(cfg.seed)
+    renderer = TactileRenderer(model, optics)
+    n_val = int(round(cfg.base_images * cfg.val_fraction))
+    counts = {"train": 0, "val": 0}
+    for i in progress(range(cfg.base_images)):
+        split = "val" if i < n_val else "train"
+        kind = rng.random()
+        if kind < cfg.empty_fraction:
+            depth = np.zeros(model.image_shape, np.float32)
+        else:
+            field = scenes.woven(rng.uniform(0.6e-4, 2.5e-4), rng.uniform(0.8e-3, 2.5e-3)) if kind < cfg.empty_fraction + cfg.fabric_fraction else scenes.flat()
+            depth = scenes.press(model, _normal(rng, cfg.max_tilt_deg), rng.uniform(*cfg.press_range), field, spin=rng.uniform(0, 2 * math.pi)).depth
+        frame = renderer.render(depth, spin_rate=rng.choice([0.0, 0.0, math.radians(90)]), rng=rng)
+        mask = frame.mask.astype(np.uint8) * 255
+        for k in range(cfg.augmentations):
+            img, m = (frame.image, mask) if k == 0 else augment(frame.image, mask, rng)
+            name = f"{i:04d}_{k:02d}.png"
+            _write_png(out / split / "images" / name, img)
+            _write_png(out / split / "masks" / name, m)
+            counts[split] += 1
+    manifest = {"kind": "segmentation", "sensor": model.name, "counts": counts, "config": asdict(cfg), "masks": "PNG, 255 = contact"}
+    write_json(out / "manifest.json", manifest)
+    return manifest
+
+
+@dataclass(frozen=True)
+class EdgeSetConfig:
+    materials: tuple[str, ...] = ("printer", "coated", "plastic")
+    sequences: int = 12  # per material and speed
+    frames_per_sequence: int = 12
+    speeds_deg_s: tuple[float, ...] = (90.0, 180.0, 270.0)  # the paper's speed and 2x, 3x
+    val_fraction: float = 0.3
+    seed: int = 0
+
+
+def edge_sequence(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, n_frames: int, rng: np.random.Generator) -> list[tuple[NDArray[np.uint8], tuple, NDArray[np.float64]]]:
+    """Frames of a stack's corners sliding across the active tip at the feeding speed.
+
+    Returns (image, boxes, edge offsets) per frame; offsets are where each sheet's corner
+    is along the feed direction, so a counter can be checked against them.
+    """
+    mat = get_material(material)
+    fps = 30.0
+    speed = math.radians(speed_deg_s)
+    feed = speed * model.membrane.radius * 0.85 / fps  # metres of sheet per frame (the tip's surface speed, some slip)
+    n_sheets = int(rng.integers(2, 4))
+    gaps = rng.uniform(0.002, 0.005, n_sheets)
+    offsets0 = -np.cumsum(gaps) + rng.uniform(0.002, 0.006)
+    normal = _normal(rng, 12.0)
+    angle = rng.uniform(-0.25, 0.25)
+    spin0 = rng.uniform(0, 2 * math.pi)
+    press_depth = rng.uniform(0.0012, 0.0022)
+    out = []
+    for f in range(n_frames):
+        offsets = offsets0 + f * feed
+        field = scenes.sheet_stack([(float(o), angle) for o in offsets], mat.thickness, corner=True)
+        c = scenes.press(model, normal, press_depth, field, spin=spin0 + f * speed / fps)
+        frame = renderer.render(c.depth, c.object_id, spin_rate=speed, rng=rng)
+        out.append((frame.image, frame.boxes, offsets))
+    return out
+
+
+def write_edge_set(model: RoTipModel, optics: Optics, out: Path, cfg: EdgeSetConfig = EdgeSetConfig(), progress: Progress = lambda x: x) -> dict[str, Any]:
+    """YOLO layout: images/{train,val}, labels/{train,val}, data.yaml (classes: edge, corner)."""
+    rng = np.random.default_rng(cfg.seed)
+    renderer = TactileRenderer(model, optics)
+    h, w = model.image_shape
+    jobs = [(m, s, q) for m in cfg.materials for s in cfg.speeds_deg_s for q in range(cfg.sequences)]
+    counts = {"train": 0, "val": 0}
+    for material, speed, q in progress(jobs):
+        split = "val" if q < int(round(cfg.sequences * cfg.val_fraction)) else "train"
+        for f, (img, boxes, _) in enumerate(edge_sequence(model, renderer, material, speed, cfg.frames_per_sequence, rng)):
+            stem = f"{material}_{int(speed)}_{q:03d}_{f:02d}"
+            _write_png(out / "images" / split / f"{stem}.png", img)
+            (out / "labels" / split).mkdir(parents=True, exist_ok=True)
+            (out / "labels" / split / f"{stem}.txt").write_text("".join("%d %.6f %.6f %.6f %.6f\n" % b.yolo(w, h) for b in boxes))
+            counts[split] += 1
+    (out / "data.yaml").write_text(f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnames:\n  0: edge\n  1: corner\n")
+    manifest = {"kind": "edges", "sensor": model.name, "counts": counts, "config": asdict(cfg)}
+    write_json(out / "manifest.json", manifest)
+    return manifest

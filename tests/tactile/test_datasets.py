@@ -1,0 +1,45 @@
+import hashlib
+
+import cv2
+import numpy as np
+
+from rotipbot.tactile import load_optics
+from rotipbot.tactile.datasets import EdgeSetConfig, SegmentationSetConfig, edge_sequence, write_edge_set, write_segmentation_set
+from rotipbot.tactile.render import TactileRenderer
+
+
+def digest(folder):
+    return hashlib.sha256(b"".join(p.read_bytes() for p in sorted(folder.rglob("*.png")))).hexdigest()
+
+
+def test_segmentation_set_is_reproducible_and_split(model, tmp_path):
+    cfg = SegmentationSetConfig(base_images=10, augmentations=2, seed=3)
+    m1 = write_segmentation_set(model, load_optics(), tmp_path / "a", cfg)
+    write_segmentation_set(model, load_optics(), tmp_path / "b", cfg)
+    assert m1["counts"] == {"train": 14, "val": 6}
+    assert digest(tmp_path / "a") == digest(tmp_path / "b")
+    masks = sorted((tmp_path / "a" / "train" / "masks").glob("*.png"))
+    images = sorted((tmp_path / "a" / "train" / "images").glob("*.png"))
+    assert [p.name for p in masks] == [p.name for p in images]
+    m = cv2.imread(str(masks[0]), cv2.IMREAD_GRAYSCALE)
+    assert m.shape == (480, 640) and set(np.unique(m)) <= {0, 255}
+    # validation base images are never augmented into training: no shared base index
+    val_bases = {p.name[:4] for p in (tmp_path / "a" / "val" / "images").glob("*.png")}
+    assert not val_bases & {p.name[:4] for p in images}
+
+
+def test_edge_set_yolo_labels(model, tmp_path, rng):
+    cfg = EdgeSetConfig(materials=("printer",), sequences=2, frames_per_sequence=4, speeds_deg_s=(90.0,), val_fraction=0.5)
+    man = write_edge_set(model, load_optics(), tmp_path, cfg)
+    assert man["counts"] == {"train": 4, "val": 4}
+    assert "names:" in (tmp_path / "data.yaml").read_text()
+    rows = [line.split() for p in (tmp_path / "labels").rglob("*.txt") for line in p.read_text().splitlines()]
+    assert rows, "some frames show sheet corners"
+    for cls, *box in rows:
+        assert cls in ("0", "1") and all(0.0 <= float(v) <= 1.0 for v in box)
+
+
+def test_edge_sequence_moves_the_corners_with_the_feed(model, rng):
+    frames = edge_sequence(model, TactileRenderer(model, load_optics()), "printer", 90.0, 5, rng)
+    offsets = np.array([o for _, _, o in frames])
+    assert np.all(np.diff(offsets, axis=0) > 0)  # every corner advances frame by frame
