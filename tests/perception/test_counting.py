@@ -1,0 +1,55 @@
+import numpy as np
+import pytest
+
+from rotipbot.exceptions import InvalidInputError
+from rotipbot.perception.counting import EdgeCounter
+
+
+def synthetic_tracks(n_edges, rng, spacing=18, speed=6.0, drop=0.0, dup=0.0, jitter=1.5):
+    """Edges entering at x = -120, one every ``spacing`` frames, moving +x at ``speed`` px/frame."""
+    frames = []
+    for f in range(n_edges * spacing + 60):
+        centres = []
+        for e in range(n_edges):
+            x = -120 + (f - e * spacing) * speed
+            if f < e * spacing or x > 160:
+                continue
+            if rng.random() < drop:
+                continue
+            p = np.array([319.5 + x, 239.5 + 10 * np.sin(e)]) + rng.normal(0, jitter, 2)
+            centres.append(p)
+            if rng.random() < dup:
+                centres.append(p + rng.normal(0, 3, 2))
+        frames.append(centres)
+    return frames
+
+
+@pytest.mark.parametrize("drop, dup", [(0.0, 0.0), (0.3, 0.0), (0.0, 0.4), (0.25, 0.25)])
+def test_counts_exactly(rng, drop, dup):
+    for n in (1, 5, 10):
+        counter = EdgeCounter()
+        for centres in synthetic_tracks(n, rng, drop=drop, dup=dup):
+            counter.update(centres)
+        assert counter.count == n
+
+
+def test_edge_that_never_crosses_is_not_counted():
+    counter = EdgeCounter(threshold=0.0)
+    for f in range(50):
+        counter.update([[319.5 - 60 + 0.5 * np.sin(f), 239.5]])
+    assert counter.count == 0
+
+
+def test_stops_at_target(rng):
+    counter = EdgeCounter()
+    for f, centres in enumerate(synthetic_tracks(10, rng)):
+        if counter.update(centres) and counter.reached(4):
+            break
+    assert counter.count == 4
+
+
+def test_bad_input():
+    with pytest.raises(InvalidInputError):
+        EdgeCounter().update([[np.nan, 1.0]])
+    with pytest.raises(InvalidInputError, match="non-zero"):
+        EdgeCounter(direction=(0.0, 0.0))
