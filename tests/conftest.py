@@ -1,7 +1,11 @@
+import os
+
 import numpy as np
 import pytest
 
 from rotipbot.sensor import load_calibration
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # torch/onnxruntime threads must not spin between tests
 
 
 @pytest.fixture(scope="session")

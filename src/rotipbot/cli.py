@@ -21,11 +21,13 @@ calibrate = typer.Typer(help="Calibrate a RoTip sensor (paper Appendix D).", no_
 sensor = typer.Typer(help="Inspect sensor calibrations.", no_args_is_help=True)
 sim = typer.Typer(help="The simulated cell (MuJoCo).", no_args_is_help=True)
 data = typer.Typer(help="Write tactile datasets with exact ground truth.", no_args_is_help=True)
+train = typer.Typer(help="Train the learned perception (needs the extra: pip install -e '.[train]').", no_args_is_help=True)
 app.add_typer(bench, name="bench")
 app.add_typer(calibrate, name="calibrate")
 app.add_typer(sensor, name="sensor")
 app.add_typer(sim, name="sim")
 app.add_typer(data, name="data")
+app.add_typer(train, name="train")
 console = Console()
 
 CalibrationOpt = Annotated[str, typer.Option("--calibration", "-c", help="Calibration file, sensor folder, or shipped sensor name.")]
@@ -144,6 +146,53 @@ def sim_record(
 
     info = _run(lambda: record_press_and_roll(CellConfig(material=material, n_sheets=sheets, tip=TipSpec(variant=tip), seed=seed), out, roll_time, camera))
     console.print(f"wrote {out}: {info['frames']} frames; top sheet's corner moved {info['top_edge_travel_mm']:.1f} mm, {info['sheets_fed']} sheets fed")
+
+
+@train.command("segmentation")
+def train_segmentation_cmd(
+    data_dir: Annotated[Path, typer.Option("--data", help="Dataset from `rotipbot data segmentation`.")] = Path("results/data/segmentation"),
+    out: Annotated[Path, typer.Option("--out", "-o", help="ONNX file to write (its card goes beside it).")] = Path("results/models/segmentation.onnx"),
+    encoder: str = "mobilenet_v2",
+    input_size: int = 256,
+    epochs: int = 4,
+    batch_size: int = 8,
+    optimizer: Annotated[str, typer.Option(help="adam (default) or sgd-paper (Appendix A: SGD, lr 1e-5, momentum 0.9, wd 5e-4)")] = "adam",
+    lr: Optional[float] = None,
+    limit: Annotated[Optional[int], typer.Option(help="Use only this many training images.")] = None,
+    seed: int = 0,
+) -> None:
+    """DeepLabV3+ contact segmentation, cross-entropy, exported to ONNX."""
+    from rotipbot.perception.learned import train_segmentation
+
+    rep = _run(train_segmentation, data_dir, out, encoder, input_size, epochs, batch_size, optimizer, lr, seed, limit=limit, progress=_progress("training"))
+    console.print(f"loss {rep['loss_first']:.4f} -> {rep['loss_last']:.4f} over {rep['train_images']} images x {epochs} epochs in {rep['train_seconds']:.0f} s; wrote {out}")
+
+
+@bench.command("segmentation")
+def bench_segmentation(
+    out: OutDir = Path("results/segmentation"),
+    data_dir: Annotated[Path, typer.Option("--data", help="Dataset from `rotipbot data segmentation`.")] = Path("results/data/segmentation"),
+    model: Annotated[Optional[list[Path]], typer.Option(help="ONNX model(s) to compare; default: the shipped one.")] = None,
+    calibration: CalibrationOpt = DEFAULT_SENSOR,
+    limit: Optional[int] = None,
+) -> None:
+    """Held-out mIoU and frames/s of each segmenter (Appendix A, Table VII)."""
+    from rotipbot.experiments.segmentation import run_segmentation_bench, write_segmentation
+    from rotipbot.perception.learned import shipped_model
+    from rotipbot.tactile import TactileRenderer, load_optics
+
+    renderer = TactileRenderer(_run(load_calibration, calibration), _run(load_optics, calibration))
+    background = renderer.render(np.zeros(renderer.model.image_shape, np.float32), rng=np.random.default_rng(0)).image
+    models = model or [m for m in [shipped_model()] if m is not None]
+    result = _run(run_segmentation_bench, data_dir, background, models, limit)
+    json_path, png_path = write_segmentation(result, out)
+    table = Table(title=f"Contact segmentation, {result['val_images']} held-out images")
+    for col in ("backbone", "input", "mIoU (%)", "frames/s"):
+        table.add_column(col)
+    for r in result["rows"]:
+        table.add_row(r["backbone"], str(r["input_size"]), f"{100 * r['miou']:.2f}", f"{r['frames_per_second']:.0f}")
+    console.print(table)
+    console.print(f"paper: {result['paper']}; wrote {json_path} and {png_path}")
 
 
 @data.command("segmentation")

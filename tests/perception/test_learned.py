@@ -1,0 +1,49 @@
+import numpy as np
+import pytest
+
+from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, miou, shipped_model
+from rotipbot.sensor.synthetic import plane_press_mask
+from rotipbot.tactile import TactileRenderer, load_optics, scenes
+
+
+def test_miou_against_hand_values():
+    truth = np.zeros((4, 4), bool)
+    truth[:2] = True
+    pred = np.zeros((4, 4), bool)
+    pred[:1] = True
+    # contact IoU 4/8, background IoU 8/12
+    assert miou(pred, truth) == pytest.approx((0.5 + 8 / 12) / 2)
+
+
+def test_missing_model_names_the_command(tmp_path):
+    with pytest.raises(ModelNotFoundError, match="rotipbot train segmentation"):
+        OnnxSegmenter(tmp_path / "none.onnx")
+
+
+@pytest.mark.skipif(shipped_model() is None, reason="no shipped segmentation model in this checkout")
+def test_shipped_model_segments_rendered_contacts(model, rng):
+    seg = OnnxSegmenter(shipped_model())
+    renderer = TactileRenderer(model, load_optics())
+    scores = []
+    for deg in (5.0, 25.0, 40.0):
+        a = np.radians(deg)
+        n = np.array([0.0, np.sin(a), -np.cos(a)])
+        f = renderer.render(scenes.press(model, n, 0.0016, scenes.flat(), spin=a).depth, rng=rng)
+        scores.append(miou(seg(f.image), plane_press_mask(model, n, 0.0016)))
+    assert min(scores) > 0.9
+    with pytest.raises(Exception, match="uint8"):
+        seg(np.zeros((480, 640, 3), np.float32))
+
+
+def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
+    pytest.importorskip("torch")
+    pytest.importorskip("segmentation_models_pytorch")
+    from rotipbot.perception.learned import train_segmentation
+    from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_set
+
+    write_segmentation_set(model, load_optics(), tmp_path / "data", SegmentationSetConfig(base_images=6, augmentations=2, empty_fraction=0.0))
+    rep = train_segmentation(tmp_path / "data", tmp_path / "m.onnx", input_size=128, epochs=4, batch_size=4)
+    assert rep["losses"][-1] < rep["losses"][0]
+    assert rep["onnx_max_abs_diff"] < 1e-3
+    seg = OnnxSegmenter(tmp_path / "m.onnx")  # onnxruntime loads it and agrees with the card
+    assert seg.input_size == 128 and seg(np.zeros((480, 640, 3), np.uint8)).shape == (480, 640)
