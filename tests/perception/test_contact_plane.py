@@ -24,7 +24,7 @@ def test_exact_mask_gives_known_plane(offset_model, rng, tilt, azimuth):
 
 def test_noisy_masks_stay_accurate(offset_model, rng):
     errs = []
-    for k in range(30):
+    for _ in range(30):
         n = known_normal(rng.uniform(-45, 45), rng.uniform(0, 360))
         mask = perturb_mask(plane_press_mask(offset_model, n, rng.uniform(0.001, 0.0025)), rng, MaskImperfections())
         errs.append(np.degrees(angle_between(estimate_contact_plane(mask, offset_model, rng).normal, n)))

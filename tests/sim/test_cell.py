@@ -6,7 +6,7 @@ import pytest
 from rotipbot.exceptions import InvalidInputError, InvalidPoseError
 from rotipbot.geometry import se3
 from rotipbot.hardware import DeviceNotConnectedError, ProtectiveStopError
-from rotipbot.sim.cell import CellConfig, SimCell, TipSpec
+from rotipbot.sim.cell import CellConfig, TipSpec
 from rotipbot.sim.scenarios import PressRoll, press, roll
 
 

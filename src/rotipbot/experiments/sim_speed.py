@@ -123,7 +123,6 @@ def plot_sim_speed(result: dict[str, Any], path: Path) -> Path:
     a0.bar(ns, [result["real_time_factor"][n] for n in ns], color="tab:blue")
     a0.axhline(1.0, color="k", ls=":", lw=1)
     a0.set(xlabel="sheets in the stack", ylabel="real-time factor", title="Simulation speed while feeding (2 cores)")
-    fid = result["fidelity"]
     labels = ["feed (mm)", "active N (N)", "active T (N)", "passive N (N)"]
     red = result["runs"][f"reduced-{result['config']['fidelity_sheets']}"]
     full = result["runs"][f"full-{result['config']['fidelity_sheets']}"]

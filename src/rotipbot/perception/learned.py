@@ -139,7 +139,7 @@ def train_segmentation(
     model.train()
     steps = [(e, i) for e in range(epochs) for i in range(0, len(x), batch_size)]
     order = None
-    for e, i in progress(steps):
+    for _epoch, i in progress(steps):
         if i == 0:
             order = rng.permutation(len(x))
         idx = order[i : i + batch_size]
