@@ -57,6 +57,7 @@ def bench_plane(
     calibration: CalibrationOpt = DEFAULT_SENSOR,
     seed: Annotated[int, typer.Option(help="Seed of masks, imperfections and RANSAC.")] = 0,
     source: Annotated[str, typer.Option(help="geometry: degraded contact masks; images: rendered tactile images, segmented")] = "geometry",
+    segmenter: Annotated[str, typer.Option(help="for images: learned (the shipped model) or classical")] = "learned",
 ) -> None:
     """Plane-estimation sweep, -45..45 deg (paper Sec. V-B-1, Fig. 9)."""
     from rotipbot.experiments.plane import PlaneSweepConfig, run_plane_sweep, write_plane_results
@@ -66,9 +67,18 @@ def bench_plane(
         _fail(ValueError(f"--source must be geometry or images, got {source!r}"))
     model = _run(load_calibration, calibration)
     optics = _run(load_optics, calibration) if source == "images" else None
-    result = _run(run_plane_sweep, model, PlaneSweepConfig(seed=seed), progress=_progress("plane sweep"), optics=optics)
+    seg, seg_name = None, "classical (background difference)"
+    if source == "images" and segmenter == "learned":
+        from rotipbot.perception.learned import OnnxSegmenter, shipped_model
+
+        path = shipped_model()
+        if path is None:
+            _fail(RotipbotError("no shipped segmentation model: train one (`rotipbot train segmentation`) or use --segmenter classical"))
+        seg = _run(OnnxSegmenter, path)
+        seg_name = f"DeepLabV3+ / {seg.card['encoder']} @ {seg.input_size} (shipped)"
+    result = _run(run_plane_sweep, model, PlaneSweepConfig(seed=seed), progress=_progress("plane sweep"), optics=optics, segmenter=seg, segmenter_name=seg_name)
     json_path, png_path = write_plane_results(result, out)
-    table = Table(title=f"Tactile contact-plane estimation from {source} (91 poses, -45..45 deg)")
+    table = Table(title=f"Tactile contact-plane estimation from {source} (91 poses, -45..45 deg)" + (f", {result['segmenter']}" if source == "images" else ""))
     for col in ("", "ours", "paper"):
         table.add_column(col)
     table.add_row("mean error (deg)", f"{result['mean_error_deg']:.3f}", "1.51")

@@ -85,16 +85,19 @@ def run_plane_sweep(
     cfg: PlaneSweepConfig = PlaneSweepConfig(),
     progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x,
     optics: Optics | None = None,
+    segmenter: Callable[[np.ndarray], np.ndarray] | None = None,
+    segmenter_name: str = "classical (background difference)",
 ) -> dict[str, Any]:
     """The sweep from degraded geometric masks, or (with ``optics``) from rendered tactile images
-    segmented by the classical baseline; ``frames_per_second`` times everything after the sensor."""
+    segmented by ``segmenter`` (default: the classical baseline); ``frames_per_second`` times
+    everything after the sensor."""
     mount = FingerMount.at(cfg.finger_position_m)
     renderer = None if optics is None else TactileRenderer(model, optics)
     t0 = time.perf_counter()
     poses = sweep_poses(model, cfg, renderer)
     render_fps = len(poses) / (time.perf_counter() - t0) if renderer else None
-    segment = None
-    if renderer is not None:
+    segment = segmenter
+    if renderer is not None and segment is None:
         segment = ClassicalSegmenter(renderer.render(np.zeros(model.image_shape, np.float32), rng=np.random.default_rng(cfg.seed)).image)
     rng = np.random.default_rng(cfg.seed + 1)
     normals = np.array([estimate_world_normal(model, mount, p, rng, segment) for p in progress(poses)])
@@ -104,7 +107,7 @@ def run_plane_sweep(
         for p in poses:
             estimate_world_normal(model, mount, p, rng, segment)
     fps = cfg.timing_repeats * len(poses) / (time.perf_counter() - t0)
-    extra = {} if renderer is None else {"segmenter": "classical (background difference)", "render_frames_per_second": render_fps}
+    extra = {} if renderer is None else {"segmenter": segmenter_name if segmenter is not None else "classical (background difference)", "render_frames_per_second": render_fps}
     return {
         **extra,
         "source": "geometry" if renderer is None else "images",
