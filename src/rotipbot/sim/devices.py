@@ -121,8 +121,7 @@ class SimArm(_SimDevice, Arm):
         return np.concatenate([self._target[:3, 3] - T[:3, 3], dR])
 
     def at_target(self, tol: float = 1e-5) -> bool:
-        if self._stopped:
-            raise ProtectiveStopError("arm is in protective stop: call reset_protective_stop()")
+        self._check()
         return self._target is None or float(np.linalg.norm(self._error(self.pose()))) < tol
 
     def _servo(self, cell: SimCell) -> None:
