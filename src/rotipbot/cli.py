@@ -197,10 +197,11 @@ def bench_segmentation(
     result = _run(run_segmentation_bench, data_dir, background, models, limit)
     json_path, png_path = write_segmentation(result, out)
     table = Table(title=f"Contact segmentation, {result['val_images']} held-out images")
-    for col in ("backbone", "input", "mIoU (%)", "frames/s"):
+    for col in ("backbone", "input", "mIoU (%)", "mIoU, un-augmented (%)", "frames/s"):
         table.add_column(col)
     for r in result["rows"]:
-        table.add_row(r["backbone"], str(r["input_size"]), f"{100 * r['miou']:.2f}", f"{r['frames_per_second']:.0f}")
+        un = "-" if r["miou_unaugmented"] is None else f"{100 * r['miou_unaugmented']:.2f}"
+        table.add_row(r["backbone"], str(r["input_size"]), f"{100 * r['miou']:.2f}", un, f"{r['frames_per_second']:.0f}")
     console.print(table)
     console.print(f"paper: {result['paper']}; wrote {json_path} and {png_path}")
 

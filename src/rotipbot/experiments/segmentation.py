@@ -33,12 +33,20 @@ def evaluate(name: str, input_size: int | str, segment: Callable[[np.ndarray], n
 
 
 def run_segmentation_bench(data: Path, background: np.ndarray, models: list[Path], limit: int | None = None) -> dict[str, Any]:
+    """Every segmenter on the held-out split; also on its un-augmented originals, where the
+    classical baseline's no-contact frame still matches (augmentation changes the background)."""
     items = _val(data, limit)
-    rows = [evaluate("classical (background difference)", "640x480", ClassicalSegmenter(background), items)]
+    originals = [it for it, p in zip(items, sorted((data / "val" / "images").glob("*.png"))[:limit]) if p.stem.endswith("_00")]
+    segmenters = [("classical (background difference)", "640x480", ClassicalSegmenter(background))]
     for m in models:
         seg = OnnxSegmenter(m)
-        rows.append(evaluate(f"DeepLabV3+ / {seg.card['encoder']}", seg.input_size, seg, items))
-    return {"rows": rows, "val_images": len(items), "paper": PAPER_TABLE_VII}
+        segmenters.append((f"DeepLabV3+ / {seg.card['encoder']}", seg.input_size, seg))
+    rows = []
+    for name, size, seg in segmenters:
+        row = evaluate(name, size, seg, items)
+        row["miou_unaugmented"] = evaluate(name, size, seg, originals)["miou"] if originals else None
+        rows.append(row)
+    return {"rows": rows, "val_images": len(items), "val_unaugmented": len(originals), "paper": PAPER_TABLE_VII}
 
 
 def plot_segmentation(result: dict[str, Any], path: Path) -> Path:

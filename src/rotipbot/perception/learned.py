@@ -139,6 +139,7 @@ def train_segmentation(
     model.train()
     steps = [(e, i) for e in range(epochs) for i in range(0, len(x), batch_size)]
     order = None
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=len(steps)) if optimizer == "adam" else None
     for _epoch, i in progress(steps):
         if i == 0:
             order = rng.permutation(len(x))
@@ -150,6 +151,8 @@ def train_segmentation(
         loss = loss_fn(model(xb), yb)
         loss.backward()
         opt.step()
+        if schedule is not None:
+            schedule.step()
         losses.append(loss.item())
     train_s = time.perf_counter() - t0
     model.eval()
@@ -167,7 +170,8 @@ def train_segmentation(
         "onnx_max_abs_diff": float(np.abs(ref - got).max()),  # the exported graph computes what torch does
         "architecture": "DeepLabV3+", "encoder": encoder, "encoder_weights": None, "input_size": input_size, "input_hw": [h, w],
         "image_shape": [480, 640], "normalisation": "ImageNet mean/std on RGB 0-255", "classes": ["background", "contact"],
-        "optimizer": optimizer, "lr": lr or (PAPER_SGD["lr"] if optimizer == "sgd-paper" else 1e-3), "epochs": epochs,
+        "optimizer": optimizer, "lr": lr or (PAPER_SGD["lr"] if optimizer == "sgd-paper" else 1e-3),
+        "schedule": "cosine" if schedule is not None else "constant", "epochs": epochs,
         "batch_size": batch_size, "seed": seed, "train_images": int(len(x)), "train_seconds": train_s,
         "loss_first": losses[0] if losses else None, "loss_last": losses[-1] if losses else None, "data": str(data),
     }
