@@ -28,7 +28,7 @@ def test_shipped_model_segments_rendered_contacts(model, rng):
     for deg in (5.0, 25.0, 40.0):
         a = np.radians(deg)
         n = np.array([0.0, np.sin(a), -np.cos(a)])
-        f = renderer.render(scenes.press(model, n, 0.0016, scenes.flat(), spin=a).depth, rng=rng)
+        f = renderer.render(scenes.press(model, n, 0.0016, scenes.flat()).depth, rng=rng)
         scores.append(miou(seg(f.image), plane_press_mask(model, n, 0.0016)))
     assert min(scores) > 0.9
     with pytest.raises(Exception, match="uint8"):
