@@ -19,7 +19,7 @@ import numpy as np
 
 from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
-from rotipbot.sim.cell import CellConfig
+from rotipbot.sim.cell import HALF_SPACING, CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 
 PAPER_MAX_FORCE_N = {"centre": 1.246, "edge": 0.753, "corner_edge": 0.731, "corner": 0.419}
@@ -42,7 +42,7 @@ class SqueezeConfig:
 
 def _cell(cfg: SqueezeConfig, location: str, n_sheets: int) -> tuple[CellConfig, float]:
     length = 0.3 if location == "centre" else 0.15
-    offset = length / 2 - 0.0225 if location == "centre" else 0.015
+    offset = length / 2 - HALF_SPACING if location == "centre" else 0.015
     return CellConfig(material=cfg.material, n_sheets=n_sheets, location=location, strip_length=length,
                       bending_halfwidth=cfg.sheet_halfwidth, seed=cfg.seed), offset
 

@@ -53,12 +53,17 @@ GRIP_FORCE_RANGE = (20.0, 235.0)  # N, Robotiq 2F-85
 GRIP_FORCE_DEFAULT = 40.0
 GRIP_OVERDRIVE = 0.003  # m the position target lies beyond the commanded width: force builds when blocked
 TIP_AXIS_SPACING = 0.045  # m between the tip axes at slide position 0
-TIP_RADIUS_FOR_WIDTH = 0.012
+HALF_SPACING = TIP_AXIS_SPACING / 2
 
 
-def _q_of_width(width: float) -> float:
+def _q_of_width(width: float, tip_radius: float) -> float:
     """Active slide position for an opening ``width`` between the tip surfaces (2F-85 stroke 0-85 mm)."""
-    return (TIP_AXIS_SPACING - (width + 2 * TIP_RADIUS_FOR_WIDTH)) / 2
+    return (TIP_AXIS_SPACING - (width + 2 * tip_radius)) / 2
+
+
+def _width_of_q(q: float, tip_radius: float) -> float:
+    """Inverse of ``_q_of_width``."""
+    return TIP_AXIS_SPACING - 2 * q - 2 * tip_radius
 TIP_MASS = 0.06  # kg per RoTip finger body
 ROLL_ARMATURE = 1e-4  # kg m^2: motor + gearbox inertia reflected to the tip (a light rotor makes the servo chatter and the tip creep)
 
@@ -259,14 +264,14 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
         <site name="ft" pos="0 0 -0.15"/>
         <geom type="cylinder" pos="0 0 -0.11" size="0.04 0.04" contype="0" conaffinity="0" mass="0" rgba="0.15 0.15 0.17 1"/>
         <camera name="wrist_rgbd" pos="{_fmt(CAMERA_OFFSET)}" xyaxes="1 0 0 0 -1 0" fovy="{math.degrees(2 * math.atan(240 / 615.0)):.6g}"/>
-        {finger_xml("active", -0.0225, _ACTIVE, top_bit | _BLOCK | _PASSIVE)}
-        {finger_xml("passive", 0.0225, _PASSIVE, top_bit | _BLOCK | _ACTIVE)}
+        {finger_xml("active", -HALF_SPACING, _ACTIVE, top_bit | _BLOCK | _PASSIVE)}
+        {finger_xml("passive", HALF_SPACING, _PASSIVE, top_bit | _BLOCK | _ACTIVE)}
       </body>
     </body>
   </worldbody>
   <equality><joint joint1="passive_slide" joint2="active_slide" polycoef="0 -1 0 0 0"/></equality>
   <actuator>
-    <position name="grip" joint="active_slide" kp="20000" dampratio="1" forcerange="-{GRIP_FORCE_DEFAULT} {GRIP_FORCE_DEFAULT}" ctrlrange="{_q_of_width(0.085):.6g} {_q_of_width(-GRIP_OVERDRIVE):.6g}"/>
+    <position name="grip" joint="active_slide" kp="20000" dampratio="1" forcerange="-{GRIP_FORCE_DEFAULT} {GRIP_FORCE_DEFAULT}" ctrlrange="{_q_of_width(0.085, r):.6g} {_q_of_width(-GRIP_OVERDRIVE, r):.6g}"/>
     <position name="roll_active" joint="active_roll" kp="2" kv="0.05" forcerange="{-tau:.6g} {tau:.6g}"/>
     <position name="roll_passive" joint="passive_roll" kp="2" kv="0.05" forcerange="{-tau:.6g} {tau:.6g}"/>
   </actuator>
@@ -311,6 +316,8 @@ class SimCell:
         self.top_unfed = N - 1
         self.fed: list[int] = []
         self._hooks: list = []
+        self._steps = 0
+        self._stack_every = max(1, round(0.01 / cfg.timestep))
         mujoco.mj_forward(m, self.data)
 
     # ---- time -------------------------------------------------------------------------
@@ -327,7 +334,8 @@ class SimCell:
             for fn in self._hooks:
                 fn(self)
             mujoco.mj_step(self.model, self.data)
-            if self.data.time * 1000 % 10 < self.model.opt.timestep * 1000:  # every 10 ms
+            self._steps += 1
+            if self._steps % self._stack_every == 0:  # every 10 ms
                 self._update_stack()
         if not np.all(np.isfinite(self.data.qpos)):
             raise RotipbotError(f"simulation diverged at t = {self.time:.3f} s")

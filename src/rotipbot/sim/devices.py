@@ -32,7 +32,7 @@ from rotipbot.hardware.interfaces import (
     WrenchSensor,
 )
 from rotipbot.sensor.synthetic import membrane_map
-from rotipbot.sim.cell import GRIP_FORCE_RANGE, GRIP_OVERDRIVE, TIP_AXIS_SPACING, TIP_RADIUS_FOR_WIDTH, SimCell, _q_of_width
+from rotipbot.sim.cell import GRIP_FORCE_RANGE, GRIP_OVERDRIVE, SimCell, _q_of_width, _width_of_q
 
 
 class SimClock:
@@ -170,7 +170,7 @@ class SimGripper(_SimDevice, Gripper):
         self._require_connected()
         d, m = self.cell.data, self.cell.model
         q = d.qpos[m.jnt_qposadr[m.joint("active_slide").id]]
-        width = TIP_AXIS_SPACING - 2 * q - 2 * TIP_RADIUS_FOR_WIDTH
+        width = _width_of_q(q, self.cell.sensor_model.membrane.radius)
         return GripperState(width=float(width), force=float(abs(d.actuator_force[self.cell.grip_actuator])))
 
     def send(self, width: float, force_limit: float | None = None) -> None:
@@ -182,7 +182,7 @@ class SimGripper(_SimDevice, Gripper):
             if not lo <= force_limit <= hi:
                 raise InvalidInputError(f"grip force limit must be {lo}..{hi} N (2F-85), got {force_limit}")
             self.cell.model.actuator_forcerange[self.cell.grip_actuator] = (-force_limit, force_limit)
-        self.cell.data.ctrl[self.cell.grip_actuator] = _q_of_width(width - GRIP_OVERDRIVE)
+        self.cell.data.ctrl[self.cell.grip_actuator] = _q_of_width(width - GRIP_OVERDRIVE, self.cell.sensor_model.membrane.radius)
 
 
 class SimTipMotor(_SimDevice, TipMotor):

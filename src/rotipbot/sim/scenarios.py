@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rotipbot.geometry import rotation_about, se3
-from rotipbot.sim.cell import CAMERA_OFFSET, CellConfig, SimCell
+from rotipbot.sim.cell import CAMERA_OFFSET, HALF_SPACING, CellConfig, SimCell
 from rotipbot.sim.devices import SimArm, SimClock, SimGripper, SimTactileSensor, SimTipMotor, SimWrenchSensor
 
 
@@ -54,7 +54,7 @@ def press_pose(cell: SimCell, active_offset: float, tilt_deg: float, clearance: 
     ``active_offset`` from the strip's start, the gripper tilted by ``tilt_deg`` about its x."""
     r = cell.sensor_model.membrane.radius
     x0 = float(cell.layout.segment_x0[0])
-    p_S = np.array([x0 + active_offset + 0.0225, 0.0, stack_top(cell) + r + clearance])
+    p_S = np.array([x0 + active_offset + HALF_SPACING, 0.0, stack_top(cell) + r + clearance])
     R_S_E = rotation_about("x", math.pi) @ rotation_about("x", math.radians(tilt_deg))
     return cell.layout.T_W_S @ se3.make(R_S_E, p_S)
 
