@@ -47,6 +47,13 @@ def _run(fn, *args, **kwargs):
         _fail(exc)
 
 
+def _table(title: str, *columns: str) -> Table:
+    table = Table(title=title)
+    for col in columns:
+        table.add_column(col)
+    return table
+
+
 def _progress(description: str):
     return lambda xs: track(xs, description=description, console=console)
 
@@ -78,9 +85,7 @@ def bench_plane(
         seg_name = f"DeepLabV3+ / {seg.card['encoder']} @ {seg.input_size} (shipped)"
     result = _run(run_plane_sweep, model, PlaneSweepConfig(seed=seed), progress=_progress("plane sweep"), optics=optics, segmenter=seg, segmenter_name=seg_name)
     json_path, png_path = write_plane_results(result, out)
-    table = Table(title=f"Tactile contact-plane estimation from {source} (91 poses, -45..45 deg)" + (f", {result['segmenter']}" if source == "images" else ""))
-    for col in ("", "ours", "paper"):
-        table.add_column(col)
+    table = _table(f"Tactile contact-plane estimation from {source} (91 poses, -45..45 deg)" + (f", {result['segmenter']}" if source == "images" else ""), "", "ours", "paper")
     table.add_row("mean error (deg)", f"{result['mean_error_deg']:.3f}", "1.51")
     table.add_row("max error (deg)", f"{result['max_error_deg']:.3f}", "-")
     table.add_row("frames / s" if source == "images" else "masks / s", f"{result['frames_per_second']:.0f}", "-")
@@ -100,9 +105,7 @@ def bench_sim_speed(
 
     result = _run(run_sim_speed, SimSpeedConfig(seed=seed), progress=_progress("simulating"))
     json_path, png_path = write_sim_speed(result, out)
-    table = Table(title="Simulation speed while feeding")
-    table.add_column("sheets")
-    table.add_column("real-time factor")
+    table = _table("Simulation speed while feeding", "sheets", "real-time factor")
     for n, rtf in result["real_time_factor"].items():
         table.add_row(n, f"{rtf:.2f}")
     console.print(table)
@@ -130,9 +133,7 @@ def bench_squeeze(
 
     result = _run(run_squeeze, SqueezeConfig(seed=seed), progress=_progress("squeezing"))
     json_path, png_path = write_squeeze(result, out)
-    table = Table(title="Squeezing one sheet: force on the active tip (N), and sheets fed in 5 s")
-    for col in ("location", "peak (sim)", "mean (sim)", "paper peak", "sheets fed"):
-        table.add_column(col)
+    table = _table("Squeezing one sheet: force on the active tip (N), and sheets fed in 5 s", "location", "peak (sim)", "mean (sim)", "paper peak", "sheets fed")
     for loc in result["max_force_n"]:
         table.add_row(LABELS[loc], f"{result['max_force_n'][loc]:.3f}", f"{result['mean_force_n'][loc]:.3f}", f"{result['paper_max_force_n'][loc]:.3f}", str(result["sheets_fed"][loc]))
     console.print(table)
@@ -196,9 +197,7 @@ def bench_segmentation(
     models = model or [m for m in [shipped_model()] if m is not None]
     result = _run(run_segmentation_bench, data_dir, background, models, limit)
     json_path, png_path = write_segmentation(result, out)
-    table = Table(title=f"Contact segmentation, {result['val_images']} held-out images")
-    for col in ("backbone", "input", "mIoU (%)", "mIoU, un-augmented (%)", "frames/s"):
-        table.add_column(col)
+    table = _table(f"Contact segmentation, {result['val_images']} held-out images", "backbone", "input", "mIoU (%)", "mIoU, un-augmented (%)", "frames/s")
     for r in result["rows"]:
         un = "-" if r["miou_unaugmented"] is None else f"{100 * r['miou_unaugmented']:.2f}"
         table.add_row(r["backbone"], str(r["input_size"]), f"{100 * r['miou']:.2f}", un, f"{r['frames_per_second']:.0f}")
