@@ -179,6 +179,24 @@ def train_segmentation_cmd(
     console.print(f"loss {rep['loss_first']:.4f} -> {rep['loss_last']:.4f} over {rep['train_images']} images x {epochs} epochs in {rep['train_seconds']:.0f} s; wrote {out}")
 
 
+@train.command("edges")
+def train_edges_cmd(
+    data_dir: Annotated[Path, typer.Option("--data", help="Dataset from `rotipbot data edges`.")] = Path("results/data/edges"),
+    out: Annotated[Path, typer.Option("--out", "-o", help="ONNX file to write (its card goes beside it).")] = Path("results/models/edges.onnx"),
+    epochs: int = 12,
+    imgsz: int = 320,
+    batch: int = 16,
+    fraction: Annotated[float, typer.Option(help="Fraction of the training images to use.")] = 1.0,
+    seed: int = 0,
+) -> None:
+    """YOLO11n sheet edge/corner detector from yolo11n.yaml, fully offline, exported to ONNX."""
+    from rotipbot.perception.edges import train_edges
+
+    console.print(f"training YOLO11n for {epochs} epochs at {imgsz} px (ultralytics prints its own progress)")
+    rep = _run(train_edges, data_dir, out, epochs, imgsz, batch, seed, fraction=fraction)
+    console.print(f"trained in {rep['train_seconds']:.0f} s; wrote {out}")
+
+
 @bench.command("segmentation")
 def bench_segmentation(
     out: OutDir = Path("results/segmentation"),
@@ -203,6 +221,60 @@ def bench_segmentation(
         table.add_row(r["backbone"], str(r["input_size"]), f"{100 * r['miou']:.2f}", un, f"{r['frames_per_second']:.0f}")
     console.print(table)
     console.print(f"paper: {result['paper']}; wrote {json_path} and {png_path}")
+
+
+def _detector(path: Optional[Path]):
+    from rotipbot.perception.edges import OnnxEdgeDetector
+
+    return _run(OnnxEdgeDetector, path)
+
+
+@bench.command("edges")
+def bench_edges(
+    out: OutDir = Path("results/edges"),
+    calibration: CalibrationOpt = DEFAULT_SENSOR,
+    model: Annotated[Optional[Path], typer.Option(help="ONNX detector; default: the shipped one.")] = None,
+    sequences: Annotated[int, typer.Option(help="Held-out sequences per material and speed (12 frames each).")] = 8,
+    seed: int = 1000,
+) -> None:
+    """Sheet edge/corner detection per material: recall, AP50, AP50-95 (paper Table V)."""
+    from rotipbot._atomic import write_json
+    from rotipbot.experiments.edges import plot_edges, run_edges_bench
+    from rotipbot.tactile import load_optics
+
+    m, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
+    result = run_edges_bench(m, optics, _detector(model), sequences=sequences, seed=seed, progress=_progress("rendering + detecting"))
+    json_path, png_path = write_json(out / "edges.json", result), plot_edges(result, out / "edges.png")
+    table = _table("Edge detection on held-out feeding frames (paper in brackets)", "material", "frames", "recall", "AP50", "AP50-95")
+    for mat, r in result["materials"].items():
+        p = r["paper"]
+        table.add_row(mat, str(r["frames"]), f"{r['recall']:.3f} ({p['recall']})", f"{r['ap50']:.3f} ({p['ap50']})", f"{r['ap50_95']:.3f} ({p['ap50_95']})")
+    console.print(table)
+    console.print(f"wrote {json_path} and {png_path}")
+
+
+@bench.command("counting")
+def bench_counting(
+    out: OutDir = Path("results/counting"),
+    calibration: CalibrationOpt = DEFAULT_SENSOR,
+    model: Annotated[Optional[Path], typer.Option(help="ONNX detector; default: the shipped one.")] = None,
+    sequences: Annotated[int, typer.Option(help="Complete feedings (1-4 sheets) per material and speed.")] = 10,
+    seed: int = 2000,
+) -> None:
+    """Tactile counting accuracy per material at the paper's speed (90 deg/s), 2x and 3x (Sec. V-C-2)."""
+    from rotipbot._atomic import write_json
+    from rotipbot.experiments.edges import plot_counting, run_counting_bench
+    from rotipbot.tactile import load_optics
+
+    m, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
+    result = run_counting_bench(m, optics, _detector(model), sequences=sequences, seed=seed, progress=_progress("feeding + counting"))
+    json_path, png_path = write_json(out / "counting.json", result), plot_counting(result, out / "counting.png")
+    speeds = [str(int(s)) for s in result["speeds_deg_s"]]
+    table = _table("Tactile counting: sequences counted exactly (per-sheet accuracy)", "material", *[f"{s} deg/s" for s in speeds], "paper (90 deg/s)")
+    for mat, by in result["materials"].items():
+        table.add_row(mat, *[f"{100 * by[s]['accuracy']:.0f} % ({100 * by[s]['sheet_accuracy']:.0f} %)" for s in speeds], f"{100 * result['paper'][mat]:.0f} %")
+    console.print(table)
+    console.print(f"wrote {json_path} and {png_path}")
 
 
 @data.command("segmentation")

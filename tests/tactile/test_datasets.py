@@ -1,10 +1,12 @@
 import hashlib
 
+import pytest
+
 import cv2
 import numpy as np
 
 from rotipbot.tactile import load_optics
-from rotipbot.tactile.datasets import EdgeSetConfig, SegmentationSetConfig, edge_sequence, write_edge_set, write_segmentation_set
+from rotipbot.tactile.datasets import EdgeSetConfig, SegmentationSetConfig, edge_sequence, feeding_sequence, write_edge_set, write_segmentation_set
 from rotipbot.tactile.render import TactileRenderer
 
 
@@ -40,6 +42,14 @@ def test_edge_set_yolo_labels(model, tmp_path, rng):
 
 
 def test_edge_sequence_moves_the_corners_with_the_feed(model, rng):
-    frames = edge_sequence(model, TactileRenderer(model, load_optics()), "printer", 90.0, 5, rng)
-    offsets = np.array([o for _, _, o in frames])
-    assert np.all(np.diff(offsets, axis=0) > 0)  # every corner advances frame by frame
+    seq = edge_sequence(model, TactileRenderer(model, load_optics()), "printer", 90.0, 5, rng)
+    assert len(seq.images) == 5 and seq.offsets.shape[0] == 5
+    assert np.allclose(np.diff(seq.offsets, axis=0), seq.feed_per_frame)  # every corner advances by the feed
+
+
+def test_complete_feeding_moves_one_sheet_at_a_time(model, rng):
+    seq = feeding_sequence(model, TactileRenderer(model, load_optics()), "plastic", 270.0, 3, rng)
+    moving = np.diff(seq.offsets, axis=0) > 0
+    assert np.all(moving.sum(axis=1) == 1), "one sheet moves per frame"
+    assert list(dict.fromkeys(np.argmax(moving, axis=1))) == [2, 1, 0], "top sheet first"
+    assert sum(bool(b) for b in seq.boxes) >= 3

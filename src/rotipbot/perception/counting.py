@@ -14,27 +14,37 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rotipbot.exceptions import InvalidInputError
-from rotipbot.geometry.checks import finite_array
+from rotipbot.geometry import align, rotation_about
+from rotipbot.geometry.checks import finite_array, unit_vector
+from rotipbot.sensor.model import RoTipModel
 
 
 @dataclass
 class _Track:
-    centre: NDArray[np.float64]
+    centre: NDArray[np.float64]  # where the edge was last seen
     last_frame: int
     start_progress: float
+    velocity: float  # along the feed, per frame
     held: bool = False
 
 
 @dataclass
 class EdgeCounter:
-    """``direction``: image direction in which edges move while feeding; ``threshold``: the
-    position along it (pixels, measured from ``origin``) at which an edge counts as held."""
+    """``direction``: the direction in which edges move while feeding; ``threshold``: the
+    position along it (measured from ``origin``) at which an edge counts as held; ``step``:
+    how far a new edge is expected to move per frame (the tip's surface speed); each track
+    then learns its own speed (a resting edge stops), so tracks follow fast feeding. Units are the caller's: image pixels, or metres on the tip
+    (``feed_coordinates``)."""
 
     direction: tuple[float, float] = (1.0, 0.0)
     origin: tuple[float, float] = (319.5, 239.5)
     threshold: float = 0.0
     match_px: float = 45.0  # how far an edge may move between frames and stay the same edge
+    merge_px: float = 15.0  # detections closer than this are one edge boxed twice
     max_missed: int = 4  # frames a track survives without a detection
+    back_px: float = np.inf  # how far an edge may seem to move backwards (box jitter)
+    same_edge: float = 0.0  # a track crossing this close to a held one belongs to its sheet
+    step: float = 0.0
     count: int = 0
     frame: int = -1
     tracks: list[_Track] = field(default_factory=list)
@@ -55,24 +65,33 @@ class EdgeCounter:
         if not np.all(np.isfinite(c)):
             raise InvalidInputError("edge centres contain NaN or inf")
         self.frame += 1
-        c = _merge_duplicates(c, self.match_px / 3)
+        c = _merge_duplicates(c, self.merge_px)
+        predicted = [t.centre + t.velocity * (self.frame - t.last_frame) * self._d for t in self.tracks]
         free = list(range(len(c)))
         # greedy nearest matching, closest pairs first
-        pairs = sorted(((np.linalg.norm(t.centre - c[j]), i, j) for i, t in enumerate(self.tracks) for j in free), key=lambda p: p[0])
+        # fed edges move forward or rest: a detection behind a track's last position is another edge
+        pairs = sorted(
+            ((np.linalg.norm(predicted[i] - c[j]), i, j) for i, t in enumerate(self.tracks) for j in free if self._progress(c[j]) >= self._progress(t.centre) - self.back_px),
+            key=lambda p: p[0],
+        )
         used_t, used_d = set(), set()
         for dist, i, j in pairs:
             if dist > self.match_px or i in used_t or j in used_d:
                 continue
             used_t.add(i)
             used_d.add(j)
-            self.tracks[i].centre, self.tracks[i].last_frame = c[j], self.frame
+            t = self.tracks[i]
+            seen = (self._progress(c[j]) - self._progress(t.centre)) / (self.frame - t.last_frame)
+            t.velocity = max(0.0, 0.5 * (t.velocity + seen))  # fed edges move forward or rest
+            t.centre, t.last_frame = c[j], self.frame
         for j in free:
             if j not in used_d:
-                self.tracks.append(_Track(c[j], self.frame, self._progress(c[j])))
+                self.tracks.append(_Track(c[j], self.frame, self._progress(c[j]), self.step))
         for t in self.tracks:
             if not t.held and t.last_frame == self.frame and t.start_progress < self.threshold <= self._progress(t.centre):
                 t.held = True
-                self.count += 1
+                # a fragment of an edge held now (its boxes split) is not a new sheet
+                self.count += not any(u.held and u is not t and self.frame - u.last_frame <= 1 and abs(self._progress(u.centre) - self._progress(t.centre)) < self.same_edge for u in self.tracks)
         self.tracks = [t for t in self.tracks if self.frame - t.last_frame <= self.max_missed]
         return self.count
 
@@ -94,3 +113,19 @@ def _merge_duplicates(c: NDArray[np.float64], radius: float) -> NDArray[np.float
             out.append(p)
             members.append([p])
     return np.array(out).reshape(-1, 2)
+
+
+def feed_coordinates(model: RoTipModel, pixels: ArrayLike, spin: float, normal_C: ArrayLike = (0.0, 0.0, -1.0)) -> NDArray[np.float64]:
+    """Pixels of detected edges -> (a, b) metres in the pressed object's plane, unspun.
+
+    The camera turns with the tip, so an edge's pixel moves with the spin as well as with
+    the feed; backprojecting onto the membrane and undoing the (known) motor angle leaves
+    only the feed, along a. ``normal_C`` is the object's normal in the unspun camera frame.
+    """
+    px = np.asarray(pixels, np.float64).reshape(-1, 2)
+    if not len(px):
+        return np.zeros((0, 2))
+    p = model.backproject(px).points - model.membrane.centre
+    R = align(np.array([0.0, 0.0, 1.0]), unit_vector(normal_C, "normal_C"))
+    q = (p @ rotation_about("z", -spin)) @ R
+    return q[:, :2]

@@ -106,31 +106,91 @@ class EdgeSetConfig:
     seed: int = 0
 
 
-def edge_sequence(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, n_frames: int, rng: np.random.Generator) -> list[tuple[NDArray[np.uint8], tuple, NDArray[np.float64]]]:
-    """Frames of a stack's corners sliding across the active tip at the feeding speed.
+FPS = 30.0  # the sensor's stream (Sec. III-A)
+SLIP = 0.85  # share of the tip's surface speed that the top sheet takes up
 
-    Returns (image, boxes, edge offsets) per frame; offsets are where each sheet's corner
-    is along the feed direction, so a counter can be checked against them.
+
+@dataclass(frozen=True)
+class EdgeSequence:
+    """Frames of sheet corners sliding over the active tip, with what made them.
+
+    ``offsets[f, k]``: where sheet k's corner lies along the feed (a, metres) in frame f;
+    ``spins[f]``: the tip angle of frame f; ``normal_C``: the stack's normal in the unspun
+    camera frame; ``feed_per_frame``: metres of sheet per frame.
     """
-    mat = get_material(material)
-    fps = 30.0
+
+    images: list[NDArray[np.uint8]]
+    boxes: list[tuple]
+    offsets: NDArray[np.float64]
+    spins: NDArray[np.float64]
+    normal_C: NDArray[np.float64]
+    feed_per_frame: float
+
+
+def feed_per_frame(model: RoTipModel, speed_deg_s: float) -> float:
+    """Metres of sheet per frame: the tip's surface speed, less slip."""
+    return math.radians(speed_deg_s) * model.membrane.radius * SLIP / FPS
+
+
+@dataclass(frozen=True)
+class _Press:
+    """How a sequence's stack meets the tip: normal (unspun camera frame), corner angle,
+    first spin and press depth, drawn once per sequence."""
+
+    normal_C: NDArray[np.float64]
+    angle: float
+    spin0: float
+    depth: float
+
+    @staticmethod
+    def draw(rng: np.random.Generator) -> "_Press":
+        return _Press(_normal(rng, 12.0), rng.uniform(-0.25, 0.25), rng.uniform(0, 2 * math.pi), rng.uniform(0.0012, 0.0022))
+
+
+def _render(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, offsets: NDArray[np.float64], press: _Press, rng: np.random.Generator) -> EdgeSequence:
+    """Frames of sheets whose corners lie at ``offsets[f]`` (bottom sheet first) while the tip spins."""
+    thickness = get_material(material).thickness
     speed = math.radians(speed_deg_s)
-    feed = speed * model.membrane.radius * 0.85 / fps  # metres of sheet per frame (the tip's surface speed, some slip)
-    n_sheets = int(rng.integers(2, 4))
-    gaps = rng.uniform(0.002, 0.005, n_sheets)
-    offsets0 = -np.cumsum(gaps) + rng.uniform(0.002, 0.006)
-    normal = _normal(rng, 12.0)
-    angle = rng.uniform(-0.25, 0.25)
-    spin0 = rng.uniform(0, 2 * math.pi)
-    press_depth = rng.uniform(0.0012, 0.0022)
-    out = []
-    for f in range(n_frames):
-        offsets = offsets0 + f * feed
-        field = scenes.sheet_stack([(float(o), angle) for o in offsets], mat.thickness, corner=True)
-        c = scenes.press(model, normal, press_depth, field, spin=spin0 + f * speed / fps)
-        frame = renderer.render(c.depth, c.object_id, spin_rate=speed, rng=rng)
-        out.append((frame.image, frame.boxes, offsets))
-    return out
+    images, boxes, spins = [], [], []
+    for f, o in enumerate(offsets):
+        spin = press.spin0 + f * speed / FPS
+        field = scenes.sheet_stack([(float(x), press.angle) for x in o], thickness, corner=True)
+        c = scenes.press(model, press.normal_C, press.depth, field, spin=spin)
+        frame = renderer.render(c.depth, c.surface_id, spin_rate=speed, rng=rng)
+        images.append(frame.image)
+        boxes.append(frame.boxes)
+        spins.append(spin)
+    return EdgeSequence(images, boxes, np.asarray(offsets), np.array(spins), press.normal_C, feed_per_frame(model, speed_deg_s))
+
+
+def edge_sequence(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, n_frames: int, rng: np.random.Generator) -> EdgeSequence:
+    """2-3 staggered corners sliding together across the active tip (detector training data)."""
+    n = int(rng.integers(2, 4))
+    offsets0 = -np.cumsum(rng.uniform(0.002, 0.005, n)) + rng.uniform(0.002, 0.006)
+    press = _Press.draw(rng)
+    offsets = offsets0[None, :] + feed_per_frame(model, speed_deg_s) * np.arange(n_frames)[:, None]
+    return _render(model, renderer, material, speed_deg_s, offsets, press, rng)
+
+
+def feeding_sequence(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, n_sheets: int, rng: np.random.Generator, margin: float = 0.001) -> EdgeSequence:
+    """A complete feeding of ``n_sheets`` sheets, one after another (Sec. IV-C).
+
+    The stack's corners start together (0.5 mm scatter) just outside the contact; the tip
+    rolls the top sheet until its corner has left the contact on the far side, then the
+    next sheet, whose corner then appears: each fed sheet is one new edge crossing the tip.
+    """
+    press = _Press.draw(rng)
+    reach = math.sqrt(2 * model.membrane.radius * press.depth)  # the contact's radius
+    start = -(reach + margin) + rng.uniform(-0.0005, 0.0, n_sheets)
+    feed = feed_per_frame(model, speed_deg_s)
+    frames = []
+    o = start.copy()
+    for k in range(n_sheets - 1, -1, -1):  # the last sheet is the top one
+        while o[k] < reach + margin:
+            frames.append(o.copy())
+            o[k] += feed
+    frames.append(o.copy())
+    return _render(model, renderer, material, speed_deg_s, np.array(frames), press, rng)
 
 
 def write_edge_set(model: RoTipModel, optics: Optics, out: Path, cfg: EdgeSetConfig = EdgeSetConfig(), progress: Progress = lambda x: x) -> dict[str, Any]:
@@ -142,7 +202,8 @@ def write_edge_set(model: RoTipModel, optics: Optics, out: Path, cfg: EdgeSetCon
     counts = {"train": 0, "val": 0}
     for material, speed, q in progress(jobs):
         split = "val" if q < int(round(cfg.sequences * cfg.val_fraction)) else "train"
-        for f, (img, boxes, _) in enumerate(edge_sequence(model, renderer, material, speed, cfg.frames_per_sequence, rng)):
+        seq = edge_sequence(model, renderer, material, speed, cfg.frames_per_sequence, rng)
+        for f, (img, boxes) in enumerate(zip(seq.images, seq.boxes)):
             stem = f"{material}_{int(speed)}_{q:03d}_{f:02d}"
             _write_png(out / "images" / split / f"{stem}.png", img)
             (out / "labels" / split).mkdir(parents=True, exist_ok=True)

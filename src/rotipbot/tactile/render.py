@@ -159,19 +159,24 @@ class TactileRenderer:
 
 
 def sheet_boxes(object_id: NDArray[np.integer], mask: NDArray[np.bool_], min_pixels: int = 30) -> tuple[Box, ...]:
-    """One box per visible end of a sheet inside the contact, where it lies on what is below.
+    """One box per visible end of a sheet inside the contact: where the sheet touches the
+    membrane next to a surface lower down (a sheet below or the support).
 
-    A straight end is an edge; one that bends by a right angle (a sheet's corner) is a corner.
+    ``object_id`` names the surface facing each pixel (-1: none known); the lower side need
+    not touch, as the membrane bridges the step just behind an edge. A straight end is an
+    edge; one that bends by a right angle (a sheet's corner) is a corner.
     """
-    ids = np.where(mask, object_id.astype(np.int32), -1)
+    surf = object_id.astype(np.int32)
+    ids = np.where(mask, surf, -1)
     h, w = ids.shape
     boxes = []
     for k in np.unique(ids[ids >= 0]):
         own = ids == k
+        other = (surf != k) & (surf != -1)
         step = np.zeros(ids.shape, bool)
-        for a, b, sl in ((ids[:, :-1], ids[:, 1:], np.s_[:, :-1]), (ids[:-1, :], ids[1:, :], np.s_[:-1, :])):
-            step[sl] |= ((a == k) & (b != k) & (b != -1)) | ((b == k) & (a != k) & (a != -1))
-        step &= own | np.roll(own, 1, 0) | np.roll(own, 1, 1)
+        for sl_a, sl_b in ((np.s_[:, :-1], np.s_[:, 1:]), (np.s_[:-1, :], np.s_[1:, :])):
+            step[sl_a] |= own[sl_a] & other[sl_b]
+            step[sl_b] |= own[sl_b] & other[sl_a]
         n, labels, stats, _ = cv2.connectedComponentsWithStats(cv2.dilate(step.astype(np.uint8), np.ones((3, 3), np.uint8)))
         for c in range(1, n):
             x, y, bw, bh, area = stats[c]

@@ -28,6 +28,7 @@ HeightField = Callable[[NDArray[np.float64], NDArray[np.float64]], tuple[NDArray
 class Contact:
     depth: NDArray[np.float32]  # HxW indentation (m)
     object_id: NDArray[np.int16]  # HxW, -1 where nothing touches
+    surface_id: NDArray[np.int16]  # HxW, what faces each membrane pixel, touching or not (-1: off the membrane)
 
 
 def flat() -> HeightField:
@@ -89,5 +90,5 @@ def press(model: RoTipModel, normal_C: ArrayLike, press_depth: float, field: Hei
     base = lowest + press_depth - float(top[valid].max())
     depth = np.clip(base + top - c, 0.0, None)
     depth[~valid] = 0.0
-    owner = np.where(depth > 0, owner, np.int16(-1)).astype(np.int16)
-    return Contact(depth=depth.astype(np.float32), object_id=owner)
+    surface = np.where(valid, owner, np.int16(-1)).astype(np.int16)
+    return Contact(depth=depth.astype(np.float32), object_id=np.where(depth > 0, owner, np.int16(-1)).astype(np.int16), surface_id=surface)

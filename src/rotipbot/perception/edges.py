@@ -1,0 +1,147 @@
+"""Sheet edge and corner detection on tactile images (paper Sec. IV-C): YOLO11, run with onnxruntime.
+
+Training needs the optional extra ``rotipbot[train]`` (ultralytics, torch) and runs fully
+offline: ultralytics is pointed at a private config folder holding the font it wants and
+told not to reach the network or install packages. Using a trained detector needs only
+onnxruntime; each model is an ``.onnx`` file with a ``.json`` card beside it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from rotipbot._atomic import write_atomic, write_json
+from rotipbot.exceptions import RotipbotError
+from rotipbot.perception.learned import ModelNotFoundError
+from rotipbot.perception.segmentation import check_image
+
+CLASSES = ("edge", "corner")
+
+
+def shipped_detector() -> Path | None:
+    p = Path(__file__).parent / "models" / "edges.onnx"
+    return p if p.is_file() else None
+
+
+@dataclass(frozen=True)
+class Detection:
+    box: tuple[float, float, float, float]  # x1, y1, x2, y2 in sensor-image pixels
+    score: float
+    cls: int
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        return ((self.box[0] + self.box[2]) / 2, (self.box[1] + self.box[3]) / 2)
+
+
+def letterbox(image: NDArray[np.uint8], size: int) -> tuple[NDArray[np.float32], float, tuple[int, int]]:
+    """Scale into a ``size`` square with grey padding, as ultralytics trains; returns the
+    network input and the scale and padding that map detections back."""
+    h, w = image.shape[:2]
+    r = size / max(h, w)
+    nh, nw = int(round(h * r)), int(round(w * r))
+    top, left = (size - nh) // 2, (size - nw) // 2
+    canvas = np.full((size, size, 3), 114, np.uint8)
+    canvas[top : top + nh, left : left + nw] = cv2.resize(image, (nw, nh), interpolation=cv2.INTER_LINEAR)
+    return (canvas.astype(np.float32) / 255.0).transpose(2, 0, 1)[None], r, (left, top)
+
+
+def decode(raw: NDArray[np.float32], scale: float, pad: tuple[int, int], conf: float, iou: float) -> list[Detection]:
+    """YOLO11 head output (1, 4 + classes, anchors) -> boxes after per-class NMS."""
+    p = raw[0].T
+    scores = p[:, 4:]
+    cls = scores.argmax(1)
+    best = scores[np.arange(len(p)), cls]
+    keep = best >= conf
+    p, cls, best = p[keep], cls[keep], best[keep]
+    if not len(p):
+        return []
+    cx, cy, bw, bh = ((p[:, 0] - pad[0]) / scale, (p[:, 1] - pad[1]) / scale, p[:, 2] / scale, p[:, 3] / scale)
+    xywh = np.stack([cx - bw / 2, cy - bh / 2, bw, bh], 1)
+    out = []
+    for c in np.unique(cls):
+        idx = np.flatnonzero(cls == c)
+        for k in np.array(cv2.dnn.NMSBoxes(xywh[idx].tolist(), best[idx].tolist(), conf, iou)).reshape(-1):
+            x, y, w, h = xywh[idx[k]]
+            out.append(Detection((float(x), float(y), float(x + w), float(y + h)), float(best[idx[k]]), int(c)))
+    return sorted(out, key=lambda d: -d.score)
+
+
+class OnnxEdgeDetector:
+    """Edges and corners in a tactile image; ``conf`` is the score a detection must reach."""
+
+    def __init__(self, path: str | os.PathLike[str] | None = None, conf: float = 0.25, iou: float = 0.6, threads: int = 2) -> None:
+        p = Path(path) if path is not None else shipped_detector()
+        if p is None or not p.is_file() or not p.with_suffix(".json").is_file():
+            raise ModelNotFoundError(f"no edge detector at {p} (with its .json card); create one with `rotipbot train edges`")
+        import onnxruntime as ort
+
+        self.card = json.loads(p.with_suffix(".json").read_text())
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        self.session = ort.InferenceSession(str(p), opts, providers=["CPUExecutionProvider"])
+        self.input_name = self.session.get_inputs()[0].name
+        self.size = int(self.card["imgsz"])
+        self.shape = tuple(self.card["image_shape"])
+        self.conf, self.iou = conf, iou
+
+    def __call__(self, image: NDArray[np.uint8], conf: float | None = None) -> list[Detection]:
+        img = check_image(image, self.shape)
+        x, r, pad = letterbox(img, self.size)
+        raw = self.session.run(None, {self.input_name: x})[0]
+        return decode(raw, r, pad, self.conf if conf is None else conf, self.iou)
+
+
+def _offline_env(workdir: Path) -> None:
+    """Everything ultralytics would fetch at run time, provided locally (no network here)."""
+    cfg = workdir / "yolo_config"
+    (cfg / "Ultralytics").mkdir(parents=True, exist_ok=True)
+    import matplotlib
+
+    font = Path(matplotlib.get_data_path()) / "fonts" / "ttf" / "DejaVuSans.ttf"
+    for name in ("Arial.ttf", "Arial.Unicode.ttf"):
+        if not (cfg / "Ultralytics" / name).exists():
+            shutil.copy(font, cfg / "Ultralytics" / name)
+    os.environ.update({"YOLO_CONFIG_DIR": str(cfg), "YOLO_OFFLINE": "1", "YOLO_AUTOINSTALL": "False", "YOLO_VERBOSE": "True"})
+
+
+def train_edges(data: Path, out: Path, epochs: int = 30, imgsz: int = 320, batch: int = 16, seed: int = 0, workdir: Path = Path("results/train/edges"), fraction: float = 1.0) -> dict[str, Any]:
+    """Train YOLO11n from ``yolo11n.yaml`` (no pretrained weights), export ONNX + card."""
+    if not (data / "data.yaml").is_file():
+        raise RotipbotError(f"no YOLO dataset at {data}: write one with `rotipbot data edges`")
+    workdir = workdir.resolve()
+    _offline_env(workdir)
+    try:
+        from ultralytics import YOLO
+    except ImportError as exc:
+        raise RotipbotError("training needs the extra: pip install -e '.[train]' (ultralytics)") from exc
+    t0 = time.perf_counter()
+    model = YOLO("yolo11n.yaml")
+    model.train(
+        data=str((data / "data.yaml").resolve()), epochs=epochs, imgsz=imgsz, batch=batch, seed=seed, deterministic=True,
+        device="cpu", workers=0, project=str(workdir), name="run", exist_ok=True, pretrained=False, amp=False, plots=False, verbose=True,
+        fraction=fraction, fliplr=0.5, flipud=0.5, mosaic=0.5, hsv_h=0.0, degrees=0.0, val=True,
+    )
+    train_s = time.perf_counter() - t0
+    best = workdir / "run" / "weights" / "best.pt"
+    exported = Path(YOLO(str(best)).export(format="onnx", imgsz=imgsz, simplify=False, dynamic=False, opset=17))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(out, lambda p: shutil.copy(exported, p))
+    card = {
+        "architecture": "YOLO11n (ultralytics, from yolo11n.yaml, no pretrained weights)", "classes": list(CLASSES), "imgsz": imgsz,
+        "image_shape": [480, 640], "input": "RGB 0-1, letterboxed square, grey 114 padding", "epochs": epochs, "batch": batch,
+        "seed": seed, "fraction": fraction, "train_seconds": train_s, "data": str(data),
+    }
+    write_json(out.with_suffix(".json"), card)
+    return card
