@@ -135,6 +135,7 @@ class TactileReading:
     stride: int
     force: NDArray[np.float64]  # total contact force on the tip, end-effector frame
     spin: float  # tip angle (rad) when read
+    T_E_C: NDArray[np.float64]  # the sensor camera in the end-effector frame when read (mount, gripper width, spin)
 
 
 class TactileSensor(Device):

@@ -382,4 +382,5 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         omap[self._valid] = owner
         f_W = cell.tip_contact_force(self.finger)
         R_W_E = cell.ee_pose()[:3, :3]
-        return TactileReading(depth=dmap, object_id=omap, stride=self.stride, force=R_W_E.T @ f_W, spin=float(cell.data.qpos[self._roll_q]))
+        T_E_C = se3.inverse(cell.ee_pose()) @ T @ se3.make(p=-cell.sensor_model.membrane.centre)
+        return TactileReading(depth=dmap, object_id=omap, stride=self.stride, force=R_W_E.T @ f_W, spin=float(cell.data.qpos[self._roll_q]), T_E_C=T_E_C)

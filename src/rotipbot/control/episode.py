@@ -1,0 +1,322 @@
+"""One RoTipBot episode (paper Sec. IV): vision-guided approach, tactile adjustment
+(Algorithm 1), feeding with continuous adjustment and tactile counting, grasp, lift.
+
+The strategy talks only to the device interfaces of ``rotipbot.hardware`` (arm, gripper,
+tip motors, RGB-D camera, tactile sensors) plus the few cell constants a real setup
+calibrates (camera mount, finger spacing, marker size and its offset to the corner).
+Every phase has a time limit and force limits; a failure ends the episode with a reason
+(``Abort``) instead of an exception.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from rotipbot.control.adjustment import align_reference_to_contact, continuous_adjustment
+from rotipbot.exceptions import PlaneFitError, RotipbotError
+from rotipbot.geometry import rotation_about, se3
+from rotipbot.hardware.interfaces import ProtectiveStopError, TactileReading
+from rotipbot.perception.contact_plane import estimate_contact_plane
+from rotipbot.perception.counting import EdgeCounter
+from rotipbot.tactile.render import sheet_boxes
+from rotipbot.vision.aruco import MarkerNotFoundError, detect_marker
+from rotipbot.vision.target import target_pose
+
+PHASES = ("vision", "approach", "adjust", "feed", "grasp", "lift")
+MARKER_LENGTH = 0.0225  # m, black square of the printed marker
+CONTACT_AREA_PX = 400  # segmented contact area (full-resolution pixels) that counts as touching
+HELD_PAST_AXIS = 0.0015  # m an edge's box centre must be past the active tip's axis: the box leads the edge itself
+EPSILON = 0.02  # Algorithm 1: ||e_T[0:3]|| below which PD hands over to feed-forward
+
+
+class Abort(RotipbotError):
+    def __init__(self, phase: str, reason: str) -> None:
+        super().__init__(f"{phase}: {reason}")
+        self.phase, self.reason = phase, reason
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """Which parts of RoTipBot run (the paper's ablations switch them off)."""
+
+    tactile_adjustment: bool = True  # Algorithm 1; off: press straight from the vision pose ("S")
+    continuous_adjustment: bool = True  # (beta, dx, dz) after each fed sheet
+    counting: bool = True  # stop on the tactile count; off: fixed time per sheet (t_feed = l_c / v_feed)
+    feed_angle_deg: float = 60.0
+    normal_force: float = 4.0  # N per finger
+    roll_speed_deg_s: float = 90.0
+    pre_contact_offset: float = 0.012  # m back along the approach axis
+    feed_forward_speed: float = 0.01  # m/s towards the surface below EPSILON
+    kp: float = 2.0
+    kd: float = 0.1
+    force_limit: float = 25.0  # N on a tip before the phase aborts
+    vision_noise_deg: float = 0.0  # std of an orientation error added to the vision estimate
+    vision_noise_mm: float = 0.0
+    max_alignments: int = 6
+    phase_timeout_s: float = 20.0
+    feed_timeout_s: float = 40.0
+    l_c: float = 0.015  # m from the active tip to the corner: the fixed-time feed length per sheet
+
+
+@dataclass
+class EpisodeLog:
+    """What happened, phase by phase, for reports, videos and tests."""
+
+    events: list[dict[str, Any]] = field(default_factory=list)
+    count_at: list[float] = field(default_factory=list)
+    tactile_frames: list[NDArray[np.float32]] = field(default_factory=list)
+
+    def event(self, t: float, phase: str, what: str, **data: Any) -> None:
+        self.events.append({"t": round(t, 4), "phase": phase, "what": what, **data})
+
+
+class Episode:
+    """Runs the strategy on a rig (anything with the SimRig's device attributes)."""
+
+    def __init__(self, rig: Any, camera: Any, model: Any, strategy: Strategy = Strategy(), target: int = 10, on_event: Callable[[dict[str, Any]], None] | None = None, seed: int = 0) -> None:
+        self.rig, self.camera, self.model, self.s = rig, camera, model, strategy
+        self.target = target
+        self.log = EpisodeLog()
+        self.on_event = on_event
+        self.rng = np.random.default_rng(seed)
+        self.counter: EdgeCounter | None = None
+
+    # ---- helpers -------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self.rig.clock.now()
+
+    def _event(self, phase: str, what: str, **data: Any) -> None:
+        self.log.event(self.t, phase, what, **data)
+        if self.on_event is not None:
+            self.on_event(self.log.events[-1])
+
+    def _sleep(self, phase: str, dt: float = 0.01) -> None:
+        try:
+            self.rig.clock.sleep(dt)
+        except ProtectiveStopError as exc:
+            raise Abort(phase, f"protective stop: {exc}") from exc
+        for name in ("active", "passive") if phase not in ("grasp", "lift") else ():  # the gripper limits its own force
+            if np.linalg.norm(self.rig.cell.tip_contact_force(name)) > self.s.force_limit * 3:
+                raise Abort(phase, f"{name} tip force above {3 * self.s.force_limit:.0f} N")
+
+    def _move(self, phase: str, T: NDArray[np.float64], timeout: float | None = None) -> None:
+        try:
+            self.rig.arm.send_pose(T)
+        except RotipbotError as exc:
+            raise Abort(phase, f"target pose rejected: {exc}") from exc
+        t_end = self.t + (timeout or self.s.phase_timeout_s)
+        while not self.rig.arm.at_target():
+            if self.t > t_end:
+                raise Abort(phase, "arm did not reach its target in time")
+            self._sleep(phase)
+
+    def contact_mask(self, r: TactileReading) -> NDArray[np.bool_]:
+        h, w = self.model.image_shape
+        return cv2.resize((r.depth > 1e-5).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
+
+    def _contacts(self) -> dict[str, TactileReading]:
+        return {n: self.rig.tactile[n].read() for n in ("active", "passive")}
+
+    def _touching(self, readings: dict[str, TactileReading]) -> list[str]:
+        k = self.model.image_shape[0] // readings["active"].depth.shape[0]
+        return [n for n, r in readings.items() if (r.depth > 1e-5).sum() * k * k >= CONTACT_AREA_PX]
+
+    # ---- phase 1: vision (Sec. IV-A) ---------------------------------------------------
+    def vision(self, views: list[NDArray[np.float64]], T_E_C: NDArray[np.float64], T_M_T: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Marker pose from the first of ``views`` (end-effector poses) that shows it, chained by Eq. 1."""
+        for T_view in views:
+            self._move("vision", T_view)
+            self._sleep("vision", 0.1)
+            frame = self.camera.read()
+            try:
+                mp = detect_marker(frame.rgb, frame.K, MARKER_LENGTH, depth=frame.depth, rng=self.rng)
+                break
+            except MarkerNotFoundError as exc:
+                err = exc
+        else:
+            raise Abort("vision", f"{err} from {len(views)} viewpoints")
+        T_W_T = target_pose(self.rig.arm.pose(), T_E_C, mp.T_C_M, T_M_T)
+        if self.s.vision_noise_deg or self.s.vision_noise_mm:
+            axis = self.rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            from scipy.spatial.transform import Rotation
+
+            dR = Rotation.from_rotvec(axis * math.radians(self.rng.normal(0, self.s.vision_noise_deg))).as_matrix()
+            T_W_T = se3.make(dR @ T_W_T[:3, :3], T_W_T[:3, 3] + self.rng.normal(0, self.s.vision_noise_mm / 1e3, 3))
+        self._event("vision", "marker", p_W=np.round(T_W_T[:3, 3], 4).tolist())
+        return T_W_T
+
+    # ---- phase 2/3: Algorithm 1 -------------------------------------------------------------
+    def _servo_to(self, phase: str, T_ref: NDArray[np.float64]) -> list[str]:
+        """PD on e_T while ||e_T[0:3]|| > EPSILON, then feed-forward along the approach axis,
+        until a tip touches; returns the touching tips."""
+        t_end = self.t + self.s.phase_timeout_s
+        prev = None
+        while True:
+            if self.t > t_end:
+                raise Abort(phase, "no contact before the phase timeout (surface farther than the vision estimate?)")
+            T = self.rig.arm.pose()
+            touching = self._touching(self._contacts())
+            if touching:
+                self.rig.arm.send_twist(np.zeros(6))
+                return touching
+            R = T[:3, :3]
+            e_body = se3.pose_error(T, T_ref)  # e_T: the twist, in the end-effector frame, that takes T to T_ref
+            e = np.concatenate([R @ e_body[:3], R @ e_body[3:]])  # in the world, as the arm takes it
+            if np.linalg.norm(e_body[:3]) > EPSILON:
+                de = np.zeros(6) if prev is None else (e - prev) / 0.01
+                cmd = self.s.kp * e + self.s.kd * de
+            else:  # close to the pre-contact pose: creep along the approach axis
+                cmd = np.concatenate([R[:, 2] * self.s.feed_forward_speed, self.s.kp * e[3:]])
+            prev = e
+            try:
+                self.rig.arm.send_twist(cmd)
+            except RotipbotError as exc:
+                raise Abort(phase, str(exc)) from exc
+            self._sleep(phase)
+
+    def tactile_adjustment(self, T_W_T: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Algorithm 1: align the reference to the touched surface until both tips touch."""
+        T_ref = T_W_T
+        for k in range(self.s.max_alignments):
+            T_pre = T_ref @ se3.make(p=[0.0, 0.0, -self.s.pre_contact_offset])
+            self._move("approach", T_pre)
+            touching = self._servo_to("adjust", T_ref @ se3.make(p=[0.0, 0.0, 0.02]))
+            self._event("adjust", "contact", tips=touching, iteration=k)
+            if len(touching) == 2:
+                return self.rig.arm.pose()
+            r = self._contacts()[touching[0]]
+            try:
+                plane = estimate_contact_plane(self.contact_mask(r), self.model, rng=self.rng)
+            except PlaneFitError as exc:
+                raise Abort("adjust", f"no plane from the {touching[0]} tip: {exc}") from exc
+            T_W_C = self.rig.arm.pose() @ r.T_E_C
+            n_W = T_W_C[:3, :3] @ plane.normal
+            T_ref = align_reference_to_contact(self.rig.arm.pose(), n_W)
+            self._event("adjust", "align", normal_W=np.round(n_W, 3).tolist())
+        raise Abort("adjust", f"no two-finger contact after {self.s.max_alignments} alignments")
+
+    def tilt_and_press(self, T_contact: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Tilt about the line through the tips' centres to the feeding angle (a sphere turned
+        about its centre keeps touching the plane), then press to the normal force."""
+        down = T_contact[:3, :3][:, 2]
+        T = se3.make(p=-down * 0.002) @ T_contact @ se3.make(rotation_about("x", math.radians(self.s.feed_angle_deg)))
+        self._move("adjust", T)
+        t_end = self.t + self.s.phase_timeout_s
+        while True:
+            f = [float(-down @ self.rig.cell.tip_contact_force(n)) for n in ("active", "passive")]
+            if min(f) >= self.s.normal_force:
+                break
+            if max(f) > self.s.force_limit:
+                raise Abort("adjust", f"tip force {max(f):.1f} N above the limit while pressing")
+            if self.t > t_end:
+                raise Abort("adjust", "normal force not reached in time")
+            T = se3.make(p=down * 2e-4) @ T
+            self._move("adjust", T)
+            self._sleep("adjust", 0.02)
+        self._event("adjust", "pressed", forces=np.round(f, 2).tolist())
+        return self.rig.arm.pose()
+
+    # ---- phase 4: feeding (Sec. IV-C) ------------------------------------------------------
+    def _feed_velocity(self) -> float:
+        axis_W = self.rig.arm.pose()[:3, :3][:, 2]
+        axis_S = self.rig.cell.T_S_W[:3, :3] @ axis_W  # the spin sense that moves sheets towards the passive tip
+        speed = math.radians(self.s.roll_speed_deg_s)
+        return -math.copysign(speed, axis_S[1]) if abs(axis_S[1]) > 1e-9 else speed
+
+    def _tip_axis_W(self, name: str, r: TactileReading) -> NDArray[np.float64]:
+        T_W_C = self.rig.arm.pose() @ r.T_E_C
+        return T_W_C[:3, :3] @ self.model.membrane.centre + T_W_C[:3, 3]
+
+    def _count(self, r: TactileReading, feed_dir_W: NDArray[np.float64]) -> int:
+        """Sheet edges in the active tip's frame -> position along the feed, measured from the
+        tip's axis (a sheet whose edge has rolled past the axis is held) -> counter."""
+        h, w = self.model.image_shape
+        ids = cv2.resize(r.object_id, (w, h), interpolation=cv2.INTER_NEAREST)
+        boxes = sheet_boxes(ids, self.contact_mask(r))
+        along = np.zeros((0, 2))
+        if boxes:
+            bp = self.model.backproject(np.array([((b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2) for b in boxes]))
+            T_W_C = self.rig.arm.pose() @ r.T_E_C
+            p_W = bp.points[bp.valid] @ T_W_C[:3, :3].T + T_W_C[:3, 3]
+            along = np.column_stack([(p_W - self._tip_axis_W("active", r)) @ feed_dir_W, np.zeros(len(p_W))])
+        return self.counter.update(along)
+
+    def feed(self, T_press: NDArray[np.float64], spacing: float, thickness: float) -> int:
+        rig, s = self.rig, self.s
+        rig.motors["passive"].hold()
+        v = self._feed_velocity()
+        rig.motors["active"].send_velocity(v)
+        r0 = {n: rig.tactile[n].read() for n in ("active", "passive")}
+        feed_dir = self._tip_axis_W("passive", r0["passive"]) - self._tip_axis_W("active", r0["active"])  # sheets roll towards the passive tip
+        feed_dir /= np.linalg.norm(feed_dir)
+        surface_speed = abs(v) * self.model.membrane.radius
+        self.counter = EdgeCounter(direction=(1.0, 0.0), origin=(0.0, 0.0), threshold=HELD_PAST_AXIS, match_px=0.004, merge_px=0.0025, max_missed=10, same_edge=0.0035, back_px=0.001, step=surface_speed / 30)
+        t0, t_end = self.t, self.t + s.feed_timeout_s
+        t_fixed = self.target * s.l_c / surface_speed
+        n_done, next_frame = 0, self.t
+        while True:
+            if self.t > t_end:
+                raise Abort("feed", f"only {n_done} of {self.target} sheets counted before the feed timeout (stalled tip?)")
+            if self.t >= next_frame:  # the tactile stream runs at 30 Hz
+                next_frame += 1 / 30
+                r = rig.tactile["active"].read()
+                if not self._touching({"active": r, "passive": rig.tactile["passive"].read()}) == ["active", "passive"]:
+                    raise Abort("feed", "lost contact while feeding")
+                if len(self.log.tactile_frames) < 600:
+                    self.log.tactile_frames.append(r.depth.copy())
+                n = self._count(r, feed_dir)
+                if s.counting and n > n_done:
+                    self.log.count_at.append(self.t - t0)
+                    self._event("feed", "counted", count=n)
+                    n_done = n
+                    if s.continuous_adjustment:
+                        ca = continuous_adjustment(min(n_done, self.target), thickness, spacing)
+                        self._move("feed", ca.apply(T_press), timeout=2.0)
+                if s.counting and n_done >= self.target:
+                    break
+                if not s.counting and self.t - t0 >= t_fixed:
+                    break
+                if not s.counting and s.continuous_adjustment:
+                    est = min(self.target, int((self.t - t0) / (t_fixed / self.target)))
+                    if est > n_done:
+                        n_done = est
+                        self._move("feed", continuous_adjustment(est, thickness, spacing).apply(T_press), timeout=2.0)
+            self._sleep("feed")
+        rig.motors["active"].send_velocity(0.0)
+        rig.motors["active"].hold()
+        self._event("feed", "stopped", counted=self.counter.count, feed_s=round(self.t - t0, 3))
+        return self.counter.count
+
+    # ---- phase 5/6: grasp and lift -------------------------------------------------------
+    def grasp_and_lift(self, lift: float = 0.05) -> None:
+        rig = self.rig
+        rig.cell.enable_grasp_contacts()
+        rig.gripper.send(0.0, force_limit=60.0)
+        t_end, last = self.t + 3.0, np.inf
+        while self.t < t_end:  # until the fingers stop closing
+            self._sleep("grasp", 0.05)
+            w = rig.gripper.read().width
+            if abs(last - w) < 1e-5:
+                break
+            last = w
+        self._event("grasp", "closed", width_mm=round(rig.gripper.read().width * 1e3, 2))
+        self._move("lift", se3.make(p=[0.0, 0.0, lift]) @ rig.arm.pose())
+        self._event("lift", "lifted")
+
+
+def episode_summary(result: dict[str, Any]) -> dict[str, Any]:
+    """SR = 1 - |grasped - target| / target (Sec. V-D); pages per minute over the robot time."""
+    g, n = result["grasped"], result["target"]
+    result["success_rate"] = max(0.0, 1 - abs(g - n) / n)
+    result["ppm"] = 60.0 * g / result["robot_time_s"] if result["robot_time_s"] > 0 else 0.0
+    return result
+
