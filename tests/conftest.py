@@ -22,3 +22,22 @@ def offset_model(model):
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+@pytest.fixture
+def make_episode_setup():
+    """A simulated cell, its wrist camera and a strategy ready to run, closed afterwards."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from rotipbot.sim.episode import EpisodeConfig, _setup
+
+    made = []
+
+    def make(**kw):
+        setup = _setup(EpisodeConfig(**kw))
+        made.append(setup)
+        return setup
+
+    yield make
+    for rig, camera, *_ in made:
+        camera.disconnect()
+        rig.close()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import numpy as np
 import typer
@@ -13,7 +13,12 @@ from rich.progress import track
 from rich.table import Table
 
 from rotipbot.exceptions import CalibrationDataError, RotipbotError
-from rotipbot.sensor.calibration import DEFAULT_SENSOR, load_calibration, save_calibration, shipped_sensors
+from rotipbot.sensor.calibration import (
+    DEFAULT_SENSOR,
+    load_calibration,
+    save_calibration,
+    shipped_sensors,
+)
 
 app = typer.Typer(help="RoTipBot: thin, flexible object handling with rotatable tactile fingertips.", no_args_is_help=True)
 bench = typer.Typer(help="Reproduce the paper's measurements; each writes JSON and PNG into --out.", no_args_is_help=True)
@@ -67,7 +72,11 @@ def bench_plane(
     segmenter: Annotated[str, typer.Option(help="for images: learned (the shipped model) or classical")] = "learned",
 ) -> None:
     """Plane-estimation sweep, -45..45 deg (paper Sec. V-B-1, Fig. 9)."""
-    from rotipbot.experiments.plane import PlaneSweepConfig, run_plane_sweep, write_plane_results
+    from rotipbot.experiments.plane import (
+        PlaneSweepConfig,
+        run_plane_sweep,
+        write_plane_results,
+    )
     from rotipbot.tactile.optics import load_optics
 
     if source not in ("geometry", "images"):
@@ -101,7 +110,11 @@ def bench_sim_speed(
     seed: Annotated[int, typer.Option(help="Seed of the stack placement.")] = 0,
 ) -> None:
     """Real-time factor for 1/5/10/15-sheet stacks, a 10-sheet episode, reduced-vs-full fidelity."""
-    from rotipbot.experiments.sim_speed import SimSpeedConfig, run_sim_speed, write_sim_speed
+    from rotipbot.experiments.sim_speed import (
+        SimSpeedConfig,
+        run_sim_speed,
+        write_sim_speed,
+    )
 
     result = _run(run_sim_speed, SimSpeedConfig(seed=seed), progress=_progress("simulating"))
     json_path, png_path = write_sim_speed(result, out)
@@ -129,7 +142,12 @@ def bench_squeeze(
     seed: Annotated[int, typer.Option(help="Seed of the stack placement.")] = 0,
 ) -> None:
     """Squeezing force by location and sheets fed in 5 s (paper Figs. 7-8, Appendix C)."""
-    from rotipbot.experiments.squeeze import LABELS, SqueezeConfig, run_squeeze, write_squeeze
+    from rotipbot.experiments.squeeze import (
+        LABELS,
+        SqueezeConfig,
+        run_squeeze,
+        write_squeeze,
+    )
 
     result = _run(run_squeeze, SqueezeConfig(seed=seed), progress=_progress("squeezing"))
     json_path, png_path = write_squeeze(result, out)
@@ -168,8 +186,8 @@ def train_segmentation_cmd(
     epochs: int = 4,
     batch_size: int = 8,
     optimizer: Annotated[str, typer.Option(help="adam (default) or sgd-paper (Appendix A: SGD, lr 1e-5, momentum 0.9, wd 5e-4)")] = "adam",
-    lr: Optional[float] = None,
-    limit: Annotated[Optional[int], typer.Option(help="Use only this many training images.")] = None,
+    lr: float | None = None,
+    limit: Annotated[int | None, typer.Option(help="Use only this many training images.")] = None,
     seed: int = 0,
 ) -> None:
     """DeepLabV3+ contact segmentation, cross-entropy, exported to ONNX."""
@@ -201,12 +219,15 @@ def train_edges_cmd(
 def bench_segmentation(
     out: OutDir = Path("results/segmentation"),
     data_dir: Annotated[Path, typer.Option("--data", help="Dataset from `rotipbot data segmentation`.")] = Path("results/data/segmentation"),
-    model: Annotated[Optional[list[Path]], typer.Option(help="ONNX model(s) to compare; default: the shipped one.")] = None,
+    model: Annotated[list[Path] | None, typer.Option(help="ONNX model(s) to compare; default: the shipped one.")] = None,
     calibration: CalibrationOpt = DEFAULT_SENSOR,
-    limit: Optional[int] = None,
+    limit: int | None = None,
 ) -> None:
     """Held-out mIoU and frames/s of each segmenter (Appendix A, Table VII)."""
-    from rotipbot.experiments.segmentation import run_segmentation_bench, write_segmentation
+    from rotipbot.experiments.segmentation import (
+        run_segmentation_bench,
+        write_segmentation,
+    )
     from rotipbot.perception.learned import shipped_model
     from rotipbot.tactile import TactileRenderer, load_optics
 
@@ -223,7 +244,7 @@ def bench_segmentation(
     console.print(f"paper: {result['paper']}; wrote {json_path} and {png_path}")
 
 
-def _detector(path: Optional[Path]):
+def _detector(path: Path | None):
     from rotipbot.perception.edges import OnnxEdgeDetector
 
     return _run(OnnxEdgeDetector, path)
@@ -233,7 +254,7 @@ def _detector(path: Optional[Path]):
 def bench_edges(
     out: OutDir = Path("results/edges"),
     calibration: CalibrationOpt = DEFAULT_SENSOR,
-    model: Annotated[Optional[Path], typer.Option(help="ONNX detector; default: the shipped one.")] = None,
+    model: Annotated[Path | None, typer.Option(help="ONNX detector; default: the shipped one.")] = None,
     sequences: Annotated[int, typer.Option(help="Held-out sequences per material and speed (12 frames each).")] = 8,
     seed: int = 1000,
 ) -> None:
@@ -257,7 +278,7 @@ def bench_edges(
 def bench_counting(
     out: OutDir = Path("results/counting"),
     calibration: CalibrationOpt = DEFAULT_SENSOR,
-    model: Annotated[Optional[Path], typer.Option(help="ONNX detector; default: the shipped one.")] = None,
+    model: Annotated[Path | None, typer.Option(help="ONNX detector; default: the shipped one.")] = None,
     sequences: Annotated[int, typer.Option(help="Complete feedings (1-4 sheets) per material and speed.")] = 10,
     seed: int = 2000,
 ) -> None:
@@ -275,6 +296,79 @@ def bench_counting(
         table.add_row(mat, *[f"{100 * by[s]['accuracy']:.0f} % ({100 * by[s]['sheet_accuracy']:.0f} %)" for s in speeds], f"{100 * result['paper'][mat]:.0f} %")
     console.print(table)
     console.print(f"wrote {json_path} and {png_path}")
+
+
+Workers = Annotated[int, typer.Option("--workers", "-j", help="Episodes run in this many local processes (results are identical).")]
+Quick = Annotated[bool, typer.Option("--quick", help="Fewer, shorter episodes (the bench all --quick budget).")]
+
+
+def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int) -> dict:
+    """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json."""
+    from rotipbot._atomic import write_json
+    from rotipbot.experiments import system
+
+    jobs = getattr(system, f"{name}_jobs")(quick, seed)
+    results = system.run_jobs(jobs, out, workers, progress=_progress(f"{name}: {len(jobs)} episodes"))
+    summary = getattr(system, f"summarise_{name}")(jobs, results)
+    summary.update(quick=quick, seed=seed, wall_s=sum(r.get("wall_s", 0.0) for r in results))
+    write_json(out / f"{name}.json", summary)
+    if name == "feeding":
+        system.plot_feeding(summary, out / "feeding.png")
+    console.print(system.markdown_report({name: summary}))
+    console.print(f"wrote {out / (name + '.json')}")
+    return summary
+
+
+for _name, _doc in (
+    ("contact", "Two-finger contact by method, 5 deg vision noise (paper Table II)."),
+    ("feeding", "Feed time per sheet with and without continuous adjustment (Table III, Fig. 12)."),
+    ("grasp", "SR and PPM per material and stand tilt, RoTipBot vs baselines (Table IV)."),
+    ("ablation", "RoTipBot, TAS, S, rigid tips, TacRot-like tip (Table VI)."),
+):
+
+    def _cmd(out: OutDir = Path(f"results/{_name}"), quick: Quick = False, workers: Workers = 1, seed: int = 0, _n: str = _name) -> None:
+        _run(_system_bench, _n, out, quick, workers, seed)
+
+    _cmd.__doc__ = _doc
+    bench.command(_name)(_cmd)
+
+
+@bench.command("all")
+def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: Workers = 1, seed: int = 0) -> None:
+    """Every system bench, then one Markdown report beside the paper's numbers."""
+    import time
+
+    from rotipbot._atomic import write_atomic
+    from rotipbot.experiments.system import markdown_report
+
+    t0 = time.perf_counter()
+    sections = {n: _run(_system_bench, n, out / n, quick, workers, seed) for n in ("contact", "feeding", "grasp", "ablation")}
+    report = markdown_report(sections) + f"\nTotal wall time: {time.perf_counter() - t0:.0f} s ({'--quick' if quick else 'full'}, {workers} worker(s)).\n"
+    write_atomic(out / "report.md", lambda p: p.write_text(report))
+    console.print(f"wrote {out / 'report.md'}")
+
+
+@app.command("demo")
+def demo(
+    out: OutDir = Path("results/demo"),
+    sheets: int = 10,
+    material: str = "printer",
+    tilt: Annotated[float, typer.Option(help="Stand tilt (deg).")] = 0.0,
+    seed: int = 0,
+) -> None:
+    """One full simulated episode: vision, tactile adjustment, counted feeding, grasp; video + report."""
+    from rotipbot.experiments.demo import run_demo
+    from rotipbot.sim.episode import EpisodeConfig
+
+    def show(e: dict) -> None:
+        extra = {k: v for k, v in e.items() if k not in ("t", "phase", "what")}
+        console.print(f"[dim]{e['t']:6.2f} s[/] [bold]{e['phase']:8s}[/] {e['what']} {extra if extra else ''}")
+
+    console.print(f"episode: {sheets} {material} sheets at {tilt} deg, target {sheets} (simulated time; wall time is longer)")
+    res = _run(run_demo, out, EpisodeConfig(material=material, n_sheets=sheets, target=sheets, stand_tilt_deg=tilt, seed=seed), show)
+    status = f"[red]aborted in {res['aborted']['phase']}: {res['aborted']['reason']}[/]" if res["aborted"] else "[green]completed[/]"
+    console.print(f"{status}: counted {res['counted']}, grasped {res['grasped']} -> SR {res['success_rate']:.2f}, {res['ppm']:.1f} pages/min over {res['robot_time_s']:.1f} s robot time ({res['wall_s']:.0f} s wall)")
+    console.print(f"wrote {out / 'report.md'}, {', '.join(res['files'].values())}")
 
 
 @data.command("segmentation")

@@ -1,7 +1,12 @@
 import numpy as np
 import pytest
 
-from rotipbot.experiments.edges import average_precision, count_sequence, detection_scores, iou_matrix
+from rotipbot.experiments.edges import (
+    average_precision,
+    count_sequence,
+    detection_scores,
+    iou_matrix,
+)
 from rotipbot.perception.edges import Detection
 from rotipbot.tactile import TactileRenderer, load_optics
 from rotipbot.tactile.datasets import feeding_sequence

@@ -2,7 +2,11 @@ import json
 
 import numpy as np
 
-from rotipbot.experiments.plane import PlaneSweepConfig, run_plane_sweep, write_plane_results
+from rotipbot.experiments.plane import (
+    PlaneSweepConfig,
+    run_plane_sweep,
+    write_plane_results,
+)
 
 
 def test_sweep_meets_paper_and_writes_results(model, tmp_path):

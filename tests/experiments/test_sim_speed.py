@@ -1,6 +1,10 @@
 import json
 
-from rotipbot.experiments.sim_speed import SimSpeedConfig, run_sim_speed, write_sim_speed
+from rotipbot.experiments.sim_speed import (
+    SimSpeedConfig,
+    run_sim_speed,
+    write_sim_speed,
+)
 
 
 def test_sim_speed_small_run_writes_results(tmp_path):

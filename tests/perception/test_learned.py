@@ -1,7 +1,12 @@
 import numpy as np
 import pytest
 
-from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, miou, shipped_model
+from rotipbot.perception.learned import (
+    ModelNotFoundError,
+    OnnxSegmenter,
+    miou,
+    shipped_model,
+)
 from rotipbot.sensor.synthetic import plane_press_mask
 from rotipbot.tactile import TactileRenderer, load_optics, scenes
 

@@ -4,7 +4,11 @@ import numpy as np
 import pytest
 
 from rotipbot.exceptions import CalibrationDataError
-from rotipbot.sensor.calibrate import calibrate_intrinsics, calibrate_offsets, load_offset_data
+from rotipbot.sensor.calibrate import (
+    calibrate_intrinsics,
+    calibrate_offsets,
+    load_offset_data,
+)
 from rotipbot.sensor.synthetic import calibration_set, write_calibration_set
 
 

@@ -1,6 +1,7 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
-from dataclasses import replace
 
 from rotipbot.exceptions import CalibrationError, InvalidInputError
 from rotipbot.sensor import Membrane

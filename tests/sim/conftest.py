@@ -4,8 +4,8 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from rotipbot.sim.cell import CellConfig  # noqa: E402
-from rotipbot.sim.scenarios import PressRoll, SimRig, press  # noqa: E402
+from rotipbot.sim.cell import CellConfig
+from rotipbot.sim.scenarios import PressRoll, SimRig, press
 
 
 @pytest.fixture

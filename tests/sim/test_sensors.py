@@ -22,9 +22,8 @@ def test_tactile_empty_in_free_air(make_rig):
 def test_rgbd_sees_the_aruco_marker(make_rig):
     import cv2
 
-    from rotipbot.sim.devices import SimRGBDCamera
-
     from rotipbot.sim.cell import MARKER_POS_S
+    from rotipbot.sim.devices import SimRGBDCamera
     from rotipbot.sim.scenarios import camera_view_pose, move_to
 
     rig = make_rig(n_sheets=2)

@@ -1,12 +1,17 @@
 import hashlib
 
-import pytest
-
 import cv2
 import numpy as np
 
 from rotipbot.tactile import load_optics
-from rotipbot.tactile.datasets import EdgeSetConfig, SegmentationSetConfig, edge_sequence, feeding_sequence, write_edge_set, write_segmentation_set
+from rotipbot.tactile.datasets import (
+    EdgeSetConfig,
+    SegmentationSetConfig,
+    edge_sequence,
+    feeding_sequence,
+    write_edge_set,
+    write_segmentation_set,
+)
 from rotipbot.tactile.render import TactileRenderer
 
 

@@ -78,7 +78,7 @@ def test_fast_spin_blurs(model, renderer):
     renderer_noiseless = TactileRenderer(model, replace(load_optics("rotip_default"), noise_std=0.0))
     still = renderer_noiseless.render(c.depth).image[win].astype(float)
     fast = renderer_noiseless.render(c.depth, spin_rate=math.radians(360)).image[win].astype(float)
-    sharp = lambda img: np.abs(np.diff(img, axis=1)).max()  # noqa: E731
+    sharp = lambda img: np.abs(np.diff(img, axis=1)).max()
     assert sharp(fast) < 0.7 * sharp(still)  # 12 deg of turn during the exposure smear the rim
 
 

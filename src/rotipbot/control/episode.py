@@ -19,7 +19,10 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from rotipbot.control.adjustment import align_reference_to_contact, continuous_adjustment
+from rotipbot.control.adjustment import (
+    align_reference_to_contact,
+    continuous_adjustment,
+)
 from rotipbot.exceptions import PlaneFitError, RotipbotError
 from rotipbot.geometry import rotation_about, se3
 from rotipbot.hardware.interfaces import ProtectiveStopError, TactileReading
@@ -60,6 +63,7 @@ class Strategy:
     vision_noise_deg: float = 0.0  # std of an orientation error added to the vision estimate
     vision_noise_mm: float = 0.0
     max_alignments: int = 6
+    compliance_creep: float = 0.0015  # m pressed on after the first touch (about 3 N into the elastomer)
     phase_timeout_s: float = 20.0
     feed_timeout_s: float = 40.0
     l_c: float = 0.015  # m from the active tip to the corner: the fixed-time feed length per sheet
@@ -183,6 +187,19 @@ class Episode:
                 raise Abort(phase, str(exc)) from exc
             self._sleep(phase)
 
+    def _creep(self, touching: list[str]) -> list[str]:
+        """The membrane is soft: after the first touch, press on by up to ``compliance_creep``
+        (a few newtons) to see whether the other tip meets the surface too."""
+        T = self.rig.arm.pose()
+        step = 1e-4
+        for i in range(int(self.s.compliance_creep / step)):
+            if len(touching) == 2:
+                break
+            self.rig.arm.send_pose(T @ se3.make(p=[0.0, 0.0, step * (i + 1)]))
+            self._sleep("adjust", 0.01)
+            touching = self._touching(self._contacts())
+        return touching
+
     def tactile_adjustment(self, T_W_T: NDArray[np.float64]) -> NDArray[np.float64]:
         """Algorithm 1: align the reference to the touched surface until both tips touch."""
         T_ref = T_W_T
@@ -190,6 +207,7 @@ class Episode:
             T_pre = T_ref @ se3.make(p=[0.0, 0.0, -self.s.pre_contact_offset])
             self._move("approach", T_pre)
             touching = self._servo_to("adjust", T_ref @ se3.make(p=[0.0, 0.0, 0.02]))
+            touching = self._creep(touching)
             self._event("adjust", "contact", tips=touching, iteration=k)
             if len(touching) == 2:
                 return self.rig.arm.pose()
@@ -297,7 +315,7 @@ class Episode:
         return self.counter.count
 
     # ---- phase 5/6: grasp and lift -------------------------------------------------------
-    def grasp_and_lift(self, lift: float = 0.05) -> None:
+    def grasp(self) -> None:
         rig = self.rig
         rig.cell.enable_grasp_contacts()
         rig.gripper.send(0.0, force_limit=60.0)
@@ -309,7 +327,9 @@ class Episode:
                 break
             last = w
         self._event("grasp", "closed", width_mm=round(rig.gripper.read().width * 1e3, 2))
-        self._move("lift", se3.make(p=[0.0, 0.0, lift]) @ rig.arm.pose())
+
+    def lift(self, height: float = 0.05) -> None:
+        self._move("lift", se3.make(p=[0.0, 0.0, height]) @ self.rig.arm.pose())
         self._event("lift", "lifted")
 
 

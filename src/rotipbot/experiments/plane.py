@@ -21,10 +21,10 @@ from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.geometry import angle_between, rotation_about, se3
 from rotipbot.perception import estimate_contact_plane
+from rotipbot.perception.segmentation import ClassicalSegmenter
 from rotipbot.sensor.model import RoTipModel
 from rotipbot.sensor.mount import FingerMount
 from rotipbot.sensor.synthetic import MaskImperfections, perturb_mask, plane_press_mask
-from rotipbot.perception.segmentation import ClassicalSegmenter
 from rotipbot.tactile import scenes
 from rotipbot.tactile.optics import Optics
 from rotipbot.tactile.render import TactileRenderer

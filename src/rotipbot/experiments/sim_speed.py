@@ -97,7 +97,7 @@ def run_sim_speed(cfg: SimSpeedConfig = SimSpeedConfig(), progress: Callable[[It
             r = _feed(cell_cfg, cfg.fidelity_roll_time)
         out["runs"][f"{kind}-{n}"] = r
     red, full = out["runs"][f"reduced-{cfg.fidelity_sheets}"], out["runs"][f"full-{cfg.fidelity_sheets}"]
-    moved = lambda r: [i for i, d in enumerate(r["edge_travel_mm"]) if abs(d) > cfg.moved_threshold * 1e3]  # noqa: E731
+    moved = lambda r: [i for i, d in enumerate(r["edge_travel_mm"]) if abs(d) > cfg.moved_threshold * 1e3]
     top = cfg.fidelity_sheets - 1
     fid = {
         "scenario": f"{cfg.fidelity_sheets} {cfg.fidelity_material} sheets on a stand with friction {cfg.fidelity_stand_friction}, press 4 N, roll {cfg.fidelity_roll_time} s at 90 deg/s",

@@ -3,4 +3,4 @@
 from rotipbot.geometry import se3
 from rotipbot.geometry.rotations import align, angle_between, rotation_about
 
-__all__ = ["se3", "align", "angle_between", "rotation_about"]
+__all__ = ["align", "angle_between", "rotation_about", "se3"]

@@ -41,7 +41,7 @@ class Device(abc.ABC):
         if not self.is_connected:
             raise DeviceNotConnectedError(f"{type(self).__name__} is not connected: call connect() first")
 
-    def __enter__(self) -> "Device":
+    def __enter__(self) -> Device:
         self.connect()
         return self
 

@@ -172,7 +172,7 @@ def train_segmentation(
         "image_shape": [480, 640], "normalisation": "ImageNet mean/std on RGB 0-255", "classes": ["background", "contact"],
         "optimizer": optimizer, "lr": lr or (PAPER_SGD["lr"] if optimizer == "sgd-paper" else 1e-3),
         "schedule": "cosine" if schedule is not None else "constant", "epochs": epochs,
-        "batch_size": batch_size, "seed": seed, "train_images": int(len(x)), "train_seconds": train_s,
+        "batch_size": batch_size, "seed": seed, "train_images": len(x), "train_seconds": train_s,
         "loss_first": losses[0] if losses else None, "loss_last": losses[-1] if losses else None, "data": str(data),
     }
     write_json(out.with_suffix(".json"), card)

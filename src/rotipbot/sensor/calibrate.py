@@ -21,7 +21,11 @@ from scipy.optimize import least_squares
 
 from rotipbot.exceptions import CalibrationDataError
 from rotipbot.geometry.checks import unit_vector
-from rotipbot.perception.contact_plane import boundary_pixels, check_mask, estimate_contact_plane
+from rotipbot.perception.contact_plane import (
+    boundary_pixels,
+    check_mask,
+    estimate_contact_plane,
+)
 from rotipbot.perception.plane_fit import fit_plane_lstsq
 from rotipbot.sensor.model import Intrinsics, RoTipModel
 from rotipbot.sensor.synthetic import CHECKER_PATTERN
@@ -174,4 +178,4 @@ def load_offset_data(manifest: str | os.PathLike[str]) -> tuple[list[NDArray[np.
     return vertical, tilted
 
 
-__all__ = ["load_offset_data", "read_mask", "IntrinsicsResult", "OffsetsResult", "calibrate_intrinsics", "calibrate_offsets"]
+__all__ = ["IntrinsicsResult", "OffsetsResult", "calibrate_intrinsics", "calibrate_offsets", "load_offset_data", "read_mask"]

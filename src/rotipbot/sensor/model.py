@@ -116,7 +116,7 @@ class RoTipModel:
     def image_shape(self) -> tuple[int, int]:
         return (self.intrinsics.height, self.intrinsics.width)
 
-    def with_offset(self, offset: ArrayLike) -> "RoTipModel":
+    def with_offset(self, offset: ArrayLike) -> RoTipModel:
         o = finite_array(offset, "offset", (3,))
         return replace(self, membrane=replace(self.membrane, offset=tuple(float(v) for v in o)))
 

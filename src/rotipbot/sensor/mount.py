@@ -24,11 +24,11 @@ class FingerMount:
     T_E_tip0: tuple[tuple[float, ...], ...]
 
     @classmethod
-    def from_matrix(cls, T: ArrayLike) -> "FingerMount":
+    def from_matrix(cls, T: ArrayLike) -> FingerMount:
         return cls(tuple(tuple(float(v) for v in row) for row in transform(T, "T_E_tip0")))
 
     @classmethod
-    def at(cls, position: ArrayLike) -> "FingerMount":
+    def at(cls, position: ArrayLike) -> FingerMount:
         """A finger whose spin axis is parallel to the end-effector z-axis."""
         return cls.from_matrix(se3.make(p=position))
 

@@ -201,7 +201,7 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
             parts.append(f'<geom name="sheet{i}_v{j}" type="box" pos="{seg / 2:.9g} 0 0" size="{seg / 2:.9g} {widths[j] / 2:.9g} {h / 2:.9g}" '
                          f'contype="0" conaffinity="0" mass="0" rgba="{_fmt(mat.colour)} 1" group="1"/>')
             if i == N - 1 and cfg.location == "corner" and abs(xs[j] + seg / 2 - MARKER_POS_S[0]) <= seg / 2:
-                parts.append(f'<geom name="marker" type="box" pos="{seg / 2:.9g} 0 {h / 2 + 1e-5:.9g}" size="0.015 0.015 1e-6" '
+                parts.append(f'<geom name="marker" type="box" pos="{seg / 2:.9g} 0 {h / 2 + 2e-4:.9g}" size="0.015 0.015 1e-6" '
                              'material="aruco" contype="0" conaffinity="0" mass="0" group="1"/>')
         parts.append("</body>" * nseg)
         return "".join(parts)

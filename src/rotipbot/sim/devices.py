@@ -32,7 +32,13 @@ from rotipbot.hardware.interfaces import (
     WrenchSensor,
 )
 from rotipbot.sensor.synthetic import membrane_map
-from rotipbot.sim.cell import GRIP_FORCE_RANGE, GRIP_OVERDRIVE, SimCell, _q_of_width, _width_of_q
+from rotipbot.sim.cell import (
+    GRIP_FORCE_RANGE,
+    GRIP_OVERDRIVE,
+    SimCell,
+    _q_of_width,
+    _width_of_q,
+)
 
 
 class SimClock:
@@ -283,6 +289,16 @@ class DepthNoise:
     max_range: float = 3.0
 
 
+def render_view(renderer: mujoco.Renderer, cell: SimCell, camera: str) -> NDArray[np.uint8]:
+    """Render one camera with this renderer's GL context current: another renderer in the
+    process (a video recorder) may have made its own current since."""
+    ctx = getattr(renderer, "_gl_context", None)
+    if ctx is not None:
+        ctx.make_current()
+    renderer.update_scene(cell.data, camera=camera)
+    return renderer.render().copy()
+
+
 class SimRGBDCamera(_SimDevice, RGBDCamera):
     WIDTH, HEIGHT, FOCAL = 640, 480, 615.0
 
@@ -309,8 +325,7 @@ class SimRGBDCamera(_SimDevice, RGBDCamera):
     def read(self) -> RGBDFrame:
         self._require_connected()
         r = self._renderer
-        r.update_scene(self.cell.data, camera="wrist_rgbd")
-        rgb = r.render().copy()
+        rgb = render_view(r, self.cell, "wrist_rgbd")
         r.enable_depth_rendering()
         depth = r.render().astype(np.float32)
         r.disable_depth_rendering()

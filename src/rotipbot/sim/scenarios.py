@@ -10,7 +10,14 @@ from numpy.typing import NDArray
 
 from rotipbot.geometry import rotation_about, se3
 from rotipbot.sim.cell import CAMERA_OFFSET, HALF_SPACING, CellConfig, SimCell
-from rotipbot.sim.devices import SimArm, SimClock, SimGripper, SimTactileSensor, SimTipMotor, SimWrenchSensor
+from rotipbot.sim.devices import (
+    SimArm,
+    SimClock,
+    SimGripper,
+    SimTactileSensor,
+    SimTipMotor,
+    SimWrenchSensor,
+)
 
 
 @dataclass
@@ -26,7 +33,7 @@ class SimRig:
     tactile: dict[str, SimTactileSensor] = field(default_factory=dict)
 
     @classmethod
-    def create(cls, cfg: CellConfig = CellConfig()) -> "SimRig":
+    def create(cls, cfg: CellConfig = CellConfig()) -> SimRig:
         cell = SimCell(cfg)
         rig = cls(
             cell=cell,

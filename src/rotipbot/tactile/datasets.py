@@ -143,7 +143,7 @@ class _Press:
     depth: float
 
     @staticmethod
-    def draw(rng: np.random.Generator) -> "_Press":
+    def draw(rng: np.random.Generator) -> _Press:
         return _Press(_normal(rng, 12.0), rng.uniform(-0.25, 0.25), rng.uniform(0, 2 * math.pi), rng.uniform(0.0012, 0.0022))
 
 

@@ -1,0 +1,77 @@
+"""`rotipbot demo`: one full simulated episode with a video, a strip of tactile frames and a report."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rotipbot._atomic import write_atomic, write_json
+from rotipbot.sim.devices import render_view
+from rotipbot.sim.episode import EpisodeConfig, run_sim_episode
+from rotipbot.sim.record import _write_video
+from rotipbot.tactile import TactileRenderer, load_optics
+
+VIDEO_FPS = 10  # frames grabbed per simulated second
+
+
+def tactile_strip(depths: list[np.ndarray], sensor: str, n: int = 8) -> np.ndarray:
+    """Rendered active-tip frames evenly spaced over the feeding, side by side."""
+    renderer = TactileRenderer(*_sensor(sensor))
+    rng = np.random.default_rng(0)
+    picks = np.linspace(0, len(depths) - 1, min(n, len(depths))).astype(int)
+    frames = [renderer.render(depths[i].astype(np.float32), rng=rng).image[::2, ::2] for i in picks]
+    return np.hstack(frames)
+
+
+def _sensor(name: str):
+    from rotipbot.sensor.calibration import load_calibration
+
+    return load_calibration(name), load_optics(name)
+
+
+def run_demo(out: Path, cfg: EpisodeConfig = EpisodeConfig(), on_event: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    out.mkdir(parents=True, exist_ok=True)
+    frames: list[np.ndarray] = []
+    state: dict[str, Any] = {"renderer": None, "next": 0.0}
+
+    def grab(cell) -> None:
+        if cell.time + 1e-9 < state["next"]:
+            return
+        state["next"] += 1.0 / VIDEO_FPS
+        if state["renderer"] is None:
+            import mujoco  # after rotipbot.sim, which picks the offscreen GL back-end
+
+            state["renderer"] = mujoco.Renderer(cell.model, 360, 480)
+        frames.append(render_view(state["renderer"], cell, "side"))
+
+    res = run_sim_episode(cfg, on_event=on_event, keep=True, on_step=grab)
+    rig, log = res.pop("_rig"), res.pop("_log")
+    if state["renderer"] is not None:
+        state["renderer"].close()
+    rig.close()
+    files = {}
+    if frames:
+        files["video"] = str(write_atomic(out / "episode.gif", lambda p: _write_video(frames, p, ".gif")))
+    if log.tactile_frames:
+        import cv2
+
+        strip = tactile_strip(log.tactile_frames, rig.cell.cfg.sensor)
+        png = cv2.imencode(".png", strip[:, :, ::-1])[1].tobytes()
+        files["tactile_strip"] = str(write_atomic(out / "tactile_strip.png", lambda p: Path(p).write_bytes(png)))
+    res["files"] = files
+    write_json(out / "episode.json", res)
+    lines = [
+        "# RoTipBot demo episode (simulation)", "",
+        f"- {cfg.n_sheets} {cfg.material} sheets, stand tilt {cfg.stand_tilt_deg} deg, target {cfg.target}, seed {cfg.seed}",
+        f"- outcome: {'aborted in ' + res['aborted']['phase'] + ': ' + res['aborted']['reason'] if res['aborted'] else 'completed'}",
+        f"- counted {res['counted']}, grasped {res['grasped']} (ground truth): SR {res['success_rate']:.2f}",
+        f"- robot time {res['robot_time_s']:.1f} s -> {res['ppm']:.1f} pages per minute; wall time {res['wall_s']:.1f} s",
+        f"- count times (s into feeding): {', '.join(f'{t:.2f}' for t in res['count_at_s'])}", "",
+        "| t (s) | phase | event |", "|---|---|---|",
+        *[f"| {e['t']:.2f} | {e['phase']} | {e['what']} |" for e in res["events"]],
+    ]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return res

@@ -1,0 +1,215 @@
+"""The paper's system experiments (Tables II, III, IV, VI) as simulated episodes.
+
+Episodes are independent, seeded and stored one JSON file each under ``DIR/episodes``:
+a bench run again skips what is already there (an interrupted bench resumes), and
+``workers > 1`` spreads episodes over local processes with identical results.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rotipbot._atomic import write_json
+from rotipbot.control.episode import Strategy
+from rotipbot.experiments.figures import pyplot, save_figure
+from rotipbot.sim.episode import EpisodeConfig, run_contact_trial, run_sim_episode
+
+Progress = Callable[[Iterable[Any]], Iterable[Any]]
+
+PAPER_TABLE_II = {"vision": (0.5, 0.3), "vision+force (WA)": (1.0, 0.5), "vision+force": (1.0, 0.55), "vision+force+tactile": (1.0, 1.0)}
+PAPER_TABLE_IV = {  # reported in the paper (SR, PPM) per material, averaged over the tilts
+    "RoTipBot": {"printer": (0.947, 9.8), "coated": (0.92, 9.3), "plastic": (0.963, 9.5)},
+    "RoTipBot (w/o counting)": {"printer": (0.913, 12.0), "coated": (0.887, 11.2), "plastic": (0.937, 11.5)},
+    "FlipBot (reported)": {"printer": (None, 3.4), "coated": (None, 3.4), "plastic": (None, 3.4)},
+    "Flex&Flip (reported)": {"printer": (None, 3.3), "coated": (None, 3.3), "plastic": (None, 3.3)},
+}
+PAPER_TABLE_VI = {"RoTipBot": 0.949, "TAS (no CA)": 0.637, "S (no TA, no CA)": 0.282, "rigid tips": 0.0}
+
+
+def _key(kind: str, cfg: Any) -> str:
+    blob = json.dumps({"kind": kind, **(cfg.to_dict() if hasattr(cfg, "to_dict") else cfg)}, sort_keys=True, default=str)
+    return hashlib.sha1(blob.encode()).hexdigest()[:16]
+
+
+def _run_one(job: tuple[str, Any]) -> dict[str, Any]:
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    kind, cfg = job
+    if kind == "episode":
+        return run_sim_episode(cfg)
+    return run_contact_trial(*cfg)
+
+
+def run_jobs(jobs: list[tuple[str, Any]], out: Path, workers: int = 1, progress: Progress = lambda x: x) -> list[dict[str, Any]]:
+    """Every job's result, from ``out/episodes`` where it exists, else run (in ``workers`` processes)."""
+    folder = out / "episodes"
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = [folder / f"{_key(*j)}.json" for j in jobs]
+    todo = [i for i, p in enumerate(paths) if not p.is_file()]
+    if workers > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            for i, res in zip(todo, progress(pool.map(_run_one, [jobs[i] for i in todo]))):
+                write_json(paths[i], res)
+    else:
+        for i in progress(todo):
+            write_json(paths[i], _run_one(jobs[i]))
+    return [json.loads(p.read_text()) for p in paths]
+
+
+def _mean(xs: list[float]) -> float:
+    return float(np.mean(xs)) if xs else float("nan")
+
+
+# ---- Table IV: against the state of the art ------------------------------------------------
+GRASP_METHODS = ("RoTipBot", "RoTipBot (w/o counting)", "single sheet per closure")
+
+
+def grasp_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
+    """Each method x material x tilt; the single-sheet baseline (FlipBot / Flex&Flip are
+    limited to one page per grasp closure) grasps one sheet per episode."""
+    reps, n = (1, 3) if quick else (10, 10)
+    tilts = (0.0, 60.0) if quick else (0.0, 30.0, 60.0)
+    strategies = {"RoTipBot": (Strategy(), n), "RoTipBot (w/o counting)": (Strategy(counting=False), n), "single sheet per closure": (Strategy(), 1)}
+    return [
+        ("episode", EpisodeConfig(material=material, n_sheets=n, target=target, stand_tilt_deg=tilt, strategy=strategy, seed=seed + r))
+        for strategy, target in strategies.values() for material in ("printer", "coated", "plastic") for tilt in tilts for r in range(reps)
+    ]
+
+
+def summarise_grasp(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
+    rows: dict[str, Any] = {m: {} for m in GRASP_METHODS}
+    for (_, cfg), res in zip(jobs, results):
+        name = _method_of(cfg)
+        cell = rows[name].setdefault(cfg.material, {}).setdefault(str(int(cfg.stand_tilt_deg)), {"sr": [], "ppm": []})
+        cell["sr"].append(res["success_rate"])
+        cell["ppm"].append(res["ppm"])
+    for name, by_mat in rows.items():
+        for mat, by_tilt in by_mat.items():
+            for tilt, c in by_tilt.items():
+                by_tilt[tilt] = {"sr": _mean(c["sr"]), "ppm": _mean(c["ppm"]), "episodes": len(c["sr"])}
+    return {"methods": rows, "paper": {k: {m: {"sr": v[0], "ppm": v[1]} for m, v in d.items()} for k, d in PAPER_TABLE_IV.items()}}
+
+
+def _method_of(cfg: EpisodeConfig) -> str:
+    if cfg.target == 1:
+        return "single sheet per closure"
+    return "RoTipBot" if cfg.strategy.counting else "RoTipBot (w/o counting)"
+
+
+# ---- Table VI: ablation ------------------------------------------------------------------
+ABLATIONS = {
+    "RoTipBot": ("rotip", Strategy(vision_noise_deg=3.0)),
+    "TAS (no CA)": ("rotip", Strategy(vision_noise_deg=3.0, continuous_adjustment=False)),
+    "S (no TA, no CA)": ("rotip", Strategy(vision_noise_deg=3.0, continuous_adjustment=False, tactile_adjustment=False)),
+    "rigid tips": ("rigid", Strategy(vision_noise_deg=3.0)),
+    "TacRot-like (+-720 deg)": ("tacrot", Strategy(vision_noise_deg=3.0)),
+}
+
+
+def ablation_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
+    reps, n = (2, 5) if quick else (10, 10)
+    return [("episode", EpisodeConfig(n_sheets=n, target=n, tip=tip, strategy=s, seed=seed + r)) for _name, (tip, s) in ABLATIONS.items() for r in range(reps)]
+
+
+def summarise_ablation(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
+    rows: dict[str, Any] = {}
+    for (_, cfg), res in zip(jobs, results):
+        name = next(k for k, (tip, s) in ABLATIONS.items() if tip == cfg.tip and s == cfg.strategy)
+        rows.setdefault(name, []).append(res)
+    out = {}
+    for name, rs in rows.items():
+        out[name] = {"sr": _mean([r["success_rate"] for r in rs]), "episodes": len(rs), "aborts": [r["aborted"] for r in rs if r["aborted"]], "paper_sr": PAPER_TABLE_VI.get(name)}
+    return {"variants": out}
+
+
+# ---- Table III / Fig. 12: continuous adjustment -------------------------------------------
+def feeding_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
+    n, reps = (8, 1) if quick else (15, 3)
+    return [("episode", EpisodeConfig(n_sheets=n, target=n, strategy=Strategy(continuous_adjustment=ca), seed=seed + r)) for ca in (True, False) for r in range(reps)]
+
+
+def summarise_feeding(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for (_, cfg), res in zip(jobs, results):
+        name = "w/ CA" if cfg.strategy.continuous_adjustment else "w/o CA"
+        t = [0.0, *res["count_at_s"]]
+        out.setdefault(name, {"per_sheet_s": [], "fed": [], "aborts": []})
+        out[name]["per_sheet_s"].append(np.diff(t).tolist())
+        out[name]["fed"].append(res["grasped"])
+        if res["aborted"]:
+            out[name]["aborts"].append(res["aborted"])
+    return {"variants": out, "paper": "w/ CA about 0.8-1.0 s per sheet throughout; w/o CA slower, failing beyond six sheets"}
+
+
+def plot_feeding(result: dict[str, Any], path: Path) -> Path:
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for k, (name, v) in enumerate(result["variants"].items()):
+        per = v["per_sheet_s"]
+        n = max((len(p) for p in per), default=0)
+        data = [[p[i] for p in per if len(p) > i] for i in range(n)]
+        if data:
+            ax.boxplot(data, positions=np.arange(1, n + 1) + (k - 0.5) * 0.35, widths=0.3, patch_artist=True, boxprops={"facecolor": f"C{k}"}, manage_ticks=False)
+            ax.plot([], [], color=f"C{k}", lw=6, label=name)
+    ax.set(xlabel="sheet", ylabel="feed time (s)", title="Feed time per sheet (Table III / Fig. 12)")
+    ax.legend()
+    return save_figure(fig, path, dpi=110)
+
+
+# ---- Table II: two-finger contact -------------------------------------------------------------
+CONTACT_METHODS = ("vision", "vision+force", "vision+force+tactile")
+
+
+def contact_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
+    trials = 4 if quick else 20
+    return [("contact", (m, seed + t, 5.0)) for m in CONTACT_METHODS for t in range(trials)]
+
+
+def summarise_contact(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for (_, (method, _, _)), res in zip(jobs, results):
+        out.setdefault(method, []).append(res)
+    return {
+        "methods": {m: {"one_finger_sr": _mean([r["one_finger"] for r in rs]), "two_finger_sr": _mean([r["two_finger"] for r in rs]), "trials": len(rs), "paper": PAPER_TABLE_II.get(m)} for m, rs in out.items()},
+        "vision_noise_deg": 5.0,
+    }
+
+
+def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
+    lines = ["# RoTipBot in simulation: our numbers beside the paper's", ""]
+    if "contact" in sections:
+        lines += ["## Two-finger contact (Table II)", "", "| method | one-finger SR | two-finger SR | paper |", "|---|---|---|---|"]
+        for m, r in sections["contact"]["methods"].items():
+            lines.append(f"| {m} | {r['one_finger_sr']:.2f} | {r['two_finger_sr']:.2f} | {r['paper']} |")
+        lines.append("")
+    if "feeding" in sections:
+        lines += ["## Continuous adjustment (Table III)", "", "| variant | mean s per sheet | sheets fed | aborts |", "|---|---|---|---|"]
+        for m, r in sections["feeding"]["variants"].items():
+            flat = [x for p in r["per_sheet_s"] for x in p]
+            lines.append(f"| {m} | {_mean(flat):.2f} | {r['fed']} | {len(r['aborts'])} |")
+        lines += ["", f"paper: {sections['feeding']['paper']}", ""]
+    if "grasp" in sections:
+        lines += ["## Against the state of the art (Table IV)", "", "| method | material | tilt | SR | PPM |", "|---|---|---|---|---|"]
+        for m, by_mat in sections["grasp"]["methods"].items():
+            for mat, by_tilt in by_mat.items():
+                for tilt, c in by_tilt.items():
+                    lines.append(f"| {m} | {mat} | {tilt} | {c['sr']:.2f} | {c['ppm']:.1f} |")
+        lines += ["", "Paper (SR, PPM):", ""]
+        for m, d in sections["grasp"]["paper"].items():
+            lines.append(f"- {m}: " + ", ".join(f"{mat} {v['sr']} / {v['ppm']}" for mat, v in d.items()))
+        lines.append("")
+    if "ablation" in sections:
+        lines += ["## Ablation (Table VI)", "", "| variant | SR | paper SR | episodes |", "|---|---|---|---|"]
+        for m, r in sections["ablation"]["variants"].items():
+            lines.append(f"| {m} | {r['sr']:.2f} | {r['paper_sr']} | {r['episodes']} |")
+        lines.append("")
+    return "\n".join(lines) + "\n"
+

@@ -1,0 +1,42 @@
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from rotipbot.control.episode import Strategy
+from rotipbot.sim.episode import EpisodeConfig, run_contact_trial, run_sim_episode
+
+
+def test_short_episode_end_to_end():
+    """3 printer sheets: two-finger contact, counting stops at the target, the sheets are pinched."""
+    r = run_sim_episode(EpisodeConfig(n_sheets=3, target=3, seed=0))
+    assert r["aborted"] is None, r["aborted"]
+    assert r["two_finger_contact"]
+    assert r["counted"] == 3  # the counter stopped the feed at the target
+    assert r["grasped"] >= 2 and r["success_rate"] >= 2 / 3  # ground truth from the simulator
+    phases = [e["phase"] for e in r["events"]]
+    assert phases.index("vision") < phases.index("adjust") < phases.index("feed") < phases.index("grasp")
+    assert r["ppm"] > 0 and np.isfinite(r["robot_time_s"])
+
+
+def test_algorithm_1_reaches_two_finger_contact_from_a_tilted_start():
+    """5 deg of vision error tilts the approach; vision alone touches with one finger only."""
+    assert run_contact_trial("vision+force+tactile", seed=1)["two_finger"]
+    assert not run_contact_trial("vision", seed=1)["two_finger"]
+
+
+def test_continuous_adjustment_matches_the_counted_sheets():
+    from rotipbot.control.adjustment import continuous_adjustment
+
+    a = [continuous_adjustment(n, 1e-4, 0.045) for n in range(11)]
+    assert all(x.beta < y.beta for x, y in zip(a, a[1:]))  # the fingers tilt further as n grows
+
+
+@pytest.mark.parametrize("fault, phase", [("occlude_marker", "vision"), ("stall_tip", "feed")])
+def test_faults_end_in_a_clean_abort_with_the_reason(fault, phase):
+    r = run_sim_episode(EpisodeConfig(n_sheets=2, target=2, strategy=Strategy(feed_timeout_s=2.0), **{fault: True}))
+    assert r["aborted"] is not None and r["aborted"]["phase"] == phase
+    assert r["aborted"]["reason"]
+    assert r["success_rate"] == 0.0 or r["grasped"] < 2
