@@ -1,3 +1,7 @@
+from concurrent.futures import ProcessPoolExecutor
+from importlib.util import find_spec
+from multiprocessing import get_context
+
 import numpy as np
 import pytest
 
@@ -41,13 +45,15 @@ def test_shipped_model_segments_rendered_contacts(model, rng):
 
 
 def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
-    pytest.importorskip("torch")
-    pytest.importorskip("segmentation_models_pytorch")
+    if find_spec("torch") is None or find_spec("segmentation_models_pytorch") is None:
+        pytest.skip("needs the train extra (torch, segmentation-models-pytorch)")
     from rotipbot.perception.learned import train_segmentation
     from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_set
 
     write_segmentation_set(model, load_optics(), tmp_path / "data", SegmentationSetConfig(base_images=6, augmentations=2, empty_fraction=0.0))
-    rep = train_segmentation(tmp_path / "data", tmp_path / "m.onnx", input_size=128, epochs=4, batch_size=4)
+    # torch in a fresh process: it crashes in one that has already opened MuJoCo's EGL context
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        rep = pool.submit(train_segmentation, tmp_path / "data", tmp_path / "m.onnx", input_size=128, epochs=4, batch_size=4).result()
     assert rep["losses"][-1] < rep["losses"][0]
     assert rep["onnx_max_abs_diff"] < 1e-3
     seg = OnnxSegmenter(tmp_path / "m.onnx")  # onnxruntime loads it and agrees with the card
