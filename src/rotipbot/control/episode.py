@@ -35,6 +35,7 @@ from rotipbot.vision.target import target_pose
 PHASES = ("vision", "approach", "adjust", "feed", "grasp", "lift")
 MARKER_LENGTH = 0.0225  # m, black square of the printed marker
 CONTACT_AREA_PX = 400  # segmented contact area (full-resolution pixels) that counts as touching
+GRIP_FORCE = 20.0  # N, the 2F-85's least: thin sheets need little, and more presses the stack into its support
 HELD_PAST_AXIS = 0.0015  # m an edge's box centre must be past the active tip's axis: the box leads the edge itself
 EPSILON = 0.02  # Algorithm 1: ||e_T[0:3]|| below which PD hands over to feed-forward
 
@@ -91,6 +92,7 @@ class Episode:
         self.on_event = on_event
         self.rng = np.random.default_rng(seed)
         self.counter: EdgeCounter | None = None
+        self.feed_started: float | None = None
 
     # ---- helpers -------------------------------------------------------------------------
     @property
@@ -277,8 +279,9 @@ class Episode:
         feed_dir = self._tip_axis_W("passive", r0["passive"]) - self._tip_axis_W("active", r0["active"])  # sheets roll towards the passive tip
         feed_dir /= np.linalg.norm(feed_dir)
         surface_speed = abs(v) * self.model.membrane.radius
-        self.counter = EdgeCounter(direction=(1.0, 0.0), origin=(0.0, 0.0), threshold=HELD_PAST_AXIS, match_px=0.004, merge_px=0.0025, max_missed=10, same_edge=0.0035, back_px=0.001, step=surface_speed / 30)
+        self.counter = EdgeCounter(direction=(1.0, 0.0), origin=(0.0, 0.0), threshold=HELD_PAST_AXIS, match_px=0.003, merge_px=0.0025, max_missed=10, same_edge=0.0035, back_px=0.001, step=surface_speed / 30)
         t0, t_end = self.t, self.t + s.feed_timeout_s
+        self.feed_started = t0
         t_fixed = self.target * s.l_c / surface_speed
         n_done, next_frame = 0, self.t
         while True:
@@ -315,21 +318,35 @@ class Episode:
         return self.counter.count
 
     # ---- phase 5/6: grasp and lift -------------------------------------------------------
-    def grasp(self) -> None:
+    def grasp(self, speed: float = 0.01) -> None:
+        """Close slowly until the fingers stop on what lies between them."""
         rig = self.rig
+        # open a little first: the tips sink into sheets they could not reach while feeding,
+        # and switching those contacts on while they overlap would kick the sheets apart
+        w = min(0.085, rig.gripper.read().width + 0.004)
+        rig.gripper.send(w, force_limit=GRIP_FORCE)
+        self._sleep("grasp", 0.3)
         rig.cell.enable_grasp_contacts()
-        rig.gripper.send(0.0, force_limit=60.0)
-        t_end, last = self.t + 3.0, np.inf
-        while self.t < t_end:  # until the fingers stop closing
-            self._sleep("grasp", 0.05)
-            w = rig.gripper.read().width
-            if abs(last - w) < 1e-5:
+        t_end = self.t + self.s.phase_timeout_s
+        while w > 0.0 and self.t < t_end:
+            w = max(0.0, w - speed * 0.01)
+            rig.gripper.send(w, force_limit=GRIP_FORCE)
+            self._sleep("grasp")
+            if rig.gripper.read().width > w + 0.002:  # blocked: the sheets are pinched
                 break
-            last = w
+        self._sleep("grasp", 0.2)
         self._event("grasp", "closed", width_mm=round(rig.gripper.read().width * 1e3, 2))
 
-    def lift(self, height: float = 0.05) -> None:
-        self._move("lift", se3.make(p=[0.0, 0.0, height]) @ self.rig.arm.pose())
+    def lift(self, height: float = 0.03, speed: float = 0.015) -> None:
+        """Lift slowly: the sheets' tails still lie on the stack and are dragged along."""
+        try:
+            self.rig.arm.send_twist(np.array([0.0, 0.0, speed, 0.0, 0.0, 0.0]))
+            for _ in range(int(round(height / speed / 0.01))):
+                self._sleep("lift")
+            self.rig.arm.send_twist(np.zeros(6))
+        except RotipbotError as exc:
+            raise Abort("lift", str(exc)) from exc
+        self._sleep("lift", 0.2)
         self._event("lift", "lifted")
 
 

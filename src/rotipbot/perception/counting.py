@@ -66,7 +66,8 @@ class EdgeCounter:
             raise InvalidInputError("edge centres contain NaN or inf")
         self.frame += 1
         c = _merge_duplicates(c, self.merge_px)
-        predicted = [t.centre + t.velocity * (self.frame - t.last_frame) * self._d for t in self.tracks]
+        # extrapolate a few frames at most: a stale track must not drift onto another edge
+        predicted = [t.centre + t.velocity * min(self.frame - t.last_frame, 3) * self._d for t in self.tracks]
         free = list(range(len(c)))
         # greedy nearest matching, closest pairs first
         # fed edges move forward or rest: a detection behind a track's last position is another edge
@@ -82,7 +83,8 @@ class EdgeCounter:
             used_d.add(j)
             t = self.tracks[i]
             seen = (self._progress(c[j]) - self._progress(t.centre)) / (self.frame - t.last_frame)
-            t.velocity = max(0.0, 0.5 * (t.velocity + seen))  # fed edges move forward or rest
+            # fed edges move forward or rest, and no faster than the tip's surface drives them
+            t.velocity = float(np.clip(0.5 * (t.velocity + seen), 0.0, 2 * self.step if self.step > 0 else np.inf))
             t.centre, t.last_frame = c[j], self.frame
         for j in free:
             if j not in used_d:

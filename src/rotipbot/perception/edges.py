@@ -44,6 +44,31 @@ class Detection:
         return ((self.box[0] + self.box[2]) / 2, (self.box[1] + self.box[3]) / 2)
 
 
+CROP = 320  # px: the window around the contact the detector sees, at the sensor's full resolution
+
+
+def contact_centre(mask: NDArray[np.bool_]) -> tuple[float, float]:
+    """Centroid (u, v) of a contact mask; the image centre where nothing touches."""
+    v, u = np.nonzero(mask)
+    if not len(u):
+        return ((mask.shape[1] - 1) / 2, (mask.shape[0] - 1) / 2)
+    return (float(u.mean()), float(v.mean()))
+
+
+def crop_window(image: NDArray[np.uint8], centre: tuple[float, float], size: int = CROP) -> tuple[NDArray[np.uint8], tuple[int, int]]:
+    """``size`` x ``size`` window centred on ``centre`` (grey where it leaves the image) and its
+    top-left corner: thin sheets' edges are a pixel or two wide, so the detector looks at the
+    contact at full resolution instead of at a downscaled frame."""
+    h, w = image.shape[:2]
+    x0 = int(round(centre[0] - size / 2))
+    y0 = int(round(centre[1] - size / 2))
+    out = np.full((size, size, 3), 114, np.uint8)
+    sx0, sy0, sx1, sy1 = max(0, x0), max(0, y0), min(w, x0 + size), min(h, y0 + size)
+    if sx1 > sx0 and sy1 > sy0:
+        out[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = image[sy0:sy1, sx0:sx1]
+    return out, (x0, y0)
+
+
 def letterbox(image: NDArray[np.uint8], size: int) -> tuple[NDArray[np.float32], float, tuple[int, int]]:
     """Scale into a ``size`` square with grey padding, as ultralytics trains; returns the
     network input and the scale and padding that map detections back."""
@@ -96,11 +121,32 @@ class OnnxEdgeDetector:
         self.shape = tuple(self.card["image_shape"])
         self.conf, self.iou = conf, iou
 
-    def __call__(self, image: NDArray[np.uint8], conf: float | None = None) -> list[Detection]:
+    def __call__(self, image: NDArray[np.uint8], centre: tuple[float, float] | None = None, conf: float | None = None) -> list[Detection]:
+        """Detections in sensor-image pixels; ``centre``: where the contact is (e.g. the
+        centroid of the segmented contact), for detectors trained on contact windows."""
         img = check_image(image, self.shape)
-        x, r, pad = letterbox(img, self.size)
+        if self.card.get("crop"):
+            if centre is None:
+                raise ValueError("this detector looks at a window around the contact: pass centre=(u, v)")
+            win, (x0, y0) = crop_window(img, centre, int(self.card["crop"]))
+            x, r, pad = letterbox(win, self.size)
+            pad = (pad[0] - x0 * r, pad[1] - y0 * r)  # map back to the full image
+        else:
+            x, r, pad = letterbox(img, self.size)
         raw = self.session.run(None, {self.input_name: x})[0]
         return decode(raw, r, pad, self.conf if conf is None else conf, self.iou)
+
+
+class ContactEdgeDetector:
+    """Segment the contact, then detect edges in a window around it: the pipeline a RoTip
+    runs on every frame (segmenter: anything mapping an image to a contact mask)."""
+
+    def __init__(self, detector: OnnxEdgeDetector, segmenter: Any) -> None:
+        self.detector, self.segmenter = detector, segmenter
+        self.card, self.conf = detector.card, detector.conf
+
+    def __call__(self, image: NDArray[np.uint8], conf: float | None = None) -> list[Detection]:
+        return self.detector(image, contact_centre(self.segmenter(image)), conf=conf)
 
 
 def _offline_env(workdir: Path) -> None:
@@ -140,7 +186,7 @@ def train_edges(data: Path, out: Path, epochs: int = 30, imgsz: int = 320, batch
     write_atomic(out, lambda p: shutil.copy(exported, p))
     card = {
         "architecture": "YOLO11n (ultralytics, from yolo11n.yaml, no pretrained weights)", "classes": list(CLASSES), "imgsz": imgsz,
-        "image_shape": [480, 640], "input": "RGB 0-1, letterboxed square, grey 114 padding", "epochs": epochs, "batch": batch,
+        "image_shape": [480, 640], "crop": CROP, "input": f"RGB 0-1, a {CROP} px window around the contact centroid, grey 114 padding", "epochs": epochs, "batch": batch,
         "seed": seed, "fraction": fraction, "train_seconds": train_s, "data": str(data),
     }
     write_json(out.with_suffix(".json"), card)

@@ -65,6 +65,13 @@ def run_sim_episode(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], Non
     cell = rig.cell
     if on_step is not None:
         cell.add_hook(on_step)
+    fed_at: list[float] = []  # ground truth: when each sheet's edge passed the active tip
+
+    def watch(c) -> None:
+        if len(c.fed) > len(fed_at):
+            fed_at.extend([c.time] * (len(c.fed) - len(fed_at)))
+
+    cell.add_hook(watch)
     wall0 = time.perf_counter()
     result: dict[str, Any] = {"config": cfg.to_dict(), "target": cfg.target, "aborted": None, "counted": 0, "lifted": False}
     t0 = cell.time
@@ -90,7 +97,8 @@ def run_sim_episode(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], Non
         camera.disconnect()
     # grasped: the sheets pinched between the fingers when the gripper closed (ground truth);
     # lifting is reported apart (`lifted`): the strip model's lift is not validated
-    result.update(grasped=result.get("grasped_at_closure", 0), robot_time_s=cell.time - t0, wall_s=time.perf_counter() - wall0, count_at_s=ep.log.count_at, events=ep.log.events)
+    result.update(grasped=result.get("grasped_at_closure", 0), robot_time_s=cell.time - t0, wall_s=time.perf_counter() - wall0, count_at_s=ep.log.count_at, events=ep.log.events,
+                  fed_at_s=[t - ep.feed_started for t in fed_at] if ep.feed_started is not None else [])
     result = episode_summary(result)
     if keep:
         result["_rig"], result["_log"] = rig, ep.log

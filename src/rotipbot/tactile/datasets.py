@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from rotipbot._atomic import write_json
 from rotipbot.geometry import rotation_about
+from rotipbot.perception.edges import CROP, contact_centre, crop_window
 from rotipbot.sensor.model import RoTipModel
 from rotipbot.sim.materials import get_material
 from rotipbot.tactile import scenes
@@ -102,6 +103,7 @@ class EdgeSetConfig:
     sequences: int = 12  # per material and speed
     frames_per_sequence: int = 12
     speeds_deg_s: tuple[float, ...] = (90.0, 180.0, 270.0)  # the paper's speed and 2x, 3x
+    centre_jitter_px: float = 40.0
     val_fraction: float = 0.3
     seed: int = 0
 
@@ -121,6 +123,7 @@ class EdgeSequence:
 
     images: list[NDArray[np.uint8]]
     boxes: list[tuple]
+    masks: list[NDArray[np.bool_]]
     offsets: NDArray[np.float64]
     spins: NDArray[np.float64]
     normal_C: NDArray[np.float64]
@@ -151,7 +154,7 @@ def _render(model: RoTipModel, renderer: TactileRenderer, material: str, speed_d
     """Frames of sheets whose corners lie at ``offsets[f]`` (bottom sheet first) while the tip spins."""
     thickness = get_material(material).thickness
     speed = math.radians(speed_deg_s)
-    images, boxes, spins = [], [], []
+    images, boxes, masks, spins = [], [], [], []
     for f, o in enumerate(offsets):
         spin = press.spin0 + f * speed / FPS
         field = scenes.sheet_stack([(float(x), press.angle) for x in o], thickness, corner=True)
@@ -159,8 +162,9 @@ def _render(model: RoTipModel, renderer: TactileRenderer, material: str, speed_d
         frame = renderer.render(c.depth, c.surface_id, spin_rate=speed, rng=rng)
         images.append(frame.image)
         boxes.append(frame.boxes)
+        masks.append(frame.mask)
         spins.append(spin)
-    return EdgeSequence(images, boxes, np.asarray(offsets), np.array(spins), press.normal_C, feed_per_frame(model, speed_deg_s))
+    return EdgeSequence(images, boxes, masks, np.asarray(offsets), np.array(spins), press.normal_C, feed_per_frame(model, speed_deg_s))
 
 
 def edge_sequence(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, n_frames: int, rng: np.random.Generator) -> EdgeSequence:
@@ -194,20 +198,26 @@ def feeding_sequence(model: RoTipModel, renderer: TactileRenderer, material: str
 
 
 def write_edge_set(model: RoTipModel, optics: Optics, out: Path, cfg: EdgeSetConfig = EdgeSetConfig(), progress: Progress = lambda x: x) -> dict[str, Any]:
-    """YOLO layout: images/{train,val}, labels/{train,val}, data.yaml (classes: edge, corner)."""
+    """YOLO layout: images/{train,val}, labels/{train,val}, data.yaml (classes: edge, corner).
+
+    Each image is the detector's input: a window around the contact (its centroid, jittered
+    so that the detector does not rely on exact centring) at full resolution."""
     rng = np.random.default_rng(cfg.seed)
     renderer = TactileRenderer(model, optics)
-    h, w = model.image_shape
     jobs = [(m, s, q) for m in cfg.materials for s in cfg.speeds_deg_s for q in range(cfg.sequences)]
     counts = {"train": 0, "val": 0}
     for material, speed, q in progress(jobs):
         split = "val" if q < int(round(cfg.sequences * cfg.val_fraction)) else "train"
         seq = edge_sequence(model, renderer, material, speed, cfg.frames_per_sequence, rng)
-        for f, (img, boxes) in enumerate(zip(seq.images, seq.boxes)):
+        for f, (img, boxes, mask) in enumerate(zip(seq.images, seq.boxes, seq.masks)):
             stem = f"{material}_{int(speed)}_{q:03d}_{f:02d}"
-            _write_png(out / "images" / split / f"{stem}.png", img)
+            u, v = contact_centre(mask)
+            centre = (u + rng.uniform(-cfg.centre_jitter_px, cfg.centre_jitter_px), v + rng.uniform(-cfg.centre_jitter_px, cfg.centre_jitter_px))
+            win, (x0, y0) = crop_window(img, centre, CROP)
+            _write_png(out / "images" / split / f"{stem}.png", win)
             (out / "labels" / split).mkdir(parents=True, exist_ok=True)
-            (out / "labels" / split / f"{stem}.txt").write_text("".join("%d %.6f %.6f %.6f %.6f\n" % b.yolo(w, h) for b in boxes))
+            rows = [b.shifted(-x0, -y0).clipped(CROP, CROP) for b in boxes]
+            (out / "labels" / split / f"{stem}.txt").write_text("".join("%d %.6f %.6f %.6f %.6f\n" % b.yolo(CROP, CROP) for b in rows if b is not None))
             counts[split] += 1
     (out / "data.yaml").write_text(f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnames:\n  0: edge\n  1: corner\n")
     manifest = {"kind": "edges", "sensor": model.name, "counts": counts, "config": asdict(cfg)}

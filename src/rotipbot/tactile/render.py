@@ -34,6 +34,16 @@ class Box:
     y1: int
     label: str
 
+    def shifted(self, dx: int, dy: int) -> "Box":
+        return Box(self.x0 + dx, self.y0 + dy, self.x1 + dx, self.y1 + dy, self.label)
+
+    def clipped(self, width: int, height: int, keep: float = 0.5) -> "Box | None":
+        """The part inside a width x height image; None when less than ``keep`` of it is."""
+        b = Box(max(0, self.x0), max(0, self.y0), min(width, self.x1), min(height, self.y1), self.label)
+        area = (self.x1 - self.x0) * (self.y1 - self.y0)
+        inside = max(0, b.x1 - b.x0) * max(0, b.y1 - b.y0)
+        return b if area > 0 and inside >= keep * area else None
+
     def yolo(self, width: int, height: int) -> tuple[int, float, float, float, float]:
         cls = 0 if self.label == "edge" else 1
         return (cls, (self.x0 + self.x1) / 2 / width, (self.y0 + self.y1) / 2 / height, (self.x1 - self.x0) / width, (self.y1 - self.y0) / height)
