@@ -70,6 +70,7 @@ def bench_plane(
     seed: Annotated[int, typer.Option(help="Seed of masks, imperfections and RANSAC.")] = 0,
     source: Annotated[str, typer.Option(help="geometry: degraded contact masks; images: rendered tactile images, segmented")] = "geometry",
     segmenter: Annotated[str, typer.Option(help="for images: learned (the shipped model) or classical")] = "learned",
+    by_modality: Annotated[bool, typer.Option("--by-modality", help="Also compare tactile, vision (ArUco + depth) and wrist force in the simulated cell.")] = False,
 ) -> None:
     """Plane-estimation sweep, -45..45 deg (paper Sec. V-B-1, Fig. 9)."""
     from rotipbot.experiments.plane import (
@@ -93,6 +94,10 @@ def bench_plane(
         seg = _run(OnnxSegmenter, path)
         seg_name = f"DeepLabV3+ / {seg.card['encoder']} @ {seg.input_size} (shipped)"
     result = _run(run_plane_sweep, model, PlaneSweepConfig(seed=seed), progress=_progress("plane sweep"), optics=optics, segmenter=seg, segmenter_name=seg_name)
+    if by_modality:
+        from rotipbot.experiments.plane import run_by_modality
+
+        result["by_modality"] = _run(run_by_modality, seed=seed, progress=_progress("tactile vs vision vs force (simulated cell)"))
     json_path, png_path = write_plane_results(result, out)
     table = _table(f"Tactile contact-plane estimation from {source} (91 poses, -45..45 deg)" + (f", {result['segmenter']}" if source == "images" else ""), "", "ours", "paper")
     table.add_row("mean error (deg)", f"{result['mean_error_deg']:.3f}", "1.51")
@@ -101,6 +106,12 @@ def bench_plane(
     if source == "images":
         table.add_row("rendered frames / s", f"{result['render_frames_per_second']:.0f}", "-")
     console.print(table)
+    if by_modality:
+        mt = _table("Plane normal by modality, simulated cell (mean / max error, deg)", "modality", "ours", "paper mean")
+        for m, r in result["by_modality"]["modalities"].items():
+            ours = "-" if r["mean_error_deg"] is None else f"{r['mean_error_deg']:.2f} / {r['max_error_deg']:.2f} ({r['trials']} trials)"
+            mt.add_row(m, ours, f"{r['paper_mean_deg']}")
+        console.print(mt)
     console.print(f"wrote {json_path} and {png_path}")
 
 
@@ -355,6 +366,7 @@ def demo(
     material: str = "printer",
     tilt: Annotated[float, typer.Option(help="Stand tilt (deg).")] = 0.0,
     seed: int = 0,
+    log: Annotated[bool, typer.Option("--log/--no-log", help="Also write every stream and command to DIR/episode.mcap (open in Foxglove; needs the log extra).")] = False,
 ) -> None:
     """One full simulated episode: vision, tactile adjustment, counted feeding, grasp; video + report."""
     from rotipbot.experiments.demo import run_demo
@@ -365,7 +377,7 @@ def demo(
         console.print(f"[dim]{e['t']:6.2f} s[/] [bold]{e['phase']:8s}[/] {e['what']} {extra if extra else ''}")
 
     console.print(f"episode: {sheets} {material} sheets at {tilt} deg, target {sheets} (simulated time; wall time is longer)")
-    res = _run(run_demo, out, EpisodeConfig(material=material, n_sheets=sheets, target=sheets, stand_tilt_deg=tilt, seed=seed), show)
+    res = _run(run_demo, out, EpisodeConfig(material=material, n_sheets=sheets, target=sheets, stand_tilt_deg=tilt, seed=seed), show, log)
     status = f"[red]aborted in {res['aborted']['phase']}: {res['aborted']['reason']}[/]" if res["aborted"] else "[green]completed[/]"
     console.print(f"{status}: counted {res['counted']}, grasped {res['grasped']} -> SR {res['success_rate']:.2f}, {res['ppm']:.1f} pages/min over {res['robot_time_s']:.1f} s robot time ({res['wall_s']:.0f} s wall)")
     console.print(f"wrote {out / 'report.md'}, {', '.join(res['files'].values())}")

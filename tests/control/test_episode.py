@@ -40,3 +40,17 @@ def test_faults_end_in_a_clean_abort_with_the_reason(fault, phase):
     assert r["aborted"] is not None and r["aborted"]["phase"] == phase
     assert r["aborted"]["reason"]
     assert r["success_rate"] == 0.0 or r["grasped"] < 2
+
+
+def test_episode_log_is_a_readable_mcap_file(tmp_path):
+    pytest.importorskip("mcap")
+    from mcap.reader import make_reader
+
+    path = tmp_path / "ep.mcap"
+    run_sim_episode(EpisodeConfig(n_sheets=2, target=1, seed=0), log_path=path)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        topics = {c.topic for c in reader.get_summary().channels.values()}
+        n = reader.get_summary().statistics.message_count
+    assert {"/arm/pose", "/wrench", "/gripper", "/tactile/active/depth", "/camera/rgb", "/events"} <= topics
+    assert n > 100

@@ -32,7 +32,8 @@ def _sensor(name: str):
     return load_calibration(name), load_optics(name)
 
 
-def run_demo(out: Path, cfg: EpisodeConfig = EpisodeConfig(), on_event: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+def run_demo(out: Path, cfg: EpisodeConfig | None = None, on_event: Callable[[dict[str, Any]], None] | None = None, log: bool = False) -> dict[str, Any]:
+    cfg = cfg or EpisodeConfig()
     out.mkdir(parents=True, exist_ok=True)
     frames: list[np.ndarray] = []
     state: dict[str, Any] = {"renderer": None, "next": 0.0}
@@ -47,7 +48,7 @@ def run_demo(out: Path, cfg: EpisodeConfig = EpisodeConfig(), on_event: Callable
             state["renderer"] = mujoco.Renderer(cell.model, 360, 480)
         frames.append(render_view(state["renderer"], cell, "side"))
 
-    res = run_sim_episode(cfg, on_event=on_event, keep=True, on_step=grab)
+    res = run_sim_episode(cfg, on_event=on_event, keep=True, on_step=grab, log_path=out / "episode.mcap" if log else None)
     rig, log = res.pop("_rig"), res.pop("_log")
     if state["renderer"] is not None:
         state["renderer"].close()
@@ -61,6 +62,8 @@ def run_demo(out: Path, cfg: EpisodeConfig = EpisodeConfig(), on_event: Callable
         strip = tactile_strip(log.tactile_frames, rig.cell.cfg.sensor)
         png = cv2.imencode(".png", strip[:, :, ::-1])[1].tobytes()
         files["tactile_strip"] = str(write_atomic(out / "tactile_strip.png", lambda p: Path(p).write_bytes(png)))
+    if log:
+        files["log"] = str(out / "episode.mcap")
     res["files"] = files
     write_json(out / "episode.json", res)
     lines = [

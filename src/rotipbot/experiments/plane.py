@@ -148,3 +148,20 @@ def plot_plane_sweep(result: dict[str, Any], path: Path) -> Path:
 
 def write_plane_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     return write_json(out / "plane.json", result), plot_plane_sweep(result, out / "plane.png")
+
+
+PAPER_BY_MODALITY = {"tactile": 1.51, "vision": 7.82, "force": 11.14}  # mean error (deg), Sec. V-B-1
+
+
+def run_by_modality(trials: int = 12, max_tilt_deg: float = 45.0, seed: int = 0, progress=lambda x: x) -> dict[str, Any]:
+    """The stack's normal from each modality in the simulated cell, over random stand tilts."""
+    from rotipbot.sim.episode import plane_by_modality_trial
+
+    rng = np.random.default_rng(seed)
+    tilts = rng.uniform(0.0, max_tilt_deg, trials)
+    rows = [plane_by_modality_trial(float(t), seed + i) for i, t in progress(list(enumerate(tilts)))]
+    summary = {}
+    for m in PAPER_BY_MODALITY:
+        errs = [r[m] for r in rows if m in r]
+        summary[m] = {"mean_error_deg": float(np.mean(errs)) if errs else None, "max_error_deg": float(np.max(errs)) if errs else None, "trials": len(errs), "paper_mean_deg": PAPER_BY_MODALITY[m]}
+    return {"modalities": summary, "trials": rows}

@@ -36,7 +36,7 @@ PAPER_TABLE_VI = {"RoTipBot": 0.949, "TAS (no CA)": 0.637, "S (no TA, no CA)": 0
 
 
 def _key(kind: str, cfg: Any) -> str:
-    blob = json.dumps({"kind": kind, **(cfg.to_dict() if hasattr(cfg, "to_dict") else cfg)}, sort_keys=True, default=str)
+    blob = json.dumps({"kind": kind, "cfg": cfg.to_dict() if hasattr(cfg, "to_dict") else list(cfg)}, sort_keys=True, default=str)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 
@@ -140,9 +140,10 @@ def summarise_feeding(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]
     out: dict[str, Any] = {}
     for (_, cfg), res in zip(jobs, results):
         name = "w/ CA" if cfg.strategy.continuous_adjustment else "w/o CA"
-        t = [0.0, *res["count_at_s"]]
-        out.setdefault(name, {"per_sheet_s": [], "fed": [], "aborts": []})
+        t = [0.0, *res["fed_at_s"]]  # ground truth: when each edge passed the active tip
+        out.setdefault(name, {"per_sheet_s": [], "fed": [], "counted": [], "aborts": []})
         out[name]["per_sheet_s"].append(np.diff(t).tolist())
+        out[name]["counted"].append(res["counted"])
         out[name]["fed"].append(res["grasped"])
         if res["aborted"]:
             out[name]["aborts"].append(res["aborted"])
@@ -165,7 +166,7 @@ def plot_feeding(result: dict[str, Any], path: Path) -> Path:
 
 
 # ---- Table II: two-finger contact -------------------------------------------------------------
-CONTACT_METHODS = ("vision", "vision+force", "vision+force+tactile")
+CONTACT_METHODS = ("vision", "vision+force (WA)", "vision+force", "vision+force+tactile")
 
 
 def contact_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
@@ -191,10 +192,10 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
             lines.append(f"| {m} | {r['one_finger_sr']:.2f} | {r['two_finger_sr']:.2f} | {r['paper']} |")
         lines.append("")
     if "feeding" in sections:
-        lines += ["## Continuous adjustment (Table III)", "", "| variant | mean s per sheet | sheets fed | aborts |", "|---|---|---|---|"]
+        lines += ["## Continuous adjustment (Table III)", "", "| variant | mean s per sheet | sheets fed | counted | aborts |", "|---|---|---|---|---|"]
         for m, r in sections["feeding"]["variants"].items():
             flat = [x for p in r["per_sheet_s"] for x in p]
-            lines.append(f"| {m} | {_mean(flat):.2f} | {r['fed']} | {len(r['aborts'])} |")
+            lines.append(f"| {m} | {_mean(flat):.2f} | {r['fed']} | {r['counted']} | {len(r['aborts'])} |")
         lines += ["", f"paper: {sections['feeding']['paper']}", ""]
     if "grasp" in sections:
         lines += ["## Against the state of the art (Table IV)", "", "| method | material | tilt | SR | PPM |", "|---|---|---|---|---|"]

@@ -4,6 +4,7 @@ strategy of ``rotipbot.control.episode``, and the ground truth that scores it.""
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -11,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rotipbot.control.adjustment import align_reference_to_contact
 from rotipbot.control.episode import Abort, Episode, Strategy, episode_summary
 from rotipbot.geometry import se3
 from rotipbot.sim.cell import CAMERA_OFFSET, HALF_SPACING, CellConfig, TipSpec
@@ -19,7 +21,7 @@ from rotipbot.sim.scenarios import SimRig, camera_view_pose, press_pose
 
 VIEW_DISTANCES = (0.2, 0.17, 0.23, 0.15)  # m above the marker's expected place, tried in turn
 ACTIVE_OFFSET = 0.015  # m from the corner to the active tip along the bisector
-FORCE_CONTACT_N = 2.0  # wrist force change that counts as contact (above the sensor noise)
+FORCE_CONTACT_N = 3.0  # N of wrist force change that counts as contact (above noise and inertia)
 
 
 @dataclass(frozen=True)
@@ -58,11 +60,44 @@ def _setup(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None
     return rig, camera, ep, [camera_view_pose(cell, marker_S, d) for d in VIEW_DISTANCES], T_M_T
 
 
-def run_sim_episode(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None = None, keep: bool = False, on_step: Callable[[Any], None] | None = None) -> dict[str, Any]:
+class _LoggedCamera:
+    """The wrist camera, each frame also written to the episode log."""
+
+    def __init__(self, camera: SimRGBDCamera, log: Any) -> None:
+        self.camera, self.log = camera, log
+
+    def read(self) -> Any:
+        f = self.camera.read()
+        t = self.camera.cell.time
+        self.log.png("/camera/rgb", t, f.rgb)
+        self.log.depth_image("/camera/depth", t, f.depth / 1e3)  # millimetres in the 16-bit image
+        return f
+
+
+def run_sim_episode(
+    cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None = None, keep: bool = False,
+    on_step: Callable[[Any], None] | None = None, log_path: Path | None = None,
+) -> dict[str, Any]:
     """Run one episode; returns the outcome (and, with ``keep``, the rig and log for videos).
-    ``on_step(cell)`` runs before every physics step (e.g. a video recorder)."""
+    ``on_step(cell)`` runs before every physics step (e.g. a video recorder); ``log_path``
+    writes every sensor stream, command and event to an MCAP file (Foxglove)."""
+    mcap = None
+    if log_path is not None:
+        from rotipbot.sim.mcap_log import McapLog, episode_logger
+
+        mcap = McapLog(log_path)
+        user_event = on_event
+
+        def on_event(e: dict[str, Any]) -> None:
+            mcap.event(e["t"], e)
+            if user_event is not None:
+                user_event(e)
+
     rig, camera, ep, views, T_M_T = _setup(cfg, on_event)
     cell = rig.cell
+    if mcap is not None:
+        cell.add_hook(episode_logger(mcap, rig))
+        ep.camera = _LoggedCamera(camera, mcap)
     if on_step is not None:
         cell.add_hook(on_step)
     fed_at: list[float] = []  # ground truth: when each sheet's edge passed the active tip
@@ -95,6 +130,8 @@ def run_sim_episode(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], Non
         result["aborted"] = {"phase": exc.phase, "reason": exc.reason}
     finally:
         camera.disconnect()
+        if mcap is not None:
+            mcap.close()
     # grasped: the sheets pinched between the fingers when the gripper closed (ground truth);
     # lifting is reported apart (`lifted`): the strip model's lift is not validated
     result.update(grasped=result.get("grasped_at_closure", 0), robot_time_s=cell.time - t0, wall_s=time.perf_counter() - wall0, count_at_s=ep.log.count_at, events=ep.log.events,
@@ -107,11 +144,29 @@ def run_sim_episode(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], Non
     return result
 
 
+def _force_contact(rig: SimRig, ep: Episode) -> NDArray[np.float64] | None:
+    """Creep along the approach axis at 1 cm/s until the wrist force changes by
+    FORCE_CONTACT_N (3 readings in a row); returns that change (end-effector frame)."""
+    bias = np.mean([rig.wrench.read()[:3] for _ in range(10)], axis=0)
+    above, f = 0, None
+    for _ in range(400):
+        f = rig.wrench.read()[:3] - bias
+        above = above + 1 if np.linalg.norm(f) > FORCE_CONTACT_N else 0
+        if above >= 3:
+            break
+        rig.arm.send_twist(np.concatenate([rig.arm.pose()[:3, 2] * 0.01, np.zeros(3)]))
+        ep._sleep("approach", 0.01)
+    rig.arm.send_twist(np.zeros(6))
+    ep._sleep("approach", 0.05)
+    return f if above >= 3 else None
+
+
 def run_contact_trial(method: str, seed: int, vision_noise_deg: float = 5.0, n_sheets: int = 5) -> dict[str, Any]:
     """Table II: after the vision estimate (with noise), does one finger / do both touch?
 
-    vision: go to the estimated surface pose; vision+force: creep along the approach axis
-    until the wrist senses contact; vision+force+tactile: Algorithm 1.
+    vision: go to the estimated surface pose; vision+force (WA, without adjustment): creep
+    along the approach axis until the wrist senses contact; vision+force: then align to the
+    plane the wrist force implies and approach again; vision+force+tactile: Algorithm 1.
     """
     cfg = EpisodeConfig(n_sheets=n_sheets, target=n_sheets, strategy=Strategy(vision_noise_deg=vision_noise_deg, vision_noise_mm=1.0), seed=seed)
     rig, camera, ep, views, T_M_T = _setup(cfg)
@@ -120,14 +175,15 @@ def run_contact_trial(method: str, seed: int, vision_noise_deg: float = 5.0, n_s
         T_W_T = ep.vision(views, se3.make(p=CAMERA_OFFSET), T_M_T)
         if method == "vision":
             ep._move("approach", T_W_T)
-        elif method == "vision+force":
-            ep._move("approach", T_W_T @ se3.make(p=[0.0, 0.0, -cfg.strategy.pre_contact_offset]))
-            bias = rig.wrench.read()[:3]
-            for _ in range(400):
-                if np.linalg.norm(rig.wrench.read()[:3] - bias) > FORCE_CONTACT_N:
-                    break
-                rig.arm.send_pose(rig.arm.pose() @ se3.make(p=[0.0, 0.0, 1e-4]))
-                ep._sleep("approach", 0.01)
+        elif method in ("vision+force (WA)", "vision+force"):
+            T_pre = T_W_T @ se3.make(p=[0.0, 0.0, -cfg.strategy.pre_contact_offset])
+            ep._move("approach", T_pre)
+            f_E = _force_contact(rig, ep)
+            if method == "vision+force" and f_E is not None:  # align to the plane the wrist force implies, approach again
+                n_W = rig.arm.pose()[:3, :3] @ (f_E / np.linalg.norm(f_E))  # the surface pushes the tool along its normal
+                T_ref = align_reference_to_contact(rig.arm.pose(), n_W)
+                ep._move("approach", T_ref @ se3.make(p=[0.0, 0.0, -cfg.strategy.pre_contact_offset]))
+                _force_contact(rig, ep)
         elif method == "vision+force+tactile":
             ep.tactile_adjustment(T_W_T)
         else:
@@ -136,6 +192,47 @@ def run_contact_trial(method: str, seed: int, vision_noise_deg: float = 5.0, n_s
         out.update(one_finger=len(touching) >= 1, two_finger=len(touching) == 2)
     except Abort as exc:
         out.update(one_finger=False, two_finger=False, aborted={"phase": exc.phase, "reason": exc.reason})
+    finally:
+        camera.disconnect()
+        rig.close()
+    return out
+
+
+def _angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1.0, 1.0))))
+
+
+def plane_by_modality_trial(stand_tilt_deg: float, seed: int) -> dict[str, float]:
+    """Sec. V-B-1 / Fig. 9: the stack's plane normal from vision (ArUco + depth), from the
+    wrist force at first contact, and from the touching tip's tactile frame; errors in deg
+    against the simulator's stand normal."""
+    from rotipbot.perception.contact_plane import estimate_contact_plane
+    from rotipbot.vision.aruco import detect_marker
+
+    cfg = EpisodeConfig(n_sheets=5, target=5, stand_tilt_deg=stand_tilt_deg, seed=seed)
+    rig, camera, ep, views, T_M_T = _setup(cfg)
+    truth = rig.cell.layout.T_W_S[:3, 2]
+    out: dict[str, float] = {"stand_tilt_deg": stand_tilt_deg, "seed": seed}
+    try:
+        ep._move("vision", views[0])
+        frame = camera.read()
+        mp = detect_marker(frame.rgb, frame.K, 0.0225, depth=frame.depth, rng=ep.rng)
+        T_W_M = rig.arm.pose() @ se3.make(p=CAMERA_OFFSET) @ mp.T_C_M
+        out["vision"] = _angle_deg(T_W_M[:3, 2], truth)
+        T_W_T = T_W_M @ T_M_T
+        ep._move("approach", T_W_T @ se3.make(p=[0.0, 0.0, -cfg.strategy.pre_contact_offset]))
+        f_E = _force_contact(rig, ep)
+        if f_E is not None:
+            out["force"] = _angle_deg(rig.arm.pose()[:3, :3] @ f_E, truth)  # the surface pushes the tool along its normal
+        readings = ep._contacts()
+        touching = ep._touching(readings)
+        if touching:
+            r = readings[touching[0]]
+            plane = estimate_contact_plane(ep.contact_mask(r), rig.cell.sensor_model, rng=ep.rng)
+            T_W_C = rig.arm.pose() @ r.T_E_C
+            out["tactile"] = _angle_deg(T_W_C[:3, :3] @ plane.normal, truth)
+    except Exception as exc:  # a failed modality is recorded, the sweep goes on
+        out["error"] = f"{type(exc).__name__}: {exc}"
     finally:
         camera.disconnect()
         rig.close()

@@ -1,0 +1,109 @@
+"""Log an episode's streams and commands to MCAP, which Foxglove opens as it is.
+
+Messages are JSON with Foxglove's schemas where one fits (``foxglove.PoseInFrame``,
+``foxglove.RawImage``, ``foxglove.CompressedImage``, ``foxglove.Log``) and plain JSON
+otherwise. Needs the optional extra ``rotipbot[log]`` (the ``mcap`` package).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from rotipbot.exceptions import RotipbotError
+
+SCHEMAS: dict[str, dict[str, Any]] = {
+    "foxglove.PoseInFrame": {"type": "object", "properties": {"timestamp": {"type": "object"}, "frame_id": {"type": "string"}, "pose": {"type": "object"}}},
+    "foxglove.RawImage": {"type": "object", "properties": {"timestamp": {"type": "object"}, "frame_id": {"type": "string"}, "width": {"type": "integer"}, "height": {"type": "integer"}, "encoding": {"type": "string"}, "step": {"type": "integer"}, "data": {"type": "string", "contentEncoding": "base64"}}},
+    "foxglove.CompressedImage": {"type": "object", "properties": {"timestamp": {"type": "object"}, "frame_id": {"type": "string"}, "format": {"type": "string"}, "data": {"type": "string", "contentEncoding": "base64"}}},
+    "foxglove.Log": {"type": "object", "properties": {"timestamp": {"type": "object"}, "level": {"type": "integer"}, "message": {"type": "string"}, "name": {"type": "string"}}},
+    "rotipbot.Json": {"type": "object"},
+}
+
+
+def _stamp(t: float) -> dict[str, int]:
+    sec = int(t)
+    return {"sec": sec, "nsec": int(round((t - sec) * 1e9))}
+
+
+class McapLog:
+    """Channels are created on first use; ``close()`` finishes the file."""
+
+    def __init__(self, path: Path) -> None:
+        try:
+            from mcap.writer import Writer
+        except ImportError as exc:
+            raise RotipbotError("MCAP logging needs the extra: pip install -e '.[log]' (the mcap package)") from exc
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._f = open(path, "wb")
+        self._w = Writer(self._f)
+        self._w.start(profile="", library="rotipbot")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+
+    def _channel(self, topic: str, schema: str) -> int:
+        if topic not in self._channels:
+            if schema not in self._schemas:
+                self._schemas[schema] = self._w.register_schema(name=schema, encoding="jsonschema", data=json.dumps(SCHEMAS[schema]).encode())
+            self._channels[topic] = self._w.register_channel(topic=topic, message_encoding="json", schema_id=self._schemas[schema])
+        return self._channels[topic]
+
+    def write(self, topic: str, t: float, msg: dict[str, Any], schema: str = "rotipbot.Json") -> None:
+        ns = int(round(t * 1e9))
+        self._w.add_message(self._channel(topic, schema), log_time=ns, publish_time=ns, data=json.dumps(msg).encode())
+
+    def pose(self, topic: str, t: float, T: np.ndarray, frame: str = "world") -> None:
+        q = Rotation.from_matrix(T[:3, :3]).as_quat()  # x, y, z, w
+        self.write(topic, t, {"timestamp": _stamp(t), "frame_id": frame, "pose": {
+            "position": dict(zip("xyz", map(float, T[:3, 3]))), "orientation": dict(zip("xyzw", map(float, q)))}}, "foxglove.PoseInFrame")
+
+    def depth_image(self, topic: str, t: float, depth_m: np.ndarray) -> None:
+        img = np.clip(depth_m * 1e6, 0, 65535).astype("<u2")  # micrometres
+        self.write(topic, t, {"timestamp": _stamp(t), "frame_id": topic, "width": int(img.shape[1]), "height": int(img.shape[0]),
+                              "encoding": "16UC1", "step": int(img.shape[1] * 2), "data": base64.b64encode(img.tobytes()).decode()}, "foxglove.RawImage")
+
+    def png(self, topic: str, t: float, rgb: np.ndarray) -> None:
+        import cv2
+
+        data = cv2.imencode(".png", rgb[:, :, ::-1])[1].tobytes()
+        self.write(topic, t, {"timestamp": _stamp(t), "frame_id": topic, "format": "png", "data": base64.b64encode(data).decode()}, "foxglove.CompressedImage")
+
+    def event(self, t: float, e: dict[str, Any]) -> None:
+        self.write("/events", t, {"timestamp": _stamp(t), "level": 2, "name": e["phase"], "message": json.dumps(e)}, "foxglove.Log")
+
+    def close(self) -> None:
+        self._w.finish()
+        self._f.close()
+
+
+def episode_logger(log: McapLog, rig: Any, rate_hz: float = 30.0):
+    """A per-step hook that logs the rig's streams at ``rate_hz``: arm pose and commanded
+    target, wrist wrench, gripper, tip angles and speeds, both tactile maps."""
+    state = {"next": 0.0}
+
+    def hook(cell: Any) -> None:
+        if cell.time + 1e-9 < state["next"]:
+            return
+        state["next"] += 1.0 / rate_hz
+        t = cell.time
+        log.pose("/arm/pose", t, rig.arm.pose())
+        target = getattr(rig.arm, "_target", None)
+        if target is not None:
+            log.pose("/arm/command", t, target)
+        log.write("/wrench", t, {"force_torque": [float(x) for x in rig.wrench.read()]})
+        g = rig.gripper.read()
+        log.write("/gripper", t, {"width": g.width, "force": g.force})
+        for name in ("active", "passive"):
+            m = rig.motors[name].read()
+            log.write(f"/tip/{name}/motor", t, {k: float(v) for k, v in vars(m).items() if isinstance(v, (int, float))})
+            r = rig.tactile[name].read()
+            log.depth_image(f"/tactile/{name}/depth", t, r.depth)
+            log.write(f"/tactile/{name}/force", t, {"force_E": [float(x) for x in r.force], "contact_px": int((r.depth > 1e-5).sum())})
+
+    return hook
