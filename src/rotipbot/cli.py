@@ -311,15 +311,16 @@ def bench_counting(
 
 Workers = Annotated[int, typer.Option("--workers", "-j", help="Episodes run in this many local processes (results are identical).")]
 Quick = Annotated[bool, typer.Option("--quick", help="Fewer, shorter episodes (the bench all --quick budget).")]
+Backend = Annotated[str, typer.Option("--backend", help="local (processes on this machine) or ray (the cluster RAY_ADDRESS names; needs the cluster extra).")]
 
 
-def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int) -> dict:
+def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, backend: str = "local") -> dict:
     """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json."""
     from rotipbot._atomic import write_json
     from rotipbot.experiments import system
 
     jobs = getattr(system, f"{name}_jobs")(quick, seed)
-    results = system.run_jobs(jobs, out, workers, progress=_progress(f"{name}: {len(jobs)} episodes"))
+    results = system.run_jobs(jobs, out, workers, progress=_progress(f"{name}: {len(jobs)} episodes"), backend=backend)
     summary = getattr(system, f"summarise_{name}")(jobs, results)
     summary.update(quick=quick, seed=seed, wall_s=sum(r.get("wall_s", 0.0) for r in results))
     write_json(out / f"{name}.json", summary)
@@ -337,15 +338,15 @@ for _name, _doc in (
     ("ablation", "RoTipBot, TAS, S, rigid tips, TacRot-like tip (Table VI)."),
 ):
 
-    def _cmd(out: OutDir = Path(f"results/{_name}"), quick: Quick = False, workers: Workers = 1, seed: int = 0, _n: str = _name) -> None:
-        _run(_system_bench, _n, out, quick, workers, seed)
+    def _cmd(out: OutDir = Path(f"results/{_name}"), quick: Quick = False, workers: Workers = 1, backend: Backend = "local", seed: int = 0, _n: str = _name) -> None:
+        _run(_system_bench, _n, out, quick, workers, seed, backend)
 
     _cmd.__doc__ = _doc
     bench.command(_name)(_cmd)
 
 
 @bench.command("all")
-def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: Workers = 1, seed: int = 0) -> None:
+def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: Workers = 1, backend: Backend = "local", seed: int = 0) -> None:
     """Every system bench, then one Markdown report beside the paper's numbers."""
     import time
 
@@ -353,7 +354,7 @@ def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: 
     from rotipbot.experiments.system import markdown_report
 
     t0 = time.perf_counter()
-    sections = {n: _run(_system_bench, n, out / n, quick, workers, seed) for n in ("contact", "feeding", "grasp", "ablation")}
+    sections = {n: _run(_system_bench, n, out / n, quick, workers, seed, backend) for n in ("contact", "feeding", "grasp", "ablation")}
     report = markdown_report(sections) + f"\nTotal wall time: {time.perf_counter() - t0:.0f} s ({'--quick' if quick else 'full'}, {workers} worker(s)).\n"
     write_atomic(out / "report.md", lambda p: p.write_text(report))
     console.print(f"wrote {out / 'report.md'}")

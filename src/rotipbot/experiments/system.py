@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from rotipbot._atomic import write_json
+from rotipbot.exceptions import RotipbotError
 from rotipbot.control.episode import Strategy
 from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.sim.episode import EpisodeConfig, run_contact_trial, run_sim_episode
@@ -48,13 +49,20 @@ def _run_one(job: tuple[str, Any]) -> dict[str, Any]:
     return run_contact_trial(*cfg)
 
 
-def run_jobs(jobs: list[tuple[str, Any]], out: Path, workers: int = 1, progress: Progress = lambda x: x) -> list[dict[str, Any]]:
-    """Every job's result, from ``out/episodes`` where it exists, else run (in ``workers`` processes)."""
+def run_jobs(jobs: list[tuple[str, Any]], out: Path, workers: int = 1, progress: Progress = lambda x: x, backend: str = "local") -> list[dict[str, Any]]:
+    """Every job's result, from ``out/episodes`` where it exists, else run: in this process,
+    in ``workers`` local processes, or (``backend="ray"``) as Ray tasks on the cluster that
+    ``RAY_ADDRESS`` names (a local one when unset). Each result is written as it arrives."""
     folder = out / "episodes"
     folder.mkdir(parents=True, exist_ok=True)
     paths = [folder / f"{_key(*j)}.json" for j in jobs]
     todo = [i for i, p in enumerate(paths) if not p.is_file()]
-    if workers > 1 and len(todo) > 1:
+    if backend == "ray":
+        for i, res in zip(todo, progress(_ray_map([jobs[i] for i in todo]))):
+            write_json(paths[i], res)
+    elif backend != "local":
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    elif workers > 1 and len(todo) > 1:
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
             for i, res in zip(todo, progress(pool.map(_run_one, [jobs[i] for i in todo]))):
                 write_json(paths[i], res)
@@ -62,6 +70,20 @@ def run_jobs(jobs: list[tuple[str, Any]], out: Path, workers: int = 1, progress:
         for i in progress(todo):
             write_json(paths[i], _run_one(jobs[i]))
     return [json.loads(p.read_text()) for p in paths]
+
+
+def _ray_map(jobs: list[tuple[str, Any]]) -> Iterable[dict[str, Any]]:
+    """Results of ``_run_one`` over ``jobs`` as Ray tasks, in order."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise RotipbotError("--backend ray needs the extra: pip install -e '.[cluster]'") from exc
+    if not ray.is_initialized():
+        ray.init(address=os.environ.get("RAY_ADDRESS"), ignore_reinit_error=True, log_to_driver=False)
+    task = ray.remote(num_cpus=1)(_run_one)
+    refs = [task.remote(j) for j in jobs]
+    for ref in refs:
+        yield ray.get(ref)
 
 
 def _mean(xs: list[float]) -> float:

@@ -1,0 +1,44 @@
+import json
+import os
+
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from rotipbot.experiments.system import contact_jobs, run_jobs  # noqa: E402
+
+JOBS = [("contact", ("vision", 3, 5.0)), ("contact", ("vision+force+tactile", 3, 5.0))]
+
+
+def _strip(rs):
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rs]
+
+
+def test_resume_and_local_workers_give_identical_results(tmp_path):
+    a = run_jobs(JOBS, tmp_path / "a", workers=1)
+    files = sorted((tmp_path / "a" / "episodes").glob("*.json"))
+    assert len(files) == 2
+    # an interrupted bench resumes: a result on disk is reused, not recomputed
+    stamp = json.loads(files[0].read_text())
+    stamp["resumed"] = True
+    files[0].write_text(json.dumps(stamp))
+    again = run_jobs(JOBS, tmp_path / "a", workers=1)
+    assert sum(r.get("resumed", False) for r in again) == 1
+    b = run_jobs(JOBS, tmp_path / "b", workers=2)
+    assert _strip(a) == _strip(b)
+
+
+def test_ray_backend_matches_local(tmp_path):
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
+    try:
+        local = run_jobs(JOBS[:1], tmp_path / "local")
+        remote = run_jobs(JOBS[:1], tmp_path / "ray", backend="ray")
+    finally:
+        ray.shutdown()
+    assert _strip(local) == _strip(remote)
+
+
+def test_quick_contact_bench_has_every_method():
+    methods = {cfg[0] for _, cfg in contact_jobs(quick=True)}
+    assert methods == {"vision", "vision+force (WA)", "vision+force", "vision+force+tactile"}
