@@ -336,6 +336,7 @@ for _name, _doc in (
     ("feeding", "Feed time per sheet with and without continuous adjustment (Table III, Fig. 12)."),
     ("grasp", "SR and PPM per material and stand tilt, RoTipBot vs baselines (Table IV)."),
     ("ablation", "RoTipBot, TAS, S, rigid tips, TacRot-like tip (Table VI)."),
+    ("fabrics", "Single- and multi-layer fabric grasps and the high-friction failure case (Sec. V-D-3)."),
 ):
 
     def _cmd(out: OutDir = Path(f"results/{_name}"), quick: Quick = False, workers: Workers = 1, backend: Backend = "local", seed: int = 0, _n: str = _name) -> None:
@@ -354,7 +355,7 @@ def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: 
     from rotipbot.experiments.system import markdown_report
 
     t0 = time.perf_counter()
-    sections = {n: _run(_system_bench, n, out / n, quick, workers, seed, backend) for n in ("contact", "feeding", "grasp", "ablation")}
+    sections = {n: _run(_system_bench, n, out / n, quick, workers, seed, backend) for n in ("contact", "feeding", "grasp", "ablation", "fabrics")}
     report = markdown_report(sections) + f"\nTotal wall time: {time.perf_counter() - t0:.0f} s ({'--quick' if quick else 'full'}, {workers} worker(s)).\n"
     write_atomic(out / "report.md", lambda p: p.write_text(report))
     console.print(f"wrote {out / 'report.md'}")

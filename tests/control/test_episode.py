@@ -34,9 +34,14 @@ def test_continuous_adjustment_matches_the_counted_sheets():
     assert all(x.beta < y.beta for x, y in zip(a, a[1:]))  # the fingers tilt further as n grows
 
 
-@pytest.mark.parametrize("fault, phase", [("occlude_marker", "vision"), ("stall_tip", "feed")])
-def test_faults_end_in_a_clean_abort_with_the_reason(fault, phase):
-    r = run_sim_episode(EpisodeConfig(n_sheets=2, target=2, strategy=Strategy(feed_timeout_s=2.0), **{fault: True}))
+def test_counting_survives_dropped_tactile_frames():
+    r = run_sim_episode(EpisodeConfig(n_sheets=3, target=2, seed=0, drop_tactile=0.3))
+    assert r["aborted"] is None and r["counted"] == 2 and r["grasped"] >= 1
+
+
+@pytest.mark.parametrize("fault, value, phase", [("occlude_marker", True, "vision"), ("stall_tip", True, "feed"), ("drop_tactile", 1.0, "feed")])
+def test_faults_end_in_a_clean_abort_with_the_reason(fault, value, phase):
+    r = run_sim_episode(EpisodeConfig(n_sheets=2, target=2, strategy=Strategy(feed_timeout_s=2.0), **{fault: value}))
     assert r["aborted"] is not None and r["aborted"]["phase"] == phase
     assert r["aborted"]["reason"]
     assert r["success_rate"] == 0.0 or r["grasped"] < 2

@@ -128,8 +128,17 @@ class Episode:
         h, w = self.model.image_shape
         return cv2.resize((r.depth > 1e-5).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
 
-    def _contacts(self) -> dict[str, TactileReading]:
-        return {n: self.rig.tactile[n].read() for n in ("active", "passive")}
+    def _read_tactile(self, name: str, phase: str, timeout: float = 1.0) -> TactileReading:
+        """The next frame of a tip, waiting through dropped ones for up to ``timeout``."""
+        t_end = self.t + timeout
+        while (r := self.rig.tactile[name].read()) is None:
+            if self.t > t_end:
+                raise Abort(phase, f"tactile stream lost ({name} tip: no frame for {timeout:.0f} s)")
+            self._sleep(phase, 1 / 30)
+        return r
+
+    def _contacts(self, phase: str = "adjust") -> dict[str, TactileReading]:
+        return {n: self._read_tactile(n, phase) for n in ("active", "passive")}
 
     def _touching(self, readings: dict[str, TactileReading]) -> list[str]:
         k = self.model.image_shape[0] // readings["active"].depth.shape[0]
@@ -275,7 +284,7 @@ class Episode:
         rig.motors["passive"].hold()
         v = self._feed_velocity()
         rig.motors["active"].send_velocity(v)
-        r0 = {n: rig.tactile[n].read() for n in ("active", "passive")}
+        r0 = {n: self._read_tactile(n, "feed") for n in ("active", "passive")}
         feed_dir = self._tip_axis_W("passive", r0["passive"]) - self._tip_axis_W("active", r0["active"])  # sheets roll towards the passive tip
         feed_dir /= np.linalg.norm(feed_dir)
         surface_speed = abs(v) * self.model.membrane.radius
@@ -283,14 +292,21 @@ class Episode:
         t0, t_end = self.t, self.t + s.feed_timeout_s
         self.feed_started = t0
         t_fixed = self.target * s.l_c / surface_speed
-        n_done, next_frame = 0, self.t
+        n_done, next_frame, dropped = 0, self.t, 0
         while True:
             if self.t > t_end:
                 raise Abort("feed", f"only {n_done} of {self.target} sheets counted before the feed timeout (stalled tip?)")
             if self.t >= next_frame:  # the tactile stream runs at 30 Hz
                 next_frame += 1 / 30
-                r = rig.tactile["active"].read()
-                if not self._touching({"active": r, "passive": rig.tactile["passive"].read()}) == ["active", "passive"]:
+                r, rp = rig.tactile["active"].read(), rig.tactile["passive"].read()
+                if r is None or rp is None:  # a dropped frame: the counter waits for the next
+                    dropped += 1
+                    if dropped > 30:
+                        raise Abort("feed", "tactile stream lost (no frame for 1 s while feeding)")
+                    self._sleep("feed")
+                    continue
+                dropped = 0
+                if not self._touching({"active": r, "passive": rp}) == ["active", "passive"]:
                     raise Abort("feed", "lost contact while feeding")
                 if len(self.log.tactile_frames) < 600:
                     self.log.tactile_frames.append(r.depth.copy())

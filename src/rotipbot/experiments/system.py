@@ -27,13 +27,17 @@ from rotipbot.sim.episode import EpisodeConfig, run_contact_trial, run_sim_episo
 Progress = Callable[[Iterable[Any]], Iterable[Any]]
 
 PAPER_TABLE_II = {"vision": (0.5, 0.3), "vision+force (WA)": (1.0, 0.5), "vision+force": (1.0, 0.55), "vision+force+tactile": (1.0, 1.0)}
-PAPER_TABLE_IV = {  # reported in the paper (SR, PPM) per material, averaged over the tilts
-    "RoTipBot": {"printer": (0.947, 9.8), "coated": (0.92, 9.3), "plastic": (0.963, 9.5)},
-    "RoTipBot (w/o counting)": {"printer": (0.913, 12.0), "coated": (0.887, 11.2), "plastic": (0.937, 11.5)},
-    "FlipBot (reported)": {"printer": (None, 3.4), "coated": (None, 3.4), "plastic": (None, 3.4)},
-    "Flex&Flip (reported)": {"printer": (None, 3.3), "coated": (None, 3.3), "plastic": (None, 3.3)},
+# Table IV, (SR, PPM) by approach, stand angle and material; FlipBot and Flex&Flip as the
+# paper copies them from the FlipBot paper
+_T4 = {
+    "Flex&Flip (reported)": {60: ((0.60, 3.10), (0.57, 2.95), (0.43, 2.59)), 30: ((0.69, 3.57), (0.73, 3.77), (0.43, 2.22)), 0: ((0.71, 3.65), (0.80, 4.11), (0.51, 2.61))},
+    "FlipBot (reported)": {60: ((0.83, 4.28), (0.81, 4.18), (0.68, 3.52)), 30: ((0.91, 4.68), (0.91, 4.70), (0.67, 3.46)), 0: ((0.92, 4.75), (0.95, 4.91), (0.75, 3.88))},
+    "RoTipBot (w/o counting)": {60: ((0.90, 12.3), (0.87, 10.9), (0.94, 11.3)), 30: ((0.92, 11.7), (0.89, 11.2), (0.93, 11.5)), 0: ((0.92, 12.1), (0.90, 11.5), (0.94, 11.8))},
+    "RoTipBot": {60: ((0.95, 11.0), (0.91, 9.9), (0.97, 10.9)), 30: ((0.95, 10.5), (0.92, 10.7), (0.98, 10.4)), 0: ((0.96, 11.2), (0.93, 10.2), (0.97, 10.7))},
 }
-PAPER_TABLE_VI = {"RoTipBot": 0.949, "TAS (no CA)": 0.637, "S (no TA, no CA)": 0.282, "rigid tips": 0.0}
+PAPER_TABLE_IV = {m: {str(t): {mat: {"sr": v[0], "ppm": v[1]} for mat, v in zip(("printer", "coated", "plastic"), row)} for t, row in d.items()} for m, d in _T4.items()}
+PAPER_TABLE_III = {"w/o CA": {"1-3": "1.14 +- 0.30", "4-6": "1.78 +- 0.80", "7-9": "N/A", "10-12": "N/A"}, "w/ CA": {"1-3": "0.98 +- 0.15", "4-6": "0.83 +- 0.13", "7-9": "0.93 +- 0.12", "10-12": "0.84 +- 0.13"}}
+PAPER_TABLE_VI = {"RoTipBot": 0.949, "TAS (no CA)": 0.637, "S (no TA, no CA)": 0.282, "rigid tips": 0.0}  # TacRot-like: not in the paper
 
 
 def _key(kind: str, cfg: Any) -> str:
@@ -117,7 +121,7 @@ def summarise_grasp(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) 
         for mat, by_tilt in by_mat.items():
             for tilt, c in by_tilt.items():
                 by_tilt[tilt] = {"sr": _mean(c["sr"]), "ppm": _mean(c["ppm"]), "episodes": len(c["sr"])}
-    return {"methods": rows, "paper": {k: {m: {"sr": v[0], "ppm": v[1]} for m, v in d.items()} for k, d in PAPER_TABLE_IV.items()}}
+    return {"methods": rows, "paper": PAPER_TABLE_IV}
 
 
 def _method_of(cfg: EpisodeConfig) -> str:
@@ -131,7 +135,7 @@ ABLATIONS = {
     "RoTipBot": ("rotip", Strategy(vision_noise_deg=3.0)),
     "TAS (no CA)": ("rotip", Strategy(vision_noise_deg=3.0, continuous_adjustment=False)),
     "S (no TA, no CA)": ("rotip", Strategy(vision_noise_deg=3.0, continuous_adjustment=False, tactile_adjustment=False)),
-    "rigid tips": ("rigid", Strategy(vision_noise_deg=3.0)),
+    "rigid tips": ("rigid", Strategy(vision_noise_deg=3.0, continuous_adjustment=False, tactile_adjustment=False)),  # case 4: no skin, no TA, no CA
     "TacRot-like (+-720 deg)": ("tacrot", Strategy(vision_noise_deg=3.0)),
 }
 
@@ -169,7 +173,13 @@ def summarise_feeding(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]
         out[name]["fed"].append(res["grasped"])
         if res["aborted"]:
             out[name]["aborts"].append(res["aborted"])
-    return {"variants": out, "paper": "w/ CA about 0.8-1.0 s per sheet throughout; w/o CA slower, failing beyond six sheets"}
+    for v in out.values():
+        v["by_pages"] = {}
+        for lo in range(1, 16, 3):
+            xs = [p[i] for p in v["per_sheet_s"] for i in range(lo - 1, lo + 2) if i < len(p)]
+            if xs:
+                v["by_pages"][f"{lo}-{lo + 2}"] = {"mean_s": _mean(xs), "std_s": float(np.std(xs)), "n": len(xs)}
+    return {"variants": out, "paper": PAPER_TABLE_III}
 
 
 def plot_feeding(result: dict[str, Any], path: Path) -> Path:
@@ -206,6 +216,31 @@ def summarise_contact(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]
     }
 
 
+# ---- Sec. V-D-3: fabrics and the failure cases ------------------------------------------------
+FABRICS = ("silk", "cotton", "felt", "denim", "cotton-high-friction")
+
+
+def fabrics_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
+    """Single-layer (1 of 3) and multi-layer (3 of 5) grasps of each fabric."""
+    reps = 1 if quick else 5
+    strategy = Strategy(feed_timeout_s=12.0 if quick else 40.0)  # a layer that does not move within it will not
+    return [("episode", EpisodeConfig(material=m, n_sheets=n, target=t, strategy=strategy, seed=seed + r)) for m in FABRICS for n, t in ((3, 1), (5, 3)) for r in range(reps)]
+
+
+def summarise_fabrics(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for (_, cfg), res in zip(jobs, results):
+        key = "single" if cfg.target == 1 else "multi"
+        c = out.setdefault(cfg.material, {}).setdefault(key, {"sr": [], "aborts": []})
+        c["sr"].append(res["success_rate"])
+        if res["aborted"]:
+            c["aborts"].append(res["aborted"])
+    for by in out.values():
+        for k, c in by.items():
+            by[k] = {"sr": _mean(c["sr"]), "episodes": len(c["sr"]), "aborts": c["aborts"]}
+    return {"materials": out, "paper": "fabrics: single layer near 100 %; multi-layer hard with high inter-layer friction; wrinkled paper fails (not modelled: the strip sheets are flat)"}
+
+
 def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
     lines = ["# RoTipBot in simulation: our numbers beside the paper's", ""]
     if "contact" in sections:
@@ -214,21 +249,28 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
             lines.append(f"| {m} | {r['one_finger_sr']:.2f} | {r['two_finger_sr']:.2f} | {r['paper']} |")
         lines.append("")
     if "feeding" in sections:
-        lines += ["## Continuous adjustment (Table III)", "", "| variant | mean s per sheet | sheets fed | counted | aborts |", "|---|---|---|---|---|"]
+        lines += ["## Continuous adjustment (Table III): s per sheet, ours (paper)", "", "| variant | pages | s per sheet | sheets fed / counted | aborts |", "|---|---|---|---|---|"]
         for m, r in sections["feeding"]["variants"].items():
-            flat = [x for p in r["per_sheet_s"] for x in p]
-            lines.append(f"| {m} | {_mean(flat):.2f} | {r['fed']} | {r['counted']} | {len(r['aborts'])} |")
-        lines += ["", f"paper: {sections['feeding']['paper']}", ""]
+            for pages, c in r["by_pages"].items():
+                paper = sections["feeding"]["paper"].get(m, {}).get(pages, "-")
+                lines.append(f"| {m} | {pages} | {c['mean_s']:.2f} +- {c['std_s']:.2f} ({paper}) | {r['fed']} / {r['counted']} | {len(r['aborts'])} |")
+        lines.append("")
     if "grasp" in sections:
         lines += ["## Against the state of the art (Table IV)", "", "| method | material | tilt | SR | PPM |", "|---|---|---|---|---|"]
         for m, by_mat in sections["grasp"]["methods"].items():
             for mat, by_tilt in by_mat.items():
                 for tilt, c in by_tilt.items():
                     lines.append(f"| {m} | {mat} | {tilt} | {c['sr']:.2f} | {c['ppm']:.1f} |")
-        lines += ["", "Paper (SR, PPM):", ""]
+        lines += ["", "Paper (SR / PPM) at 0, 30, 60 deg; FlipBot and Flex&Flip as reported:", ""]
         for m, d in sections["grasp"]["paper"].items():
-            lines.append(f"- {m}: " + ", ".join(f"{mat} {v['sr']} / {v['ppm']}" for mat, v in d.items()))
+            lines.append(f"- {m}: " + "; ".join(f"{t} deg: " + ", ".join(f"{mat} {v['sr']:.2f} / {v['ppm']}" for mat, v in by.items()) for t, by in sorted(d.items(), key=lambda kv: int(kv[0]))))
         lines.append("")
+    if "fabrics" in sections:
+        lines += ["## Fabrics and failure cases (Sec. V-D-3)", "", "| material | single-layer SR | multi-layer SR | aborts |", "|---|---|---|---|"]
+        for m, by in sections["fabrics"]["materials"].items():
+            ab = [a["reason"] for c in by.values() for a in c["aborts"]]
+            lines.append(f"| {m} | {by.get('single', {}).get('sr', float('nan')):.2f} | {by.get('multi', {}).get('sr', float('nan')):.2f} | {'; '.join(ab) or '-'} |")
+        lines += ["", f"paper: {sections['fabrics']['paper']}", ""]
     if "ablation" in sections:
         lines += ["## Ablation (Table VI)", "", "| variant | SR | paper SR | episodes |", "|---|---|---|---|"]
         for m, r in sections["ablation"]["variants"].items():

@@ -35,6 +35,7 @@ class EpisodeConfig:
     seed: int = 0
     occlude_marker: bool = False  # fault injection
     stall_tip: bool = False  # fault injection: the active tip's motor stops turning
+    drop_tactile: float = 0.0  # fault injection: share of tactile frames lost (1.0: the stream dies)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -58,6 +59,17 @@ def _setup(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None
     if cfg.stall_tip:
         cell.model.actuator_forcerange[cell.roll_actuator["active"]] = (-1e-6, 1e-6)
     return rig, camera, ep, [camera_view_pose(cell, marker_S, d) for d in VIEW_DISTANCES], T_M_T
+
+
+class _DroppingTactile:
+    """A tactile sensor whose frames get lost (a USB hiccup): ``read()`` returns None."""
+
+    def __init__(self, sensor: Any, share: float, seed: int) -> None:
+        self.sensor, self.share = sensor, share
+        self.rng = np.random.default_rng(seed)
+
+    def read(self) -> Any:
+        return None if self.rng.random() < self.share else self.sensor.read()
 
 
 class _LoggedCamera:
@@ -121,6 +133,8 @@ def run_sim_episode(
         result["two_finger_contact"] = len(ep._touching(ep._contacts())) == 2
         T_press = ep.tilt_and_press(T_contact)
         result["approach_s"] = cell.time - t_approach
+        if cfg.drop_tactile:
+            rig.tactile = {n: _DroppingTactile(t, cfg.drop_tactile, cfg.seed + k) for k, (n, t) in enumerate(rig.tactile.items())}
         result["counted"] = ep.feed(T_press, 2 * HALF_SPACING, cell.material.thickness)
         ep.grasp()
         result["grasped_at_closure"] = cell.sheets_between_fingers()

@@ -52,6 +52,9 @@ MATERIALS: dict[str, Material] = {
         _fabric("cotton", 3.0e-4, 5.0e-6, 120.0, 0.6, "woven", (0.3, 0.5, 0.9)),
         _fabric("felt", 1.0e-3, 3.0e-5, 250.0, 0.8, "felted", (0.4, 0.7, 0.4)),
         _fabric("denim", 7.0e-4, 1.0e-4, 400.0, 0.7, "woven", (0.2, 0.25, 0.5)),
+        # the paper's first failure case (Sec. V-D-3): layers that grip each other harder
+        # than the tip grips the top one (cotton whose layer-on-layer friction is 0.9)
+        _fabric("cotton-high-friction", 3.0e-4, 5.0e-6, 120.0, 0.9, "woven", (0.3, 0.4, 0.7)),
     )
 }
 
