@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
@@ -309,7 +310,8 @@ def bench_counting(
     console.print(f"wrote {json_path} and {png_path}")
 
 
-Workers = Annotated[int, typer.Option("--workers", "-j", help="Episodes run in this many local processes (results are identical).")]
+Workers = Annotated[int, typer.Option("--workers", "-j", help="Episodes run in this many local processes (results are identical); default: one per core.")]
+DEFAULT_WORKERS = max(1, min(4, os.cpu_count() or 1))
 Quick = Annotated[bool, typer.Option("--quick", help="Fewer, shorter episodes (the bench all --quick budget).")]
 Backend = Annotated[str, typer.Option("--backend", help="local (processes on this machine) or ray (the cluster RAY_ADDRESS names; needs the cluster extra).")]
 
@@ -339,7 +341,7 @@ for _name, _doc in (
     ("fabrics", "Single- and multi-layer fabric grasps and the high-friction failure case (Sec. V-D-3)."),
 ):
 
-    def _cmd(out: OutDir = Path(f"results/{_name}"), quick: Quick = False, workers: Workers = 1, backend: Backend = "local", seed: int = 0, _n: str = _name) -> None:
+    def _cmd(out: OutDir = Path(f"results/{_name}"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, _n: str = _name) -> None:
         _run(_system_bench, _n, out, quick, workers, seed, backend)
 
     _cmd.__doc__ = _doc
@@ -347,7 +349,7 @@ for _name, _doc in (
 
 
 @bench.command("all")
-def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: Workers = 1, backend: Backend = "local", seed: int = 0) -> None:
+def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0) -> None:
     """Every system bench, then one Markdown report beside the paper's numbers."""
     import time
 

@@ -109,9 +109,8 @@ class Episode:
             self.rig.clock.sleep(dt)
         except ProtectiveStopError as exc:
             raise Abort(phase, f"protective stop: {exc}") from exc
-        for name in ("active", "passive") if phase not in ("grasp", "lift") else ():  # the gripper limits its own force
-            if np.linalg.norm(self.rig.cell.tip_contact_force(name)) > self.s.force_limit * 3:
-                raise Abort(phase, f"{name} tip force above {3 * self.s.force_limit:.0f} N")
+        if self.rig.arm.read().protective_stop:
+            raise Abort(phase, "protective stop: the wrist force exceeded the arm's limit")
 
     def _move(self, phase: str, T: NDArray[np.float64], timeout: float | None = None) -> None:
         try:
@@ -241,7 +240,8 @@ class Episode:
         self._move("adjust", T)
         t_end = self.t + self.s.phase_timeout_s
         while True:
-            f = [float(-down @ self.rig.cell.tip_contact_force(n)) for n in ("active", "passive")]
+            R = self.rig.arm.pose()[:3, :3]
+            f = [float(-down @ (R @ r.force)) for r in self._contacts("adjust").values()]  # pushed back against the press
             if min(f) >= self.s.normal_force:
                 break
             if max(f) > self.s.force_limit:
@@ -255,11 +255,15 @@ class Episode:
         return self.rig.arm.pose()
 
     # ---- phase 4: feeding (Sec. IV-C) ------------------------------------------------------
-    def _feed_velocity(self) -> float:
-        axis_W = self.rig.arm.pose()[:3, :3][:, 2]
-        axis_S = self.rig.cell.T_S_W[:3, :3] @ axis_W  # the spin sense that moves sheets towards the passive tip
+    def _feed_velocity(self, r_active: TactileReading, feed_dir_W: NDArray[np.float64]) -> float:
+        """The spin sense whose contact point moves towards the passive tip (the motor
+        turns positively about the tip's axis, the camera's z)."""
+        T_W_C = self.rig.arm.pose() @ r_active.T_E_C
+        axis = T_W_C[:3, 2]
+        contact_W = T_W_C[:3, :3] @ estimate_contact_plane(self.contact_mask(r_active), self.model, rng=self.rng).point + T_W_C[:3, 3]
+        surface_velocity = np.cross(axis, contact_W - self._tip_axis_W("active", r_active))
         speed = math.radians(self.s.roll_speed_deg_s)
-        return -math.copysign(speed, axis_S[1]) if abs(axis_S[1]) > 1e-9 else speed
+        return speed if surface_velocity @ feed_dir_W > 0 else -speed
 
     def _tip_axis_W(self, name: str, r: TactileReading) -> NDArray[np.float64]:
         T_W_C = self.rig.arm.pose() @ r.T_E_C
@@ -282,11 +286,14 @@ class Episode:
     def feed(self, T_press: NDArray[np.float64], spacing: float, thickness: float) -> int:
         rig, s = self.rig, self.s
         rig.motors["passive"].hold()
-        v = self._feed_velocity()
-        rig.motors["active"].send_velocity(v)
         r0 = {n: self._read_tactile(n, "feed") for n in ("active", "passive")}
         feed_dir = self._tip_axis_W("passive", r0["passive"]) - self._tip_axis_W("active", r0["active"])  # sheets roll towards the passive tip
         feed_dir /= np.linalg.norm(feed_dir)
+        try:
+            v = self._feed_velocity(r0["active"], feed_dir)
+        except PlaneFitError as exc:
+            raise Abort("feed", f"no contact plane under the active tip: {exc}") from exc
+        rig.motors["active"].send_velocity(v)
         surface_speed = abs(v) * self.model.membrane.radius
         self.counter = EdgeCounter(direction=(1.0, 0.0), origin=(0.0, 0.0), threshold=HELD_PAST_AXIS, match_px=0.003, merge_px=0.0025, max_missed=10, same_edge=0.0035, back_px=0.001, step=surface_speed / 30)
         t0, t_end = self.t, self.t + s.feed_timeout_s
@@ -337,12 +344,10 @@ class Episode:
     def grasp(self, speed: float = 0.01) -> None:
         """Close slowly until the fingers stop on what lies between them."""
         rig = self.rig
-        # open a little first: the tips sink into sheets they could not reach while feeding,
-        # and switching those contacts on while they overlap would kick the sheets apart
+        # open a little first, so that closing starts from a relaxed squeeze
         w = min(0.085, rig.gripper.read().width + 0.004)
         rig.gripper.send(w, force_limit=GRIP_FORCE)
         self._sleep("grasp", 0.3)
-        rig.cell.enable_grasp_contacts()
         t_end = self.t + self.s.phase_timeout_s
         while w > 0.0 and self.t < t_end:
             w = max(0.0, w - speed * 0.01)

@@ -12,6 +12,7 @@ import json
 import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -131,17 +132,19 @@ def _method_of(cfg: EpisodeConfig) -> str:
 
 
 # ---- Table VI: ablation ------------------------------------------------------------------
+_NOISY = Strategy(vision_noise_deg=5.0, vision_noise_mm=1.0, feed_timeout_s=20.0)  # Table II's vision error
 ABLATIONS = {
-    "RoTipBot": ("rotip", Strategy(vision_noise_deg=3.0)),
-    "TAS (no CA)": ("rotip", Strategy(vision_noise_deg=3.0, continuous_adjustment=False)),
-    "S (no TA, no CA)": ("rotip", Strategy(vision_noise_deg=3.0, continuous_adjustment=False, tactile_adjustment=False)),
-    "rigid tips": ("rigid", Strategy(vision_noise_deg=3.0, continuous_adjustment=False, tactile_adjustment=False)),  # case 4: no skin, no TA, no CA
-    "TacRot-like (+-720 deg)": ("tacrot", Strategy(vision_noise_deg=3.0)),
+    "RoTipBot": ("rotip", _NOISY),
+    "TAS (no CA)": ("rotip", replace(_NOISY, continuous_adjustment=False)),
+    "S (no TA, no CA)": ("rotip", replace(_NOISY, continuous_adjustment=False, tactile_adjustment=False)),
+    "rigid tips": ("rigid", replace(_NOISY, continuous_adjustment=False, tactile_adjustment=False)),  # case 4: no skin, no TA, no CA
+    "TacRot-like (+-720 deg)": ("tacrot", _NOISY),
 }
 
 
 def ablation_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
-    reps, n = (2, 5) if quick else (10, 10)
+    """10 sheets (8 quick: still more than the +-720 deg tip can feed) per episode."""
+    reps, n = (2, 8) if quick else (10, 10)
     return [("episode", EpisodeConfig(n_sheets=n, target=n, tip=tip, strategy=s, seed=seed + r)) for _name, (tip, s) in ABLATIONS.items() for r in range(reps)]
 
 

@@ -172,6 +172,8 @@ class SimArm(_SimDevice, Arm):
 class SimGripper(_SimDevice, Gripper):
     """Robotiq 2F-85-like: opening 0-85 mm between the tip surfaces, grip force 20-235 N."""
 
+    _grasping = False
+
     def read(self) -> GripperState:
         self._require_connected()
         d, m = self.cell.data, self.cell.model
@@ -188,6 +190,12 @@ class SimGripper(_SimDevice, Gripper):
             if not lo <= force_limit <= hi:
                 raise InvalidInputError(f"grip force limit must be {lo}..{hi} N (2F-85), got {force_limit}")
             self.cell.model.actuator_forcerange[self.cell.grip_actuator] = (-force_limit, force_limit)
+        if width < self.read().width - 1e-4 and not self._grasping:
+            # closing: from now on both tips touch every sheet between them. The tips sink
+            # into sheets they could not reach while feeding, so the strategy opens a little
+            # first; switching these contacts on while they overlap would kick the sheets apart.
+            self.cell.enable_grasp_contacts()
+            self._grasping = True
         self.cell.data.ctrl[self.cell.grip_actuator] = _q_of_width(width - GRIP_OVERDRIVE, self.cell.sensor_model.membrane.radius)
 
 
