@@ -27,11 +27,17 @@ def test_algorithm_1_reaches_two_finger_contact_from_a_tilted_start():
     assert not run_contact_trial("vision", seed=1)["two_finger"]
 
 
-def test_continuous_adjustment_matches_the_counted_sheets():
-    from rotipbot.control.adjustment import continuous_adjustment
+def test_continuous_adjustment_keeps_both_tips_in_contact_as_sheets_accumulate():
+    """5 plastic sheets with CA: the strategy aborts on lost contact, so finishing means both
+    tips stayed on; each counted sheet applied (beta, dx, dz) for that many layers."""
+    import math
 
-    a = [continuous_adjustment(n, 1e-4, 0.045) for n in range(11)]
-    assert all(x.beta < y.beta for x, y in zip(a, a[1:]))  # the fingers tilt further as n grows
+    r = run_sim_episode(EpisodeConfig(material="plastic", n_sheets=5, target=5, seed=1))
+    assert r["aborted"] is None, r["aborted"]
+    adj = [e for e in r["events"] if e["what"] == "adjusted"]
+    assert [e["layers"] for e in adj] == list(range(1, len(adj) + 1)) and len(adj) == 5
+    h, l = 8.0e-5, 0.045
+    assert adj[-1]["beta_deg"] == pytest.approx(math.degrees(math.asin(5 * h / l)), abs=1e-3)
 
 
 def test_counting_survives_dropped_tactile_frames():
