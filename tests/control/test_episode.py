@@ -65,3 +65,10 @@ def test_episode_log_is_a_readable_mcap_file(tmp_path):
         n = reader.get_summary().statistics.message_count
     assert {"/arm/pose", "/wrench", "/gripper", "/tactile/active/depth", "/camera/rgb", "/events"} <= topics
     assert n > 100
+
+
+def test_episode_with_learned_segmentation_in_the_loop():
+    """Contact areas and planes from rendered tactile images through the shipped DeepLabV3+."""
+    r = run_sim_episode(EpisodeConfig(n_sheets=2, target=1, seed=0, strategy=Strategy(segmentation="learned")))
+    assert r["aborted"] is None, r["aborted"]
+    assert r["two_finger_contact"] and r["counted"] == 1

@@ -68,6 +68,7 @@ class Strategy:
     phase_timeout_s: float = 20.0
     feed_timeout_s: float = 40.0
     l_c: float = 0.015  # m from the active tip to the corner: the fixed-time feed length per sheet
+    segmentation: str = "ideal"  # contact masks: "ideal" (indentation > 0) or "learned" (rendered image -> shipped model)
 
 
 @dataclass
@@ -93,6 +94,7 @@ class Episode:
         self.rng = np.random.default_rng(seed)
         self.counter: EdgeCounter | None = None
         self.feed_started: float | None = None
+        self._seg: tuple[Any, Any] | None = None
 
     # ---- helpers -------------------------------------------------------------------------
     @property
@@ -124,7 +126,20 @@ class Episode:
             self._sleep(phase)
 
     def contact_mask(self, r: TactileReading) -> NDArray[np.bool_]:
+        """The tip's contact region. ``segmentation="learned"``: the tactile image (rendered
+        from the reading's indentation, as the sensor's camera would see it) through the
+        shipped DeepLabV3+; ``"ideal"``: wherever the membrane is indented."""
         h, w = self.model.image_shape
+        if self.s.segmentation == "learned":
+            if self._seg is None:
+                from rotipbot.perception.learned import OnnxSegmenter, shipped_model
+                from rotipbot.tactile import TactileRenderer, load_optics
+
+                if shipped_model() is None:
+                    raise Abort("adjust", "no shipped segmentation model: run `rotipbot train segmentation`")
+                self._seg = (TactileRenderer(self.model, load_optics(self.model.name)), OnnxSegmenter(shipped_model()))
+            renderer, segmenter = self._seg
+            return segmenter(renderer.render(r.depth, rng=self.rng).image)
         return cv2.resize((r.depth > 1e-5).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
 
     def _read_tactile(self, name: str, phase: str, timeout: float = 1.0) -> TactileReading:
@@ -140,6 +155,9 @@ class Episode:
         return {n: self._read_tactile(n, phase) for n in ("active", "passive")}
 
     def _touching(self, readings: dict[str, TactileReading]) -> list[str]:
+        """Tips whose segmented contact area exceeds CONTACT_AREA_PX (Algorithm 1)."""
+        if self.s.segmentation == "learned":
+            return [n for n, r in readings.items() if self.contact_mask(r).sum() >= CONTACT_AREA_PX]
         k = self.model.image_shape[0] // readings["active"].depth.shape[0]
         return [n for n, r in readings.items() if (r.depth > 1e-5).sum() * k * k >= CONTACT_AREA_PX]
 
