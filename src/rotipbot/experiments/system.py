@@ -247,9 +247,10 @@ def summarise_fabrics(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]
 def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
     lines = ["# RoTipBot in simulation: our numbers beside the paper's", ""]
     if "contact" in sections:
-        lines += ["## Two-finger contact (Table II)", "", "| method | one-finger SR | two-finger SR | paper |", "|---|---|---|---|"]
+        lines += ["## Two-finger contact (Table II)", "", "| method | one-finger SR | two-finger SR | paper (one / two) |", "|---|---|---|---|"]
         for m, r in sections["contact"]["methods"].items():
-            lines.append(f"| {m} | {r['one_finger_sr']:.2f} | {r['two_finger_sr']:.2f} | {r['paper']} |")
+            paper = "-" if r["paper"] is None else f"{r['paper'][0]:.2f} / {r['paper'][1]:.2f}"
+            lines.append(f"| {m} | {r['one_finger_sr']:.2f} | {r['two_finger_sr']:.2f} | {paper} |")
         lines.append("")
     if "feeding" in sections:
         lines += ["## Continuous adjustment (Table III): s per sheet, ours (paper)", "", "| variant | pages | s per sheet | sheets fed / counted | aborts |", "|---|---|---|---|---|"]
@@ -259,15 +260,21 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
                 lines.append(f"| {m} | {pages} | {c['mean_s']:.2f} +- {c['std_s']:.2f} ({paper}) | {r['fed']} / {r['counted']} | {len(r['aborts'])} |")
         lines.append("")
     if "grasp" in sections:
-        lines += ["## Against the state of the art (Table IV)", "", "| method | material | tilt | SR | PPM |", "|---|---|---|---|---|"]
+        lines += ["## Against the state of the art (Table IV): SR / PPM, ours (paper)", "", "| method | stand angle | printer | coated | plastic |", "|---|---|---|---|---|"]
+        paper = sections["grasp"]["paper"]
+        ref = {"RoTipBot": "RoTipBot", "RoTipBot (w/o counting)": "RoTipBot (w/o counting)", "single sheet per closure": "FlipBot (reported)"}
         for m, by_mat in sections["grasp"]["methods"].items():
-            for mat, by_tilt in by_mat.items():
-                for tilt, c in by_tilt.items():
-                    lines.append(f"| {m} | {mat} | {tilt} | {c['sr']:.2f} | {c['ppm']:.1f} |")
-        lines += ["", "Paper (SR / PPM) at 0, 30, 60 deg; FlipBot and Flex&Flip as reported:", ""]
-        for m, d in sections["grasp"]["paper"].items():
-            lines.append(f"- {m}: " + "; ".join(f"{t} deg: " + ", ".join(f"{mat} {v['sr']:.2f} / {v['ppm']}" for mat, v in by.items()) for t, by in sorted(d.items(), key=lambda kv: int(kv[0]))))
-        lines.append("")
+            for tilt in sorted({t for by in by_mat.values() for t in by}, key=int):
+                cells = []
+                for mat in ("printer", "coated", "plastic"):
+                    c = by_mat.get(mat, {}).get(tilt)
+                    p = paper.get(ref[m], {}).get(tilt, {}).get(mat)
+                    ours = "-" if c is None else f"{c['sr']:.2f} / {c['ppm']:.1f}"
+                    cells.append(ours + ("" if p is None else f" ({p['sr']:.2f} / {p['ppm']})"))
+                lines.append(f"| {m} | {tilt} | " + " | ".join(cells) + " |")
+        lines += ["", "The single-sheet baseline (one page per grasp closure, as FlipBot and Flex&Flip are limited to) runs in our cell; "
+                  "beside it in brackets FlipBot's numbers as the paper reports them. Flex&Flip (reported): "
+                  + "; ".join(f"{t} deg " + ", ".join(f"{mat} {v['sr']:.2f} / {v['ppm']}" for mat, v in by.items()) for t, by in sorted(paper["Flex&Flip (reported)"].items(), key=lambda kv: int(kv[0]))), ""]
     if "fabrics" in sections:
         lines += ["## Fabrics and failure cases (Sec. V-D-3)", "", "| material | single-layer SR | multi-layer SR | aborts |", "|---|---|---|---|"]
         for m, by in sections["fabrics"]["materials"].items():
