@@ -69,6 +69,7 @@ class Strategy:
     feed_timeout_s: float = 40.0
     l_c: float = 0.015  # m from the active tip to the corner: the fixed-time feed length per sheet
     segmentation: str = "ideal"  # contact masks: "ideal" (indentation > 0) or "learned" (rendered image -> shipped model)
+    edge_detection: str = "ideal"  # sheet edges: "ideal" (the sheet ids under the tip) or "learned" (rendered image -> YOLO11)
 
 
 @dataclass
@@ -95,6 +96,7 @@ class Episode:
         self.counter: EdgeCounter | None = None
         self.feed_started: float | None = None
         self._seg: tuple[Any, Any] | None = None
+        self._det: tuple[Any, Any] | None = None
 
     # ---- helpers -------------------------------------------------------------------------
     @property
@@ -287,15 +289,31 @@ class Episode:
         T_W_C = self.rig.arm.pose() @ r.T_E_C
         return T_W_C[:3, :3] @ self.model.membrane.centre + T_W_C[:3, 3]
 
+    def _edge_centres(self, r: TactileReading) -> list[tuple[float, float]]:
+        """Centres (pixels) of the sheet edges the active tip sees. ``edge_detection="ideal"``:
+        the boxes the renderer labels from the per-pixel sheet ids (a perfect detector);
+        ``"learned"``: the shipped YOLO11 detector on the rendered tactile image."""
+        if self.s.edge_detection == "learned":
+            if self._det is None:
+                from rotipbot.perception.edges import ContactEdgeDetector, OnnxEdgeDetector
+                from rotipbot.perception.learned import OnnxSegmenter, shipped_model
+                from rotipbot.tactile import TactileRenderer, load_optics
+
+                self._det = (TactileRenderer(self.model, load_optics(self.model.name)), ContactEdgeDetector(OnnxEdgeDetector(), OnnxSegmenter(shipped_model())))
+            renderer, detector = self._det
+            image = renderer.render(r.depth, spin_rate=math.radians(self.s.roll_speed_deg_s), rng=self.rng).image
+            return [d.centre for d in detector(image)]
+        h, w = self.model.image_shape
+        ids = cv2.resize(r.object_id, (w, h), interpolation=cv2.INTER_NEAREST)
+        return [((b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2) for b in sheet_boxes(ids, self.contact_mask(r))]
+
     def _count(self, r: TactileReading, feed_dir_W: NDArray[np.float64]) -> int:
         """Sheet edges in the active tip's frame -> position along the feed, measured from the
         tip's axis (a sheet whose edge has rolled past the axis is held) -> counter."""
-        h, w = self.model.image_shape
-        ids = cv2.resize(r.object_id, (w, h), interpolation=cv2.INTER_NEAREST)
-        boxes = sheet_boxes(ids, self.contact_mask(r))
+        centres = self._edge_centres(r)
         along = np.zeros((0, 2))
-        if boxes:
-            bp = self.model.backproject(np.array([((b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2) for b in boxes]))
+        if len(centres):
+            bp = self.model.backproject(np.asarray(centres, np.float64))
             T_W_C = self.rig.arm.pose() @ r.T_E_C
             p_W = bp.points[bp.valid] @ T_W_C[:3, :3].T + T_W_C[:3, 3]
             along = np.column_stack([(p_W - self._tip_axis_W("active", r)) @ feed_dir_W, np.zeros(len(p_W))])
