@@ -217,13 +217,14 @@ def train_edges_cmd(
     imgsz: int = 320,
     batch: int = 16,
     fraction: Annotated[float, typer.Option(help="Fraction of the training images to use.")] = 1.0,
+    init: Annotated[Path | None, typer.Option(help="Go on from these weights (a .pt of an earlier run) instead of from scratch.")] = None,
     seed: int = 0,
 ) -> None:
     """YOLO11n sheet edge/corner detector from yolo11n.yaml, fully offline, exported to ONNX."""
     from rotipbot.perception.edges import train_edges
 
     console.print(f"training YOLO11n for {epochs} epochs at {imgsz} px (ultralytics prints its own progress)")
-    rep = _run(train_edges, data_dir, out, epochs, imgsz, batch, seed, fraction=fraction)
+    rep = _run(train_edges, data_dir, out, epochs, imgsz, batch, seed, fraction=fraction, init=init)
     console.print(f"trained in {rep['train_seconds']:.0f} s; wrote {out}")
 
 
@@ -257,9 +258,17 @@ def bench_segmentation(
 
 
 def _detector(path: Path | None):
-    from rotipbot.perception.edges import OnnxEdgeDetector
+    """The shipped (or given) detector behind the shipped segmenter, as a RoTip runs them."""
+    from rotipbot.perception.edges import ContactEdgeDetector, OnnxEdgeDetector
+    from rotipbot.perception.learned import OnnxSegmenter, shipped_model
 
-    return _run(OnnxEdgeDetector, path)
+    det = _run(OnnxEdgeDetector, path)
+    if not det.card.get("crop"):
+        return det
+    seg = shipped_model()
+    if seg is None:
+        _fail(RotipbotError("the edge detector needs the contact segmenter: train one with `rotipbot train segmentation`"))
+    return ContactEdgeDetector(det, OnnxSegmenter(seg))
 
 
 @bench.command("edges")
@@ -282,6 +291,8 @@ def bench_edges(
     for mat, r in result["materials"].items():
         p = r["paper"]
         table.add_row(mat, str(r["frames"]), f"{r['recall']:.3f} ({p['recall']})", f"{r['ap50']:.3f} ({p['ap50']})", f"{r['ap50_95']:.3f} ({p['ap50_95']})")
+        for cls, c in r["classes"].items():
+            table.add_row(f"  {cls}", "", f"{c['recall']:.3f}", f"{c['ap50']:.3f}", f"{c['ap50_95']:.3f}")
     console.print(table)
     console.print(f"wrote {json_path} and {png_path}")
 

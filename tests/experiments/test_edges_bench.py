@@ -32,7 +32,8 @@ def _frames(shift):
 
 def test_detection_scores_against_exact_and_shifted_boxes():
     exact = detection_scores(_frames(0), conf=0.25)
-    assert exact == pytest.approx({"recall": 1.0, "ap50": 1.0, "ap50_95": 1.0})
+    assert {k: exact[k] for k in ("recall", "ap50", "ap50_95")} == pytest.approx({"recall": 1.0, "ap50": 1.0, "ap50_95": 1.0})
+    assert set(exact["classes"]) == {"edge (3)", "corner (3)"}
     shifted = detection_scores(_frames(8), conf=0.25)  # IoU 32/48 = 0.67 for the edge, 0.67 for the corner
     assert shifted["ap50"] == pytest.approx(1.0) and shifted["recall"] == pytest.approx(1.0)
     assert shifted["ap50_95"] == pytest.approx(0.4, abs=1e-6)  # hits at IoU 0.50 ... 0.65: 4 of 10 thresholds

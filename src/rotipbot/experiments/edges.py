@@ -55,9 +55,11 @@ def average_precision(recall: NDArray[np.float64], precision: NDArray[np.float64
     return float(np.mean(np.where(idx < len(recall), envelope[np.minimum(idx, len(recall) - 1)], 0.0)))
 
 
-def detection_scores(frames: list[tuple[list[Detection], tuple[Box, ...]]], conf: float) -> dict[str, float]:
-    """recall (at ``conf``, IoU 0.5), AP50 and AP50-95, each averaged over the classes present."""
+def detection_scores(frames: list[tuple[list[Detection], tuple[Box, ...]]], conf: float) -> dict[str, Any]:
+    """recall (at ``conf``, IoU 0.5), AP50 and AP50-95, each averaged over the classes present
+    (and, under ``classes``, for each)."""
     per_class: dict[str, list[float]] = {"recall": [], "ap50": [], "ap50_95": []}
+    names: list[str] = []
     for c, name in enumerate(CLASSES):
         n_truth = sum(sum(b.label == name for b in boxes) for _, boxes in frames)
         if n_truth == 0:
@@ -88,7 +90,10 @@ def detection_scores(frames: list[tuple[list[Detection], tuple[Box, ...]]], conf
         per_class["recall"].append(recall_at_conf)
         per_class["ap50"].append(aps[0])
         per_class["ap50_95"].append(float(np.mean(aps)))
-    return {k: float(np.mean(v)) for k, v in per_class.items()}
+        names.append(f"{name} ({n_truth})")
+    out: dict[str, Any] = {k: float(np.mean(v)) for k, v in per_class.items()}
+    out["classes"] = {n: {k: per_class[k][i] for k in per_class} for i, n in enumerate(names)}
+    return out
 
 
 def run_edges_bench(model: RoTipModel, optics: Optics, detector: OnnxEdgeDetector, sequences: int = 8, frames: int = 12, speeds: tuple[float, ...] = (90.0, 180.0, 270.0), seed: int = 1000, progress: Progress = lambda x: x) -> dict[str, Any]:

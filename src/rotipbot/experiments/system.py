@@ -132,7 +132,7 @@ def _method_of(cfg: EpisodeConfig) -> str:
 
 
 # ---- Table VI: ablation ------------------------------------------------------------------
-_NOISY = Strategy(vision_noise_deg=5.0, vision_noise_mm=1.0, feed_timeout_s=20.0)  # Table II's vision error
+_NOISY = Strategy(vision_noise_deg=5.0, feed_timeout_s=20.0)  # Table II's orientation error (translation error: see README)
 ABLATIONS = {
     "RoTipBot": ("rotip", _NOISY),
     "TAS (no CA)": ("rotip", replace(_NOISY, continuous_adjustment=False)),

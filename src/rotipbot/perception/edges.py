@@ -162,8 +162,9 @@ def _offline_env(workdir: Path) -> None:
     os.environ.update({"YOLO_CONFIG_DIR": str(cfg), "YOLO_OFFLINE": "1", "YOLO_AUTOINSTALL": "False", "YOLO_VERBOSE": "True"})
 
 
-def train_edges(data: Path, out: Path, epochs: int = 30, imgsz: int = 320, batch: int = 16, seed: int = 0, workdir: Path = Path("results/train/edges"), fraction: float = 1.0) -> dict[str, Any]:
-    """Train YOLO11n from ``yolo11n.yaml`` (no pretrained weights), export ONNX + card."""
+def train_edges(data: Path, out: Path, epochs: int = 30, imgsz: int = 320, batch: int = 16, seed: int = 0, workdir: Path = Path("results/train/edges"), fraction: float = 1.0, init: Path | None = None) -> dict[str, Any]:
+    """Train YOLO11n from ``yolo11n.yaml`` (no pretrained weights) or go on from the weights
+    of an earlier run of this command (``init``, a ``.pt``), export ONNX + card."""
     if not (data / "data.yaml").is_file():
         raise RotipbotError(f"no YOLO dataset at {data}: write one with `rotipbot data edges`")
     workdir = workdir.resolve()
@@ -173,10 +174,17 @@ def train_edges(data: Path, out: Path, epochs: int = 30, imgsz: int = 320, batch
     except ImportError as exc:
         raise RotipbotError("training needs the extra: pip install -e '.[train]' (ultralytics)") from exc
     t0 = time.perf_counter()
-    model = YOLO("yolo11n.yaml")
+    if init is not None:
+        if not init.is_file():
+            raise RotipbotError(f"no weights at {init} to go on from")
+        start = workdir / "init.pt"  # the run folder is rewritten while training
+        shutil.copy(init, start)
+        model = YOLO(str(start))
+    else:
+        model = YOLO("yolo11n.yaml")
     model.train(
         data=str((data / "data.yaml").resolve()), epochs=epochs, imgsz=imgsz, batch=batch, seed=seed, deterministic=True,
-        device="cpu", workers=0, project=str(workdir), name="run", exist_ok=True, pretrained=False, amp=False, plots=False, verbose=True,
+        device="cpu", workers=0, project=str(workdir), name="run", exist_ok=True, pretrained=init is not None, amp=False, plots=False, verbose=True,
         fraction=fraction, fliplr=0.5, flipud=0.5, mosaic=0.5, hsv_h=0.0, degrees=0.0, val=True,
     )
     train_s = time.perf_counter() - t0
@@ -187,7 +195,7 @@ def train_edges(data: Path, out: Path, epochs: int = 30, imgsz: int = 320, batch
     card = {
         "architecture": "YOLO11n (ultralytics, from yolo11n.yaml, no pretrained weights)", "classes": list(CLASSES), "imgsz": imgsz,
         "image_shape": [480, 640], "crop": CROP, "input": f"RGB 0-1, a {CROP} px window around the contact centroid, grey 114 padding", "epochs": epochs, "batch": batch,
-        "seed": seed, "fraction": fraction, "train_seconds": train_s, "data": str(data),
+        "seed": seed, "fraction": fraction, "train_seconds": train_s, "data": str(data), "init": None if init is None else str(init),
     }
     write_json(out.with_suffix(".json"), card)
     return card

@@ -1,0 +1,60 @@
+import numpy as np
+import pytest
+
+from rotipbot.perception.edges import CROP, ContactEdgeDetector, OnnxEdgeDetector, contact_centre, crop_window, decode, letterbox, shipped_detector
+from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, shipped_model
+
+
+def test_crop_window_copies_the_region_and_pads_outside():
+    img = np.arange(480 * 640 * 3, dtype=np.uint32).reshape(480, 640, 3).astype(np.uint8)
+    win, (x0, y0) = crop_window(img, (10.0, 200.0), 320)
+    assert (x0, y0) == (-150, 40) and win.shape == (320, 320, 3)
+    assert np.all(win[:, :150] == 114)  # left of the image
+    assert np.array_equal(win[:, 150:], img[40:360, 0:170])
+
+
+def test_contact_centre_of_a_disc_and_of_nothing():
+    mask = np.zeros((480, 640), bool)
+    v, u = np.mgrid[0:480, 0:640]
+    mask[(u - 400) ** 2 + (v - 100) ** 2 < 30**2] = True
+    assert contact_centre(mask) == pytest.approx((400.0, 100.0), abs=0.01)
+    assert contact_centre(np.zeros((480, 640), bool)) == (319.5, 239.5)
+
+
+def test_decode_maps_a_window_detection_back_to_the_image():
+    """A box at (100, 60) in a window whose corner is (250, 170) lies at (350, 230)."""
+    win = np.zeros((CROP, CROP, 3), np.uint8)
+    _, r, pad = letterbox(win, CROP)
+    raw = np.zeros((1, 6, 3), np.float32)
+    raw[0, :4, 0] = [100 * r + pad[0], 60 * r + pad[1], 20 * r, 10 * r]
+    raw[0, 5, 0] = 0.9  # class 1 (corner)
+    (d,) = decode(raw, r, (pad[0] - 250 * r, pad[1] - 170 * r), conf=0.25, iou=0.6)
+    assert d.cls == 1 and d.centre == pytest.approx((350.0, 230.0)) and d.box[2] - d.box[0] == pytest.approx(20.0)
+
+
+def test_missing_detector_names_the_command(tmp_path):
+    with pytest.raises(ModelNotFoundError, match="rotipbot train edges"):
+        OnnxEdgeDetector(tmp_path / "none.onnx")
+
+
+@pytest.mark.skipif(shipped_detector() is None or shipped_model() is None, reason="no shipped models in this checkout")
+def test_shipped_detector_finds_corners_on_held_out_frames(model):
+    """Floor: it finds at least half of the corners on frames it was not trained on (seed 77)."""
+    from rotipbot.experiments.edges import iou_matrix
+    from rotipbot.tactile import TactileRenderer, load_optics
+    from rotipbot.tactile.datasets import edge_sequence
+
+    det = ContactEdgeDetector(OnnxEdgeDetector(), OnnxSegmenter(shipped_model()))
+    rng = np.random.default_rng(77)
+    renderer = TactileRenderer(model, load_optics())
+    hits = total = 0
+    for speed in (90.0, 180.0):
+        seq = edge_sequence(model, renderer, "plastic", speed, 6, rng)
+        for img, boxes in zip(seq.images, seq.boxes):
+            truth = np.array([[b.x0, b.y0, b.x1, b.y1] for b in boxes if b.label == "corner"], float).reshape(-1, 4)
+            found = np.array([d.box for d in det(img)], float).reshape(-1, 4)
+            total += len(truth)
+            hits += int((iou_matrix(truth, found).max(axis=1, initial=0) >= 0.5).sum()) if len(found) else 0
+    with pytest.raises(ValueError, match="centre"):
+        det.detector(seq.images[0])  # a window detector needs to know where the contact is
+    assert total > 5 and hits / total >= 0.5
