@@ -49,17 +49,17 @@ def run_demo(out: Path, cfg: EpisodeConfig | None = None, on_event: Callable[[di
         frames.append(render_view(state["renderer"], cell, "side"))
 
     res = run_sim_episode(cfg, on_event=on_event, keep=True, on_step=grab, log_path=out / "episode.mcap" if log else None)
-    rig, log = res.pop("_rig"), res.pop("_log")
+    rig, ep_log = res.pop("_rig"), res.pop("_log")
     if state["renderer"] is not None:
         state["renderer"].close()
     rig.close()
     files = {}
     if frames:
         files["video"] = str(write_atomic(out / "episode.gif", lambda p: _write_video(frames, p, ".gif")))
-    if log.tactile_frames:
+    if ep_log.tactile_frames:
         import cv2
 
-        strip = tactile_strip(log.tactile_frames, rig.cell.cfg.sensor)
+        strip = tactile_strip(ep_log.tactile_frames, rig.cell.cfg.sensor)
         png = cv2.imencode(".png", strip[:, :, ::-1])[1].tobytes()
         files["tactile_strip"] = str(write_atomic(out / "tactile_strip.png", lambda p: Path(p).write_bytes(png)))
     if log:
