@@ -47,9 +47,11 @@ def test_counting_survives_dropped_tactile_frames():
 
 @pytest.mark.parametrize("fault, value, phase", [("occlude_marker", True, "vision"), ("stall_tip", True, "feed"), ("drop_tactile", 1.0, "feed")])
 def test_faults_end_in_a_clean_abort_with_the_reason(fault, value, phase):
-    r = run_sim_episode(EpisodeConfig(n_sheets=2, target=2, strategy=Strategy(feed_timeout_s=2.0), **{fault: value}))
+    r = run_sim_episode(EpisodeConfig(n_sheets=2, target=2, strategy=Strategy(feed_timeout_s=5.0), **{fault: value}))
     assert r["aborted"] is not None and r["aborted"]["phase"] == phase
     assert r["aborted"]["reason"]
+    if fault == "stall_tip":
+        assert r["aborted"]["reason"].startswith("stalled tip")
     assert r["success_rate"] == 0.0 or r["grasped"] < 2
 
 

@@ -37,6 +37,7 @@ MARKER_LENGTH = 0.0225  # m, black square of the printed marker
 CONTACT_AREA_PX = 400  # segmented contact area (full-resolution pixels) that counts as touching
 GRIP_FORCE = 20.0  # N, the 2F-85's least: thin sheets need little, and more presses the stack into its support
 HELD_PAST_AXIS = 0.0015  # m an edge's box centre must be past the active tip's axis: the box leads the edge itself
+STALL_WINDOW_S = 1.0  # s over which the active tip must turn at least 20 % of its commanded angle
 EPSILON = 0.02  # Algorithm 1: ||e_T[0:3]|| below which PD hands over to feed-forward
 
 
@@ -336,9 +337,15 @@ class Episode:
         self.feed_started = t0
         t_fixed = self.target * s.l_c / surface_speed
         n_done, next_frame, dropped = 0, self.t, 0
+        spun = [(self.t, rig.motors["active"].read().angle)]  # the motor's angle over the last second
         while True:
             if self.t > t_end:
-                raise Abort("feed", f"only {n_done} of {self.target} sheets counted before the feed timeout (stalled tip?)")
+                raise Abort("feed", f"only {n_done} of {self.target} sheets counted before the feed timeout")
+            spun.append((self.t, rig.motors["active"].read().angle))
+            while spun[0][0] < self.t - STALL_WINDOW_S:
+                spun.pop(0)
+            if self.t - t0 > STALL_WINDOW_S and abs(spun[-1][1] - spun[0][1]) < 0.2 * abs(v) * STALL_WINDOW_S:
+                raise Abort("feed", f"stalled tip: the active tip turned {abs(spun[-1][1] - spun[0][1]):.2f} rad in {STALL_WINDOW_S:.0f} s (commanded {abs(v):.2f} rad/s)")
             if self.t >= next_frame:  # the tactile stream runs at 30 Hz
                 next_frame += 1 / 30
                 r, rp = rig.tactile["active"].read(), rig.tactile["passive"].read()
