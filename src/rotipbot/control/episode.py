@@ -368,7 +368,7 @@ class Episode:
                     if s.continuous_adjustment:
                         ca = continuous_adjustment(min(n_done, self.target), thickness, spacing)
                         self._move("feed", ca.apply(T_press), timeout=2.0)
-                        self._event("feed", "adjusted", layers=min(n_done, self.target), beta_deg=round(math.degrees(ca.beta), 4), dx_mm=round(ca.dx * 1e3, 4), dz_mm=round(ca.dz * 1e3, 4))
+                        self._event("feed", "adjusted", layers=min(n_done, self.target), beta_deg=round(math.degrees(ca.beta), 4), dx_mm=round(float(ca.dx) * 1e3, 4), dz_mm=round(float(ca.dz) * 1e3, 4))
                 if s.counting and n_done >= self.target:
                     break
                 if not s.counting and self.t - t0 >= t_fixed:
