@@ -27,7 +27,7 @@ from rotipbot.exceptions import PlaneFitError, RotipbotError
 from rotipbot.geometry import rotation_about, se3
 from rotipbot.hardware.interfaces import ProtectiveStopError, TactileReading
 from rotipbot.perception.contact_plane import estimate_contact_plane
-from rotipbot.perception.counting import EdgeCounter
+from rotipbot.perception.counting import EdgeCounter, feed_counter
 from rotipbot.tactile.render import sheet_boxes
 from rotipbot.vision.aruco import MarkerNotFoundError, detect_marker
 from rotipbot.vision.target import target_pose
@@ -97,6 +97,7 @@ class Episode:
         self.counter: EdgeCounter | None = None
         self.feed_started: float | None = None
         self._seg: tuple[Any, Any] | None = None
+        self._recent_masks: list[tuple[TactileReading, NDArray[np.bool_]]] = []
         self._det: tuple[Any, Any] | None = None
 
     # ---- helpers -------------------------------------------------------------------------
@@ -134,6 +135,9 @@ class Episode:
         shipped DeepLabV3+; ``"ideal"``: wherever the membrane is indented."""
         h, w = self.model.image_shape
         if self.s.segmentation == "learned":
+            for seen, mask in self._recent_masks:  # the same frame (either tip): segmented already
+                if seen is r:
+                    return mask
             if self._seg is None:
                 from rotipbot.perception.learned import OnnxSegmenter, shipped_model
                 from rotipbot.tactile import TactileRenderer, load_optics
@@ -142,7 +146,9 @@ class Episode:
                     raise Abort("adjust", "no shipped segmentation model: run `rotipbot train segmentation`")
                 self._seg = (TactileRenderer(self.model, load_optics(self.model.name)), OnnxSegmenter(shipped_model()))
             renderer, segmenter = self._seg
-            return segmenter(renderer.render(r.depth, rng=self.rng).image)
+            mask = segmenter(renderer.render(r.depth, rng=self.rng).image)
+            self._recent_masks = [*self._recent_masks[-3:], (r, mask)]
+            return mask
         return cv2.resize((r.depth > 1e-5).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
 
     def _read_tactile(self, name: str, phase: str, timeout: float = 1.0) -> TactileReading:
@@ -332,7 +338,7 @@ class Episode:
             raise Abort("feed", f"no contact plane under the active tip: {exc}") from exc
         rig.motors["active"].send_velocity(v)
         surface_speed = abs(v) * self.model.membrane.radius
-        self.counter = EdgeCounter(direction=(1.0, 0.0), origin=(0.0, 0.0), threshold=HELD_PAST_AXIS, match_px=0.003, merge_px=0.0025, max_missed=10, same_edge=0.0035, back_px=0.001, step=surface_speed / 30)
+        self.counter = feed_counter(step=surface_speed / 30, threshold=HELD_PAST_AXIS)
         t0, t_end = self.t, self.t + s.feed_timeout_s
         self.feed_started = t0
         t_fixed = self.target * s.l_c / surface_speed

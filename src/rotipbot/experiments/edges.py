@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rotipbot.experiments.figures import pyplot, save_figure
-from rotipbot.perception.counting import EdgeCounter, feed_coordinates
+from rotipbot.perception.counting import feed_coordinates, feed_counter
 from rotipbot.perception.edges import CLASSES, Detection, OnnxEdgeDetector
 from rotipbot.sensor.model import RoTipModel
 from rotipbot.tactile.datasets import EdgeSequence, edge_sequence, feeding_sequence
@@ -117,7 +117,7 @@ def count_sequence(model: RoTipModel, seq: EdgeSequence, centres: list[list[tupl
     Tracking runs on the position along the feed only: the boxes of one sheet's boundary
     (the two sides of a corner) lie at one feed position, another sheet's elsewhere.
     """
-    counter = EdgeCounter(direction=(1.0, 0.0), origin=(0.0, 0.0), threshold=0.0025, match_px=0.003, merge_px=0.0025, max_missed=10, same_edge=0.0035, back_px=0.001, step=seq.feed_per_frame)
+    counter = feed_counter(step=seq.feed_per_frame, threshold=0.0025)
     for c, spin in zip(centres, seq.spins):
         ab = feed_coordinates(model, c, spin, seq.normal_C) * np.array([1.0, 0.0])
         counter.update(ab[np.all(np.isfinite(ab), axis=1)])

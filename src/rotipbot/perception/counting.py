@@ -117,6 +117,12 @@ def _merge_duplicates(c: NDArray[np.float64], radius: float) -> NDArray[np.float
     return np.array(out).reshape(-1, 2)
 
 
+def feed_counter(step: float, threshold: float) -> EdgeCounter:
+    """A counter for edge positions along the feed in metres on the tip (1-D: b = 0), tuned
+    on rendered feedings: one sheet's boxes lie within 2.5 mm, sheets are fed one at a time."""
+    return EdgeCounter(direction=(1.0, 0.0), origin=(0.0, 0.0), threshold=threshold, match_px=0.003, merge_px=0.0025, max_missed=10, same_edge=0.0035, back_px=0.001, step=step)
+
+
 def feed_coordinates(model: RoTipModel, pixels: ArrayLike, spin: float, normal_C: ArrayLike = (0.0, 0.0, -1.0)) -> NDArray[np.float64]:
     """Pixels of detected edges -> (a, b) metres in the pressed object's plane, unspun.
 
