@@ -197,15 +197,16 @@ def train_segmentation_cmd(
     input_size: int = 256,
     epochs: int = 4,
     batch_size: int = 8,
-    optimizer: Annotated[str, typer.Option(help="adam (default) or sgd-paper (Appendix A: SGD, lr 1e-5, momentum 0.9, wd 5e-4)")] = "adam",
+    optimizer: Annotated[str, typer.Option(help="sgd-paper (default; Appendix A: SGD, lr 1e-5, momentum 0.9, wd 5e-4) or adam (lr 1e-3, cosine: what the shipped model used)")] = "sgd-paper",
     lr: float | None = None,
     limit: Annotated[int | None, typer.Option(help="Use only this many training images.")] = None,
+    checkpoint: Annotated[Path, typer.Option(help="Where the torch weights are kept as well.")] = Path("results/train/segmentation/last.pt"),
     seed: int = 0,
 ) -> None:
     """DeepLabV3+ contact segmentation, cross-entropy, exported to ONNX."""
     from rotipbot.perception.learned import train_segmentation
 
-    rep = _run(train_segmentation, data_dir, out, encoder, input_size, epochs, batch_size, optimizer, lr, seed, limit=limit, progress=_progress("training"))
+    rep = _run(train_segmentation, data_dir, out, encoder, input_size, epochs, batch_size, optimizer, lr, seed, limit=limit, checkpoint=checkpoint, progress=_progress("training"))
     console.print(f"loss {rep['loss_first']:.4f} -> {rep['loss_last']:.4f} over {rep['train_images']} images x {epochs} epochs in {rep['train_seconds']:.0f} s; wrote {out}")
 
 

@@ -53,3 +53,15 @@ def test_bad_input():
         EdgeCounter().update([[np.nan, 1.0]])
     with pytest.raises(InvalidInputError, match="non-zero"):
         EdgeCounter(direction=(0.0, 0.0))
+
+
+@pytest.mark.parametrize("blind", [(-30.0, 40.0), (-60.0, 10.0)])
+def test_edges_lost_around_the_threshold_still_count_once(rng, blind):
+    """A detector that misses every edge over a band of the contact around the threshold
+    (as the shipped one does where the tip presses hardest): each edge is found again past
+    it and must count, once."""
+    for n in (1, 4, 8):
+        counter = EdgeCounter(step=6.0, max_missed=15)  # the band is 12 frames wide
+        for centres in synthetic_tracks(n, rng, drop=0.1, dup=0.2):
+            counter.update([c for c in centres if not blind[0] < c[0] - 319.5 < blind[1]])
+        assert counter.count == n

@@ -53,8 +53,8 @@ def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
     write_segmentation_set(model, load_optics(), tmp_path / "data", SegmentationSetConfig(base_images=6, augmentations=2, empty_fraction=0.0))
     # torch in a fresh process: it crashes in one that has already opened MuJoCo's EGL context
     with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-        rep = pool.submit(train_segmentation, tmp_path / "data", tmp_path / "m.onnx", input_size=128, epochs=4, batch_size=4).result()
+        rep = pool.submit(train_segmentation, tmp_path / "data", tmp_path / "m.onnx", input_size=128, epochs=4, batch_size=4, optimizer="adam", checkpoint=tmp_path / "m.pt").result()
     assert rep["losses"][-1] < rep["losses"][0]
-    assert rep["onnx_max_abs_diff"] < 1e-3
+    assert rep["onnx_max_abs_diff"] < 1e-3 and (tmp_path / "m.pt").is_file()
     seg = OnnxSegmenter(tmp_path / "m.onnx")  # onnxruntime loads it and agrees with the card
     assert seg.input_size == 128 and seg(np.zeros((480, 640, 3), np.uint8)).shape == (480, 640)

@@ -19,6 +19,9 @@ from rotipbot.geometry.checks import finite_array, unit_vector
 from rotipbot.sensor.model import RoTipModel
 
 
+COAST = 3  # frames: how far a lost track is extrapolated, and how long a held edge vouches for its fragments
+
+
 @dataclass
 class _Track:
     centre: NDArray[np.float64]  # where the edge was last seen
@@ -67,17 +70,17 @@ class EdgeCounter:
         self.frame += 1
         c = _merge_duplicates(c, self.merge_px)
         # extrapolate a few frames at most: a stale track must not drift onto another edge
-        predicted = [t.centre + t.velocity * min(self.frame - t.last_frame, 3) * self._d for t in self.tracks]
+        predicted = [t.centre + t.velocity * min(self.frame - t.last_frame, COAST) * self._d for t in self.tracks]
         free = list(range(len(c)))
         # greedy nearest matching, closest pairs first
         # fed edges move forward or rest: a detection behind a track's last position is another edge
         pairs = sorted(
-            ((np.linalg.norm(predicted[i] - c[j]), i, j) for i, t in enumerate(self.tracks) for j in free if self._progress(c[j]) >= self._progress(t.centre) - self.back_px),
+            ((np.linalg.norm(predicted[i] - c[j]), i, j) for i, t in enumerate(self.tracks) for j in free if self._reachable(t, c[j], predicted[i])),
             key=lambda p: p[0],
         )
         used_t, used_d = set(), set()
-        for dist, i, j in pairs:
-            if dist > self.match_px or i in used_t or j in used_d:
+        for _dist, i, j in pairs:
+            if i in used_t or j in used_d:
                 continue
             used_t.add(i)
             used_d.add(j)
@@ -92,10 +95,25 @@ class EdgeCounter:
         for t in self.tracks:
             if not t.held and t.last_frame == self.frame and t.start_progress < self.threshold <= self._progress(t.centre):
                 t.held = True
-                # a fragment of an edge held now (its boxes split) is not a new sheet
-                self.count += not any(u.held and u is not t and self.frame - u.last_frame <= 1 and abs(self._progress(u.centre) - self._progress(t.centre)) < self.same_edge for u in self.tracks)
+                # a fragment of an edge held now or a few frames ago (its boxes split) is not a new sheet
+                self.count += not any(u.held and u is not t and self.frame - u.last_frame <= COAST and abs(self._progress(u.centre) - self._progress(t.centre)) < self.same_edge for u in self.tracks)
         self.tracks = [t for t in self.tracks if self.frame - t.last_frame <= self.max_missed]
         return self.count
+
+    def _reachable(self, t: _Track, c: NDArray[np.float64], predicted: NDArray[np.float64]) -> bool:
+        """Could ``t``'s edge be at ``c`` now? Near where it was predicted; or, after missed
+        frames, anywhere ahead that the tip could have rolled it to meanwhile (the detector
+        tends to lose an edge for several frames in one part of the contact, and an edge
+        found again past the threshold must still count). Never far behind: fed edges move
+        forward or rest."""
+        along = self._progress(c) - self._progress(t.centre)
+        if along < -self.back_px:
+            return False
+        if np.linalg.norm(predicted - c) <= self.match_px:
+            return True
+        gap = self.frame - t.last_frame
+        across = np.linalg.norm((c - t.centre) - along * self._d)
+        return gap > 1 and self.step > 0 and across <= self.match_px and 0 <= along <= self.match_px + 2 * self.step * gap
 
     def reached(self, target: int) -> bool:
         return self.count >= target
