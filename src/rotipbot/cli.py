@@ -219,13 +219,14 @@ def train_edges_cmd(
     batch: int = 16,
     fraction: Annotated[float, typer.Option(help="Fraction of the training images to use.")] = 1.0,
     init: Annotated[Path | None, typer.Option(help="Go on from these weights (a .pt of an earlier run) instead of from scratch.")] = None,
+    workdir: Annotated[Path, typer.Option(help="Where ultralytics writes the run (weights/last.pt, results.csv).")] = Path("results/train/edges"),
     seed: int = 0,
 ) -> None:
     """YOLO11n sheet edge/corner detector from yolo11n.yaml, fully offline, exported to ONNX."""
     from rotipbot.perception.edges import train_edges
 
     console.print(f"training YOLO11n for {epochs} epochs at {imgsz} px (ultralytics prints its own progress)")
-    rep = _run(train_edges, data_dir, out, epochs, imgsz, batch, seed, fraction=fraction, init=init)
+    rep = _run(train_edges, data_dir, out, epochs, imgsz, batch, seed, workdir=workdir, fraction=fraction, init=init)
     console.print(f"trained in {rep['train_seconds']:.0f} s; wrote {out}")
 
 
@@ -292,7 +293,7 @@ def bench_edges(
     for mat, r in result["materials"].items():
         p = r["paper"]
         table.add_row(mat, str(r["frames"]), f"{r['recall']:.3f} ({p['recall']})", f"{r['ap50']:.3f} ({p['ap50']})", f"{r['ap50_95']:.3f} ({p['ap50_95']})")
-        for cls, c in r["classes"].items():
+        for cls, c in [*r["classes"].items(), ("edge or corner (one class)", r["boundary"])]:
             table.add_row(f"  {cls}", "", f"{c['recall']:.3f}", f"{c['ap50']:.3f}", f"{c['ap50_95']:.3f}")
     console.print(table)
     console.print(f"wrote {json_path} and {png_path}")
@@ -303,7 +304,7 @@ def bench_counting(
     out: OutDir = Path("results/counting"),
     calibration: CalibrationOpt = DEFAULT_SENSOR,
     model: Annotated[Path | None, typer.Option(help="ONNX detector; default: the shipped one.")] = None,
-    sequences: Annotated[int, typer.Option(help="Complete feedings (1-4 sheets) per material and speed.")] = 10,
+    sequences: Annotated[int, typer.Option(help="Complete feedings (1-4 sheets) per material and speed.")] = 20,
     seed: int = 2000,
 ) -> None:
     """Tactile counting accuracy per material at the paper's speed (90 deg/s), 2x and 3x (Sec. V-C-2)."""

@@ -3,6 +3,7 @@ import pytest
 
 from rotipbot.experiments.edges import (
     average_precision,
+    boundary_scores,
     count_sequence,
     detection_scores,
     iou_matrix,
@@ -38,6 +39,12 @@ def test_detection_scores_against_exact_and_shifted_boxes():
     assert shifted["ap50"] == pytest.approx(1.0) and shifted["recall"] == pytest.approx(1.0)
     assert shifted["ap50_95"] == pytest.approx(0.4, abs=1e-6)  # hits at IoU 0.50 ... 0.65: 4 of 10 thresholds
     assert detection_scores([([], f[1]) for f in _frames(0)], conf=0.25)["recall"] == 0.0
+
+
+def test_boundary_scores_ignore_which_kind_a_box_was_called():
+    swapped = [([Detection(d.box, d.score, 1 - d.cls) for d in dets], truth) for dets, truth in _frames(0)]
+    assert detection_scores(swapped, conf=0.25)["ap50"] == pytest.approx(0.0)
+    assert boundary_scores(swapped, conf=0.25) == pytest.approx({"recall": 1.0, "ap50": 1.0, "ap50_95": 1.0})
 
 
 @pytest.mark.parametrize("material, speed", [("printer", 90.0), ("plastic", 270.0)])

@@ -7,6 +7,7 @@ with, so they measure the shipped detector on frames it has never seen.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -96,6 +97,14 @@ def detection_scores(frames: list[tuple[list[Detection], tuple[Box, ...]]], conf
     return out
 
 
+def boundary_scores(frames: list[tuple[list[Detection], tuple[Box, ...]]], conf: float) -> dict[str, float]:
+    """The scores with edges and corners as one class, "sheet boundary" (the paper's Table V
+    reports one class); a box of either kind may match a true box of either kind."""
+    merged = [([replace(d, cls=0) for d in dets], tuple(replace(b, label=CLASSES[0]) for b in boxes)) for dets, boxes in frames]
+    s = detection_scores(merged, conf)
+    return {k: s[k] for k in ("recall", "ap50", "ap50_95")}
+
+
 def run_edges_bench(model: RoTipModel, optics: Optics, detector: OnnxEdgeDetector, sequences: int = 8, frames: int = 12, speeds: tuple[float, ...] = (90.0, 180.0, 270.0), seed: int = 1000, progress: Progress = lambda x: x) -> dict[str, Any]:
     rng = np.random.default_rng(seed)
     renderer = TactileRenderer(model, optics)
@@ -106,7 +115,11 @@ def run_edges_bench(model: RoTipModel, optics: Optics, detector: OnnxEdgeDetecto
         seq = edge_sequence(model, renderer, material, speed, frames, rng)
         collected[material] += [(detector(img, conf=0.001), boxes) for img, boxes in zip(seq.images, seq.boxes)]
     for material in MATERIALS:
-        rows[material] = {**detection_scores(collected[material], detector.conf), "frames": len(collected[material]), "boxes": sum(len(b) for _, b in collected[material]), "paper": PAPER_TABLE_V[material]}
+        frames_m = collected[material]
+        rows[material] = {
+            **detection_scores(frames_m, detector.conf), "boundary": boundary_scores(frames_m, detector.conf),
+            "frames": len(frames_m), "boxes": sum(len(b) for _, b in frames_m), "paper": PAPER_TABLE_V[material],
+        }
     return {"materials": rows, "detector": detector.card, "conf": detector.conf, "speeds_deg_s": list(speeds), "seed": seed}
 
 
