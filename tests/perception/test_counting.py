@@ -65,3 +65,11 @@ def test_edges_lost_around_the_threshold_still_count_once(rng, blind):
         for centres in synthetic_tracks(n, rng, drop=0.1, dup=0.2):
             counter.update([c for c in centres if not blind[0] < c[0] - 319.5 < blind[1]])
         assert counter.count == n
+
+
+def test_without_refinding_an_edge_lost_across_the_threshold_is_missed(rng):
+    """``refind=False`` (for a detector without blind zones) keeps the strict gate."""
+    counter = EdgeCounter(step=6.0, max_missed=15, refind=False)
+    for centres in synthetic_tracks(3, rng):
+        counter.update([c for c in centres if not -30.0 < c[0] - 319.5 < 40.0])
+    assert counter.count == 0

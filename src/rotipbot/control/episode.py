@@ -338,7 +338,7 @@ class Episode:
             raise Abort("feed", f"no contact plane under the active tip: {exc}") from exc
         rig.motors["active"].send_velocity(v)
         surface_speed = abs(v) * self.model.membrane.radius
-        self.counter = feed_counter(step=surface_speed / 30, threshold=HELD_PAST_AXIS)
+        self.counter = feed_counter(step=surface_speed / 30, threshold=HELD_PAST_AXIS, refind=s.edge_detection == "learned")
         t0, t_end = self.t, self.t + s.feed_timeout_s
         self.feed_started = t0
         t_fixed = self.target * s.l_c / surface_speed

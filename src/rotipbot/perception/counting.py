@@ -48,6 +48,7 @@ class EdgeCounter:
     back_px: float = np.inf  # how far an edge may seem to move backwards (box jitter)
     same_edge: float = 0.0  # a track crossing this close to a held one belongs to its sheet
     step: float = 0.0
+    refind: bool = True  # a lost track may be found again ahead (for detectors with blind zones)
     count: int = 0
     frame: int = -1
     tracks: list[_Track] = field(default_factory=list)
@@ -113,7 +114,7 @@ class EdgeCounter:
             return True
         gap = self.frame - t.last_frame
         across = np.linalg.norm((c - t.centre) - along * self._d)
-        return gap > 1 and self.step > 0 and across <= self.match_px and 0 <= along <= self.match_px + 2 * self.step * gap
+        return self.refind and gap > 1 and self.step > 0 and across <= self.match_px and 0 <= along <= self.match_px + 2 * self.step * gap
 
     def reached(self, target: int) -> bool:
         return self.count >= target
@@ -135,10 +136,12 @@ def _merge_duplicates(c: NDArray[np.float64], radius: float) -> NDArray[np.float
     return np.array(out).reshape(-1, 2)
 
 
-def feed_counter(step: float, threshold: float) -> EdgeCounter:
+def feed_counter(step: float, threshold: float, refind: bool = True) -> EdgeCounter:
     """A counter for edge positions along the feed in metres on the tip (1-D: b = 0), tuned
-    on rendered feedings: one sheet's boxes lie within 2.5 mm, sheets are fed one at a time."""
-    return EdgeCounter(direction=(1.0, 0.0), origin=(0.0, 0.0), threshold=threshold, match_px=0.003, merge_px=0.0025, max_missed=10, same_edge=0.0035, back_px=0.001, step=step)
+    on rendered feedings: one sheet's boxes lie within 2.5 mm, sheets are fed one at a time.
+    ``refind=False`` for a detector that never loses an edge inside the contact (the
+    simulator's sheet ids), where re-finding could only join two sheets' edges."""
+    return EdgeCounter(direction=(1.0, 0.0), origin=(0.0, 0.0), threshold=threshold, match_px=0.003, merge_px=0.0025, max_missed=10, same_edge=0.0035, back_px=0.001, step=step, refind=refind)
 
 
 def feed_coordinates(model: RoTipModel, pixels: ArrayLike, spin: float, normal_C: ArrayLike = (0.0, 0.0, -1.0)) -> NDArray[np.float64]:
