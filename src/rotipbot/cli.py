@@ -260,17 +260,9 @@ def bench_segmentation(
 
 
 def _detector(path: Path | None):
-    """The shipped (or given) detector behind the shipped segmenter, as a RoTip runs them."""
-    from rotipbot.perception.edges import ContactEdgeDetector, OnnxEdgeDetector
-    from rotipbot.perception.learned import OnnxSegmenter, shipped_model
+    from rotipbot.perception.edges import load_detector
 
-    det = _run(OnnxEdgeDetector, path)
-    if not det.card.get("crop"):
-        return det
-    seg = shipped_model()
-    if seg is None:
-        _fail(RotipbotError("the edge detector needs the contact segmenter: train one with `rotipbot train segmentation`"))
-    return ContactEdgeDetector(det, OnnxSegmenter(seg))
+    return _run(load_detector, path)
 
 
 @bench.command("edges")

@@ -96,9 +96,10 @@ class Episode:
         self.rng = np.random.default_rng(seed)
         self.counter: EdgeCounter | None = None
         self.feed_started: float | None = None
-        self._seg: tuple[Any, Any] | None = None
+        self._tactile_renderer: Any = None
+        self._seg: Any = None
         self._recent_masks: list[tuple[TactileReading, NDArray[np.bool_]]] = []
-        self._det: tuple[Any, Any] | None = None
+        self._det: Any = None
 
     # ---- helpers -------------------------------------------------------------------------
     @property
@@ -129,6 +130,15 @@ class Episode:
                 raise Abort(phase, "arm did not reach its target in time")
             self._sleep(phase)
 
+    def _renderer(self) -> Any:
+        """The tactile images learned perception sees, rendered from a reading's indentation
+        (built on first use: the ideal pipeline never needs it)."""
+        if self._tactile_renderer is None:
+            from rotipbot.tactile import TactileRenderer, load_optics
+
+            self._tactile_renderer = TactileRenderer(self.model, load_optics(self.model.name))
+        return self._tactile_renderer
+
     def contact_mask(self, r: TactileReading) -> NDArray[np.bool_]:
         """The tip's contact region. ``segmentation="learned"``: the tactile image (rendered
         from the reading's indentation, as the sensor's camera would see it) through the
@@ -140,13 +150,11 @@ class Episode:
                     return mask
             if self._seg is None:
                 from rotipbot.perception.learned import OnnxSegmenter, shipped_model
-                from rotipbot.tactile import TactileRenderer, load_optics
 
                 if shipped_model() is None:
                     raise Abort("adjust", "no shipped segmentation model: run `rotipbot train segmentation`")
-                self._seg = (TactileRenderer(self.model, load_optics(self.model.name)), OnnxSegmenter(shipped_model()))
-            renderer, segmenter = self._seg
-            mask = segmenter(renderer.render(r.depth, rng=self.rng).image)
+                self._seg = OnnxSegmenter(shipped_model())
+            mask = self._seg(self._renderer().render(r.depth, rng=self.rng).image)
             self._recent_masks = [*self._recent_masks[-3:], (r, mask)]
             return mask
         return cv2.resize((r.depth > 1e-5).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
@@ -302,14 +310,11 @@ class Episode:
         ``"learned"``: the shipped YOLO11 detector on the rendered tactile image."""
         if self.s.edge_detection == "learned":
             if self._det is None:
-                from rotipbot.perception.edges import ContactEdgeDetector, OnnxEdgeDetector
-                from rotipbot.perception.learned import OnnxSegmenter, shipped_model
-                from rotipbot.tactile import TactileRenderer, load_optics
+                from rotipbot.perception.edges import load_detector
 
-                self._det = (TactileRenderer(self.model, load_optics(self.model.name)), ContactEdgeDetector(OnnxEdgeDetector(), OnnxSegmenter(shipped_model())))
-            renderer, detector = self._det
-            image = renderer.render(r.depth, spin_rate=math.radians(self.s.roll_speed_deg_s), rng=self.rng).image
-            return [d.centre for d in detector(image)]
+                self._det = load_detector()
+            image = self._renderer().render(r.depth, spin_rate=math.radians(self.s.roll_speed_deg_s), rng=self.rng).image
+            return [d.centre for d in self._det(image)]
         h, w = self.model.image_shape
         ids = cv2.resize(r.object_id, (w, h), interpolation=cv2.INTER_NEAREST)
         return [((b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2) for b in sheet_boxes(ids, self.contact_mask(r))]

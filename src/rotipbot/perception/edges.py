@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from rotipbot._atomic import write_atomic, write_json
 from rotipbot.exceptions import RotipbotError
-from rotipbot.perception.learned import ModelNotFoundError
+from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, shipped_model
 from rotipbot.perception.segmentation import check_image
 
 CLASSES = ("edge", "corner")
@@ -147,6 +147,18 @@ class ContactEdgeDetector:
 
     def __call__(self, image: NDArray[np.uint8], conf: float | None = None) -> list[Detection]:
         return self.detector(image, contact_centre(self.segmenter(image)), conf=conf)
+
+
+def load_detector(path: str | os.PathLike[str] | None = None) -> OnnxEdgeDetector | ContactEdgeDetector:
+    """The shipped (or given) detector as a RoTip runs it: behind the shipped segmenter when
+    it looks at a window around the contact."""
+    det = OnnxEdgeDetector(path)
+    if not det.card.get("crop"):
+        return det
+    seg = shipped_model()
+    if seg is None:
+        raise ModelNotFoundError("the edge detector needs the contact segmenter: train one with `rotipbot train segmentation`")
+    return ContactEdgeDetector(det, OnnxSegmenter(seg))
 
 
 def _offline_env(workdir: Path) -> None:

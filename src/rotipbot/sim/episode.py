@@ -16,7 +16,7 @@ from rotipbot.control.adjustment import align_reference_to_contact
 from rotipbot.control.episode import Abort, Episode, Strategy, episode_summary
 from rotipbot.geometry import se3
 from rotipbot.sim.cell import CAMERA_OFFSET, HALF_SPACING, CellConfig, TipSpec
-from rotipbot.sim.devices import SimRGBDCamera, SimTactileSensor
+from rotipbot.sim.devices import SimRGBDCamera
 from rotipbot.sim.scenarios import SimRig, camera_view_pose, press_pose
 
 VIEW_DISTANCES = (0.2, 0.17, 0.23, 0.15)  # m above the marker's expected place, tried in turn
@@ -43,12 +43,9 @@ class EpisodeConfig:
 
 def _setup(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None = None) -> tuple[SimRig, SimRGBDCamera, Episode, list[NDArray[np.float64]], NDArray[np.float64]]:
     cell_cfg = CellConfig(material=cfg.material, n_sheets=cfg.n_sheets, stand_tilt_deg=cfg.stand_tilt_deg, tip=TipSpec(variant=cfg.tip), seed=cfg.seed)
-    rig = SimRig.create(cell_cfg)
-    if cfg.strategy.edge_detection == "learned":
-        # the detector was trained on full-resolution renders: a 0.1 mm step is a pixel or
-        # two wide, and the default 4-px indentation grid would smear it
-        rig.tactile["active"] = SimTactileSensor(rig.cell, "active", stride=1)
-        rig.tactile["active"].connect()
+    # the edge detector was trained on full-resolution renders: a 0.1 mm step is a pixel or
+    # two wide, and the default 4-px indentation grid would smear it
+    rig = SimRig.create(cell_cfg, active_tactile_stride=1 if cfg.strategy.edge_detection == "learned" else 4)
     camera = SimRGBDCamera(rig.cell, seed=cfg.seed)
     camera.connect()
     cell = rig.cell

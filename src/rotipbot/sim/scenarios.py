@@ -33,7 +33,9 @@ class SimRig:
     tactile: dict[str, SimTactileSensor] = field(default_factory=dict)
 
     @classmethod
-    def create(cls, cfg: CellConfig = CellConfig()) -> SimRig:
+    def create(cls, cfg: CellConfig = CellConfig(), active_tactile_stride: int = 4) -> SimRig:
+        """``active_tactile_stride``: the pixel grid of the active tip's indentation map (1 for
+        learned perception, which needs full-resolution edges)."""
         cell = SimCell(cfg)
         rig = cls(
             cell=cell,
@@ -42,7 +44,7 @@ class SimRig:
             gripper=SimGripper(cell),
             motors={n: SimTipMotor(cell, n) for n in ("active", "passive")},
             wrench=SimWrenchSensor(cell, seed=cfg.seed),
-            tactile={n: SimTactileSensor(cell, n) for n in ("active", "passive")},
+            tactile={"active": SimTactileSensor(cell, "active", stride=active_tactile_stride), "passive": SimTactileSensor(cell, "passive")},
         )
         for d in (rig.arm, rig.gripper, rig.wrench, *rig.motors.values(), *rig.tactile.values()):
             d.connect()
