@@ -415,6 +415,7 @@ def data_edges(
     out: OutDir = Path("results/data/edges"),
     calibration: CalibrationOpt = DEFAULT_SENSOR,
     sequences: int = 12,
+    sim_episodes: Annotated[int, typer.Option(help="Also record the active tip in this many simulated feedings per material and speed (sim_* frames).")] = 0,
     seed: int = 0,
 ) -> None:
     """Sheet edge/corner frames during feeding with YOLO labels (printer, coated, plastic; 1x-3x speed)."""
@@ -423,6 +424,10 @@ def data_edges(
 
     model, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
     manifest = _run(write_edge_set, model, optics, out, EdgeSetConfig(sequences=sequences, seed=seed), progress=_progress("rendering"))
+    if sim_episodes:
+        from rotipbot.sim.edge_frames import SimEdgeSetConfig, write_sim_edge_set
+
+        manifest = _run(write_sim_edge_set, out, SimEdgeSetConfig(episodes=sim_episodes, seed=seed), progress=_progress("simulated feedings"))
     console.print(f"wrote {manifest['counts']['train']} training and {manifest['counts']['val']} validation frames to {out} (YOLO layout, data.yaml)")
 
 

@@ -9,6 +9,7 @@ from rotipbot.tactile.datasets import (
     SegmentationSetConfig,
     edge_sequence,
     feeding_sequence,
+    write_edge_manifest,
     write_edge_set,
     write_segmentation_set,
 )
@@ -50,6 +51,25 @@ def test_edge_sequence_moves_the_corners_with_the_feed(model, rng):
     seq = edge_sequence(model, TactileRenderer(model, load_optics()), "printer", 90.0, 5, rng)
     assert len(seq.images) == 5 and seq.offsets.shape[0] == 5
     assert np.allclose(np.diff(seq.offsets, axis=0), seq.feed_per_frame)  # every corner advances by the feed
+
+
+def test_straight_sheet_ends_are_edges_and_corners_are_corners(model, rng):
+    """Straight-ended stacks (the class corners alone leave rare) label only edges; corner
+    stacks label corners wherever a whole corner lies inside the contact."""
+    renderer = TactileRenderer(model, load_optics())
+    straight = [b.label for _ in range(3) for boxes in edge_sequence(model, renderer, "printer", 90.0, 6, rng, straight_fraction=1.0).boxes for b in boxes]
+    corners = [b.label for _ in range(3) for boxes in edge_sequence(model, renderer, "printer", 90.0, 6, rng, straight_fraction=0.0).boxes for b in boxes]
+    assert straight and set(straight) == {"edge"}
+    assert "corner" in corners
+
+
+def test_edge_manifest_merges_sources(model, tmp_path):
+    cfg = EdgeSetConfig(materials=("printer",), sequences=1, frames_per_sequence=2, speeds_deg_s=(90.0,), val_fraction=0.0)
+    write_edge_set(model, load_optics(), tmp_path, cfg)
+    merged = write_edge_manifest(tmp_path, {"source": "sim", "counts": {"train": 5, "val": 1}})
+    assert merged["counts"] == {"train": 7, "val": 1} and set(merged["parts"]) == {"analytic", "sim"}
+    again = write_edge_set(model, load_optics(), tmp_path, cfg)  # rewriting one source replaces its part
+    assert again["counts"] == {"train": 7, "val": 1}
 
 
 def test_complete_feeding_moves_one_sheet_at_a_time(model, rng):

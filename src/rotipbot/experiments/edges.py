@@ -17,7 +17,7 @@ from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.perception.counting import feed_coordinates, feed_counter
 from rotipbot.perception.edges import CLASSES, Detection, OnnxEdgeDetector
 from rotipbot.sensor.model import RoTipModel
-from rotipbot.tactile.datasets import EdgeSequence, edge_sequence, feeding_sequence
+from rotipbot.tactile.datasets import EdgeSequence, EdgeSetConfig, edge_sequence, feeding_sequence
 from rotipbot.tactile.optics import Optics
 from rotipbot.tactile.render import Box, TactileRenderer
 
@@ -105,14 +105,14 @@ def boundary_scores(frames: list[tuple[list[Detection], tuple[Box, ...]]], conf:
     return {k: s[k] for k in ("recall", "ap50", "ap50_95")}
 
 
-def run_edges_bench(model: RoTipModel, optics: Optics, detector: OnnxEdgeDetector, sequences: int = 8, frames: int = 12, speeds: tuple[float, ...] = (90.0, 180.0, 270.0), seed: int = 1000, progress: Progress = lambda x: x) -> dict[str, Any]:
+def run_edges_bench(model: RoTipModel, optics: Optics, detector: OnnxEdgeDetector, sequences: int = 8, frames: int = 12, speeds: tuple[float, ...] = (90.0, 180.0, 270.0), seed: int = 1000, straight_fraction: float = EdgeSetConfig.straight_fraction, progress: Progress = lambda x: x) -> dict[str, Any]:
     rng = np.random.default_rng(seed)
     renderer = TactileRenderer(model, optics)
     rows: dict[str, Any] = {}
     jobs = [(m, s, q) for m in MATERIALS for s in speeds for q in range(sequences)]
     collected: dict[str, list] = {m: [] for m in MATERIALS}
     for material, speed, _ in progress(jobs):
-        seq = edge_sequence(model, renderer, material, speed, frames, rng)
+        seq = edge_sequence(model, renderer, material, speed, frames, rng, straight_fraction)
         collected[material] += [(detector(img, conf=0.001), boxes) for img, boxes in zip(seq.images, seq.boxes)]
     for material in MATERIALS:
         frames_m = collected[material]
@@ -120,7 +120,7 @@ def run_edges_bench(model: RoTipModel, optics: Optics, detector: OnnxEdgeDetecto
             **detection_scores(frames_m, detector.conf), "boundary": boundary_scores(frames_m, detector.conf),
             "frames": len(frames_m), "boxes": sum(len(b) for _, b in frames_m), "paper": PAPER_TABLE_V[material],
         }
-    return {"materials": rows, "detector": detector.card, "conf": detector.conf, "speeds_deg_s": list(speeds), "seed": seed}
+    return {"materials": rows, "detector": detector.card, "conf": detector.conf, "speeds_deg_s": list(speeds), "seed": seed, "straight_fraction": straight_fraction}
 
 
 def count_sequence(model: RoTipModel, seq: EdgeSequence, centres: list[list[tuple[float, float]]]) -> int:

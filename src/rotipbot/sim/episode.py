@@ -41,11 +41,11 @@ class EpisodeConfig:
         return asdict(self)
 
 
-def _setup(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None = None) -> tuple[SimRig, SimRGBDCamera, Episode, list[NDArray[np.float64]], NDArray[np.float64]]:
+def _setup(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None = None, full_res: bool = False) -> tuple[SimRig, SimRGBDCamera, Episode, list[NDArray[np.float64]], NDArray[np.float64]]:
     cell_cfg = CellConfig(material=cfg.material, n_sheets=cfg.n_sheets, stand_tilt_deg=cfg.stand_tilt_deg, tip=TipSpec(variant=cfg.tip), seed=cfg.seed)
-    # the edge detector was trained on full-resolution renders: a 0.1 mm step is a pixel or
-    # two wide, and the default 4-px indentation grid would smear it
-    rig = SimRig.create(cell_cfg, active_tactile_stride=1 if cfg.strategy.edge_detection == "learned" else 4)
+    # the edge detector sees full-resolution renders: a 0.1 mm step is a pixel or two wide,
+    # and the default 4-px indentation grid would smear it
+    rig = SimRig.create(cell_cfg, active_tactile_stride=1 if full_res or cfg.strategy.edge_detection == "learned" else 4)
     camera = SimRGBDCamera(rig.cell, seed=cfg.seed)
     camera.connect()
     cell = rig.cell
@@ -74,6 +74,19 @@ class _DroppingTactile:
         return None if self.rng.random() < self.share else self.sensor.read()
 
 
+class _RecordingTactile:
+    """A tactile sensor whose every reading is also handed to ``sink`` (dataset recording)."""
+
+    def __init__(self, sensor: Any, sink: Callable[[Any], None]) -> None:
+        self.sensor, self.sink = sensor, sink
+
+    def read(self) -> Any:
+        r = self.sensor.read()
+        if r is not None:
+            self.sink(r)
+        return r
+
+
 class _LoggedCamera:
     """The wrist camera, each frame also written to the episode log."""
 
@@ -91,10 +104,12 @@ class _LoggedCamera:
 def run_sim_episode(
     cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None = None, keep: bool = False,
     on_step: Callable[[Any], None] | None = None, log_path: Path | None = None,
+    on_active_tactile: Callable[[Any], None] | None = None,
 ) -> dict[str, Any]:
     """Run one episode; returns the outcome (and, with ``keep``, the rig and log for videos).
     ``on_step(cell)`` runs before every physics step (e.g. a video recorder); ``log_path``
-    writes every sensor stream, command and event to an MCAP file (Foxglove)."""
+    writes every sensor stream, command and event to an MCAP file (Foxglove);
+    ``on_active_tactile(reading)`` sees each full-resolution reading of the active tip."""
     mcap = None
     if log_path is not None:
         from rotipbot.sim.mcap_log import McapLog, episode_logger
@@ -107,8 +122,10 @@ def run_sim_episode(
             if user_event is not None:
                 user_event(e)
 
-    rig, camera, ep, views, T_M_T = _setup(cfg, on_event)
+    rig, camera, ep, views, T_M_T = _setup(cfg, on_event, full_res=on_active_tactile is not None)
     cell = rig.cell
+    if on_active_tactile is not None:
+        rig.tactile["active"] = _RecordingTactile(rig.tactile["active"], on_active_tactile)
     if mcap is not None:
         cell.add_hook(episode_logger(mcap, rig))
         ep.camera = _LoggedCamera(camera, mcap)

@@ -9,8 +9,9 @@ printer, coated and plastic sheets and several rotation speeds (motion blur).
 
 from __future__ import annotations
 
+import json
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,7 @@ from rotipbot.sensor.model import RoTipModel
 from rotipbot.sim.materials import get_material
 from rotipbot.tactile import scenes
 from rotipbot.tactile.optics import Optics
-from rotipbot.tactile.render import TactileRenderer
+from rotipbot.tactile.render import Box, TactileRenderer
 
 Progress = Callable[[Iterable[Any]], Iterable[Any]]
 
@@ -104,6 +105,7 @@ class EdgeSetConfig:
     frames_per_sequence: int = 12
     speeds_deg_s: tuple[float, ...] = (90.0, 180.0, 270.0)  # the paper's speed and 2x, 3x
     centre_jitter_px: float = 40.0
+    straight_fraction: float = 0.35  # sequences of straight sheet ends: corners alone leave the edge class rare
     val_fraction: float = 0.3
     seed: int = 0
 
@@ -150,14 +152,15 @@ class _Press:
         return _Press(_normal(rng, 12.0), rng.uniform(-0.25, 0.25), rng.uniform(0, 2 * math.pi), rng.uniform(0.0012, 0.0022))
 
 
-def _render(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, offsets: NDArray[np.float64], press: _Press, rng: np.random.Generator) -> EdgeSequence:
-    """Frames of sheets whose corners lie at ``offsets[f]`` (bottom sheet first) while the tip spins."""
+def _render(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, offsets: NDArray[np.float64], press: _Press, rng: np.random.Generator, corner: bool = True) -> EdgeSequence:
+    """Frames of sheets whose corners (or, without ``corner``, straight ends) lie at
+    ``offsets[f]`` (bottom sheet first) while the tip spins."""
     thickness = get_material(material).thickness
     speed = math.radians(speed_deg_s)
     images, boxes, masks, spins = [], [], [], []
     for f, o in enumerate(offsets):
         spin = press.spin0 + f * speed / FPS
-        field = scenes.sheet_stack([(float(x), press.angle) for x in o], thickness, corner=True)
+        field = scenes.sheet_stack([(float(x), press.angle) for x in o], thickness, corner=corner)
         c = scenes.press(model, press.normal_C, press.depth, field, spin=spin)
         frame = renderer.render(c.depth, c.surface_id, spin_rate=speed, rng=rng)
         images.append(frame.image)
@@ -167,13 +170,15 @@ def _render(model: RoTipModel, renderer: TactileRenderer, material: str, speed_d
     return EdgeSequence(images, boxes, masks, np.asarray(offsets), np.array(spins), press.normal_C, feed_per_frame(model, speed_deg_s))
 
 
-def edge_sequence(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, n_frames: int, rng: np.random.Generator) -> EdgeSequence:
-    """2-3 staggered corners sliding together across the active tip (detector training data)."""
+def edge_sequence(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, n_frames: int, rng: np.random.Generator, straight_fraction: float = 0.0) -> EdgeSequence:
+    """2-3 staggered corners (or, with probability ``straight_fraction``, straight sheet
+    ends) sliding together across the active tip (detector training data)."""
+    corner = bool(rng.random() >= straight_fraction)
     n = int(rng.integers(2, 4))
     offsets0 = -np.cumsum(rng.uniform(0.002, 0.005, n)) + rng.uniform(0.002, 0.006)
     press = _Press.draw(rng)
     offsets = offsets0[None, :] + feed_per_frame(model, speed_deg_s) * np.arange(n_frames)[:, None]
-    return _render(model, renderer, material, speed_deg_s, offsets, press, rng)
+    return _render(model, renderer, material, speed_deg_s, offsets, press, rng, corner=corner)
 
 
 def feeding_sequence(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, n_sheets: int, rng: np.random.Generator, margin: float = 0.001) -> EdgeSequence:
@@ -198,28 +203,39 @@ def feeding_sequence(model: RoTipModel, renderer: TactileRenderer, material: str
 
 
 def write_edge_set(model: RoTipModel, optics: Optics, out: Path, cfg: EdgeSetConfig = EdgeSetConfig(), progress: Progress = lambda x: x) -> dict[str, Any]:
-    """YOLO layout: images/{train,val}, labels/{train,val}, data.yaml (classes: edge, corner).
-
-    Each image is the detector's input: a window around the contact (its centroid, jittered
-    so that the detector does not rely on exact centring) at full resolution."""
+    """YOLO layout: images/{train,val}, labels/{train,val}, data.yaml (classes: edge, corner)."""
     rng = np.random.default_rng(cfg.seed)
     renderer = TactileRenderer(model, optics)
     jobs = [(m, s, q) for m in cfg.materials for s in cfg.speeds_deg_s for q in range(cfg.sequences)]
     counts = {"train": 0, "val": 0}
     for material, speed, q in progress(jobs):
         split = "val" if q < int(round(cfg.sequences * cfg.val_fraction)) else "train"
-        seq = edge_sequence(model, renderer, material, speed, cfg.frames_per_sequence, rng)
+        seq = edge_sequence(model, renderer, material, speed, cfg.frames_per_sequence, rng, cfg.straight_fraction)
         for f, (img, boxes, mask) in enumerate(zip(seq.images, seq.boxes, seq.masks)):
-            stem = f"{material}_{int(speed)}_{q:03d}_{f:02d}"
-            u, v = contact_centre(mask)
-            centre = (u + rng.uniform(-cfg.centre_jitter_px, cfg.centre_jitter_px), v + rng.uniform(-cfg.centre_jitter_px, cfg.centre_jitter_px))
-            win, (x0, y0) = crop_window(img, centre, CROP)
-            _write_png(out / "images" / split / f"{stem}.png", win)
-            (out / "labels" / split).mkdir(parents=True, exist_ok=True)
-            rows = [b.shifted(-x0, -y0).clipped(CROP, CROP) for b in boxes]
-            (out / "labels" / split / f"{stem}.txt").write_text("".join("%d %.6f %.6f %.6f %.6f\n" % b.yolo(CROP, CROP) for b in rows if b is not None))
+            write_window(out, split, f"{material}_{int(speed)}_{q:03d}_{f:02d}", img, boxes, mask, rng, cfg.centre_jitter_px)
             counts[split] += 1
+    return write_edge_manifest(out, {"source": "analytic", "sensor": model.name, "counts": counts, "config": asdict(cfg)})
+
+
+def write_window(out: Path, split: str, stem: str, image: NDArray[np.uint8], boxes: Sequence[Box], mask: NDArray[np.bool_], rng: np.random.Generator, jitter_px: float) -> None:
+    """One detector input and its YOLO labels: a window around the contact (its centroid,
+    jittered so that the detector does not rely on exact centring) at full resolution."""
+    u, v = contact_centre(mask)
+    win, (x0, y0) = crop_window(image, (u + rng.uniform(-jitter_px, jitter_px), v + rng.uniform(-jitter_px, jitter_px)), CROP)
+    _write_png(out / "images" / split / f"{stem}.png", win)
+    (out / "labels" / split).mkdir(parents=True, exist_ok=True)
+    rows = [b.shifted(-x0, -y0).clipped(CROP, CROP) for b in boxes]
+    (out / "labels" / split / f"{stem}.txt").write_text("".join("%d %.6f %.6f %.6f %.6f\n" % b.yolo(CROP, CROP) for b in rows if b is not None))
+
+
+def write_edge_manifest(out: Path, manifest: dict[str, Any]) -> dict[str, Any]:
+    """``data.yaml`` for ultralytics and ``manifest.json``, merged with what the folder
+    already holds (analytic and simulated frames share one dataset)."""
     (out / "data.yaml").write_text(f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnames:\n  0: edge\n  1: corner\n")
-    manifest = {"kind": "edges", "sensor": model.name, "counts": counts, "config": asdict(cfg)}
-    write_json(out / "manifest.json", manifest)
-    return manifest
+    path = out / "manifest.json"
+    parts = json.loads(path.read_text()).get("parts", {}) if path.exists() else {}
+    parts[manifest["source"]] = manifest
+    counts = {k: sum(p["counts"][k] for p in parts.values()) for k in ("train", "val")}
+    merged = {"kind": "edges", "counts": counts, "parts": parts}
+    write_json(path, merged)
+    return merged
