@@ -344,6 +344,7 @@ for _name, _doc in (
     ("grasp", "SR and PPM per material and stand tilt, RoTipBot vs baselines (Table IV)."),
     ("ablation", "RoTipBot, TAS, S, rigid tips, TacRot-like tip (Table VI)."),
     ("fabrics", "Single- and multi-layer fabric grasps and the high-friction failure case (Sec. V-D-3)."),
+    ("perception", "The same episodes with the simulator's ground-truth perception and with the shipped models in the loop."),
 ):
 
     def _cmd(out: OutDir = Path(f"results/{_name}"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, _n: str = _name) -> None:

@@ -42,3 +42,17 @@ def test_ray_backend_matches_local(tmp_path):
 def test_quick_contact_bench_has_every_method():
     methods = {cfg[0] for _, cfg in contact_jobs(quick=True)}
     assert methods == {"vision", "vision+force (WA)", "vision+force", "vision+force+tactile"}
+
+
+def test_perception_bench_pairs_the_same_episodes_and_scores_them():
+    from rotipbot.experiments.system import PERCEPTION, perception_jobs, summarise_perception
+
+    jobs = perception_jobs(quick=True)
+    ideal, learned = (sorted((c.material, c.seed, c.n_sheets, c.target) for _, c in jobs if c.strategy == s) for s in PERCEPTION.values())
+    assert ideal == learned and len(ideal) == 3, "both perceptions see the same episodes"
+    target = jobs[0][1].target
+    results = [{"success_rate": 1 - abs(g - target) / target, "grasped": g, "ppm": 10.0, "aborted": None} for g in (target, target + 1, target, target, target, target - 1)]
+    s = summarise_perception(jobs, results)
+    names = list(PERCEPTION)
+    assert s["perception"][names[0]]["coated"]["exact"] == 0.0 and s["perception"][names[0]]["printer"]["exact"] == 1.0
+    assert s["perception"][names[1]]["plastic"]["sr"] == pytest.approx(1 - 1 / target)

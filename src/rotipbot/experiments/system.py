@@ -219,6 +219,36 @@ def summarise_contact(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]
     }
 
 
+# ---- learned perception in the loop ----------------------------------------------------------
+PERCEPTION = {
+    "ideal (simulator's contact and sheet ids)": Strategy(),
+    "learned (shipped segmenter + YOLO11 on rendered frames)": Strategy(segmentation="learned", edge_detection="learned"),
+}
+
+
+def perception_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
+    """The same episodes counted by the simulator's ground truth and by the shipped models
+    on rendered tactile frames: what the learned perception costs end to end."""
+    reps, (n, target) = (1, (5, 3)) if quick else (5, (8, 5))
+    return [("episode", EpisodeConfig(material=m, n_sheets=n, target=target, strategy=s, seed=seed + r)) for s in PERCEPTION.values() for m in ("printer", "coated", "plastic") for r in range(reps)]
+
+
+def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
+    rows: dict[str, Any] = {}
+    for (_, cfg), res in zip(jobs, results):
+        name = next(k for k, s in PERCEPTION.items() if s == cfg.strategy)
+        c = rows.setdefault(name, {}).setdefault(cfg.material, {"sr": [], "exact": [], "ppm": [], "aborts": []})
+        c["sr"].append(res["success_rate"])
+        c["exact"].append(float(res["grasped"] == cfg.target))
+        c["ppm"].append(res["ppm"])
+        if res["aborted"]:
+            c["aborts"].append(res["aborted"])
+    for by in rows.values():
+        for mat, c in by.items():
+            by[mat] = {"sr": _mean(c["sr"]), "exact": _mean(c["exact"]), "ppm": _mean(c["ppm"]), "episodes": len(c["sr"]), "aborts": c["aborts"]}
+    return {"perception": rows, "target": jobs[0][1].target if jobs else None}
+
+
 # ---- Sec. V-D-3: fabrics and the failure cases ------------------------------------------------
 FABRICS = ("silk", "cotton", "felt", "denim", "cotton-high-friction")
 
@@ -281,6 +311,11 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
             ab = [a["reason"] for c in by.values() for a in c["aborts"]]
             lines.append(f"| {m} | {by.get('single', {}).get('sr', float('nan')):.2f} | {by.get('multi', {}).get('sr', float('nan')):.2f} | {'; '.join(ab) or '-'} |")
         lines += ["", f"paper: {sections['fabrics']['paper']}", ""]
+    if "perception" in sections:
+        lines += ["## Learned perception in the loop: SR / exact grasps / PPM", "", "| perception | printer | coated | plastic |", "|---|---|---|---|"]
+        for m, by in sections["perception"]["perception"].items():
+            lines.append(f"| {m} | " + " | ".join("-" if mat not in by else f"{by[mat]['sr']:.2f} / {by[mat]['exact']:.2f} / {by[mat]['ppm']:.1f}" for mat in ("printer", "coated", "plastic")) + " |")
+        lines += ["", f"target {sections['perception']['target']} sheets per episode; not in the paper (its perception is the real sensor's).", ""]
     if "ablation" in sections:
         lines += ["## Ablation (Table VI)", "", "| variant | SR | paper SR | episodes |", "|---|---|---|---|"]
         for m, r in sections["ablation"]["variants"].items():
