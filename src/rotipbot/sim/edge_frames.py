@@ -53,7 +53,7 @@ def write_sim_edge_set(out: Path, cfg: SimEdgeSetConfig = SimEdgeSetConfig(), pr
 
         def record(r: Any) -> None:  # runs inside this iteration's episode only
             nonlocal touching
-            if r.stride != 1 or not (r.depth > 0).any():
+            if not (r.depth > 0).any():
                 return
             touching += 1
             if touching % cfg.every:
