@@ -45,6 +45,21 @@ def test_counting_survives_dropped_tactile_frames():
     assert r["aborted"] is None and r["counted"] == 2 and r["grasped"] >= 1
 
 
+@pytest.mark.parametrize("material, feeds", [("cotton", True), ("cotton-high-friction", False)])
+def test_a_fabric_layer_separates_only_if_the_tip_grips_it_harder_than_the_layer_below(material, feeds):
+    """Coulomb (paper Appendix B, Sec. V-D-3): the tip drags the top layer only while its
+    friction on it exceeds the layer-on-layer friction (1.0 vs 0.5 for cotton, vs 1.2)."""
+    from rotipbot.sim.materials import get_material
+
+    m = get_material(material)
+    assert (m.mu_finger > m.mu_sheet) == feeds
+    r = run_sim_episode(EpisodeConfig(material=material, n_sheets=3, target=1, strategy=Strategy(feed_timeout_s=6.0)))
+    if feeds:
+        assert r["aborted"] is None and r["counted"] == 1 and r["grasped"] == 1
+    else:
+        assert r["aborted"]["phase"] == "feed" and r["counted"] == 0 and r["fed_at_s"] == []
+
+
 @pytest.mark.parametrize("fault, value, phase", [("occlude_marker", True, "vision"), ("stall_tip", True, "feed"), ("drop_tactile", 1.0, "feed")])
 def test_faults_end_in_a_clean_abort_with_the_reason(fault, value, phase):
     r = run_sim_episode(EpisodeConfig(n_sheets=2, target=2, strategy=Strategy(feed_timeout_s=5.0), **{fault: value}))

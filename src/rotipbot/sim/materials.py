@@ -9,7 +9,11 @@ glossy (lower friction), bending rigidity below printer paper as the paper repor
 least elastic; polypropylene pocket sheet: E ~1.5 GPa, density 905 kg/m^3; fabrics:
 bending rigidities in the range of Kawabata KES-FB2 measurements (silk ~1e-6, cotton
 shirting ~5e-6, felt ~3e-5, denim ~1e-4 N m), expressed as an equivalent E for the
-thickness, with fabric-on-fabric friction 0.5-0.8.
+thickness. Fabric friction: silicone elastomer grips textiles hard (static ~0.9-1.2 on
+cotton and denim in skin-simulant studies; 1.0 here); fabric on fabric: silk ~0.3,
+cotton and denim ~0.5-0.6, felt ~0.7 (yarn-on-yarn / fabric-on-fabric ranges). The
+paper's first failure case needs the layers to grip each other harder than the tip grips
+the top one (Sec. V-D-3): that is the ``cotton-high-friction`` stack, layer-on-layer 1.2.
 """
 
 from __future__ import annotations
@@ -38,8 +42,11 @@ class Material:
         return self.young * self.thickness**3 / 12.0
 
 
+FABRIC_TIP_FRICTION = 1.0  # silicone tip on a textile
+
+
 def _fabric(name: str, h: float, D: float, gsm: float, mu_ss: float, texture: str, colour: tuple[float, float, float]) -> Material:
-    return Material(name, h, gsm / 1000.0, 12.0 * D / h**3, 0.3, 0.6, mu_ss, 0.3, texture, colour)
+    return Material(name, h, gsm / 1000.0, 12.0 * D / h**3, 0.3, FABRIC_TIP_FRICTION, mu_ss, 0.3, texture, colour)
 
 
 MATERIALS: dict[str, Material] = {
@@ -48,13 +55,13 @@ MATERIALS: dict[str, Material] = {
         Material("printer", 1.0e-4, 0.080, 828e6, 0.3, 0.5, 0.3, 0.1, "smooth", (0.97, 0.97, 0.95)),
         Material("coated", 7.0e-5, 0.090, 1.2e9, 0.3, 0.4, 0.2, 0.1, "smooth", (0.92, 0.9, 0.85)),
         Material("plastic", 8.0e-5, 0.072, 1.5e9, 0.4, 0.6, 0.3, 0.15, "smooth", (0.85, 0.92, 0.97)),
-        _fabric("silk", 1.0e-4, 1.0e-6, 60.0, 0.5, "woven", (0.9, 0.3, 0.3)),
-        _fabric("cotton", 3.0e-4, 5.0e-6, 120.0, 0.6, "woven", (0.3, 0.5, 0.9)),
-        _fabric("felt", 1.0e-3, 3.0e-5, 250.0, 0.8, "felted", (0.4, 0.7, 0.4)),
-        _fabric("denim", 7.0e-4, 1.0e-4, 400.0, 0.7, "woven", (0.2, 0.25, 0.5)),
+        _fabric("silk", 1.0e-4, 1.0e-6, 60.0, 0.3, "woven", (0.9, 0.3, 0.3)),
+        _fabric("cotton", 3.0e-4, 5.0e-6, 120.0, 0.5, "woven", (0.3, 0.5, 0.9)),
+        _fabric("felt", 1.0e-3, 3.0e-5, 250.0, 0.7, "felted", (0.4, 0.7, 0.4)),
+        _fabric("denim", 7.0e-4, 1.0e-4, 400.0, 0.6, "woven", (0.2, 0.25, 0.5)),
         # the paper's first failure case (Sec. V-D-3): layers that grip each other harder
-        # than the tip grips the top one (cotton whose layer-on-layer friction is 0.9)
-        _fabric("cotton-high-friction", 3.0e-4, 5.0e-6, 120.0, 0.9, "woven", (0.3, 0.4, 0.7)),
+        # than the tip grips the top one
+        _fabric("cotton-high-friction", 3.0e-4, 5.0e-6, 120.0, 1.2, "woven", (0.3, 0.4, 0.7)),
     )
 }
 
