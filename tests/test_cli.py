@@ -47,3 +47,15 @@ def test_sim_record_gif(tmp_path):
 def test_sim_rejects_unknown_material(tmp_path):
     r = runner.invoke(app, ["sim", "record", "--out", str(tmp_path / "x.gif"), "--material", "cardboard"])
     assert r.exit_code == 2 and "unknown material" in r.output
+
+
+def test_each_system_bench_offers_the_same_options_and_runs_its_own_bench(monkeypatch):
+    import rotipbot.cli as cli
+
+    calls = []
+    monkeypatch.setattr(cli, "_system_bench", lambda name, *a: calls.append(name) or {})
+    for name in ("contact", "feeding", "grasp", "ablation", "fabrics", "perception"):
+        r = runner.invoke(app, ["bench", name, "--help"])
+        assert r.exit_code == 0 and "--seed" in r.output and "---" not in r.output  # no internal option leaks
+        assert runner.invoke(app, ["bench", name, "--out", "unused"]).exit_code == 0
+    assert calls == ["contact", "feeding", "grasp", "ablation", "fabrics", "perception"]

@@ -338,6 +338,16 @@ def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, ba
     return summary
 
 
+def _system_bench_command(name: str, doc: str) -> None:
+    """One ``bench <name>`` command per system bench; the name is bound here, not exposed as an option."""
+
+    def _cmd(out: OutDir = Path(f"results/{name}"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0) -> None:
+        _run(_system_bench, name, out, quick, workers, seed, backend)
+
+    _cmd.__doc__ = doc
+    bench.command(name)(_cmd)
+
+
 for _name, _doc in (
     ("contact", "Two-finger contact by method, 5 deg vision noise (paper Table II)."),
     ("feeding", "Feed time per sheet with and without continuous adjustment (Table III, Fig. 12)."),
@@ -346,12 +356,7 @@ for _name, _doc in (
     ("fabrics", "Single- and multi-layer fabric grasps and the high-friction failure case (Sec. V-D-3)."),
     ("perception", "The same episodes with the simulator's ground-truth perception and with the shipped models in the loop."),
 ):
-
-    def _cmd(out: OutDir = Path(f"results/{_name}"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, _n: str = _name) -> None:
-        _run(_system_bench, _n, out, quick, workers, seed, backend)
-
-    _cmd.__doc__ = _doc
-    bench.command(_name)(_cmd)
+    _system_bench_command(_name, _doc)
 
 
 @bench.command("all")
