@@ -60,6 +60,13 @@ def test_a_fabric_layer_separates_only_if_the_tip_grips_it_harder_than_the_layer
         assert r["aborted"]["phase"] == "feed" and r["counted"] == 0 and r["fed_at_s"] == []
 
 
+def test_wrinkled_paper_does_not_buckle_into_the_gap():
+    """The paper's second failure case: wrinkles along the feed direction make the page 55x
+    stiffer in bending; the tip slips on it and nothing is fed."""
+    r = run_sim_episode(EpisodeConfig(material="printer-wrinkled", n_sheets=3, target=1, strategy=Strategy(feed_timeout_s=6.0)))
+    assert r["aborted"]["phase"] == "feed" and r["counted"] == 0 and r["fed_at_s"] == []
+
+
 @pytest.mark.parametrize("fault, value, phase", [("occlude_marker", True, "vision"), ("stall_tip", True, "feed"), ("drop_tactile", 1.0, "feed")])
 def test_faults_end_in_a_clean_abort_with_the_reason(fault, value, phase):
     r = run_sim_episode(EpisodeConfig(n_sheets=2, target=2, strategy=Strategy(feed_timeout_s=5.0), **{fault: value}))

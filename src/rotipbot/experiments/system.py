@@ -250,11 +250,11 @@ def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, An
 
 
 # ---- Sec. V-D-3: fabrics and the failure cases ------------------------------------------------
-FABRICS = ("silk", "cotton", "felt", "denim", "cotton-high-friction")
+FABRICS = ("silk", "cotton", "felt", "denim", "cotton-high-friction", "printer-wrinkled")  # the last two: the paper's failure cases
 
 
 def fabrics_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
-    """Single-layer (1 of 3) and multi-layer (3 of 5) grasps of each fabric."""
+    """Single-layer (1 of 3) and multi-layer (3 of 5) grasps of each fabric and failure case."""
     reps = 1 if quick else 5
     strategy = Strategy(feed_timeout_s=12.0 if quick else 40.0)  # a layer that does not move within it will not
     return [("episode", EpisodeConfig(material=m, n_sheets=n, target=t, strategy=strategy, seed=seed + r)) for m in FABRICS for n, t in ((3, 1), (5, 3)) for r in range(reps)]
@@ -271,7 +271,7 @@ def summarise_fabrics(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]
     for by in out.values():
         for k, c in by.items():
             by[k] = {"sr": _mean(c["sr"]), "episodes": len(c["sr"]), "aborts": c["aborts"]}
-    return {"materials": out, "paper": "fabrics: single layer near 100 %; multi-layer hard with high inter-layer friction; wrinkled paper fails (not modelled: the strip sheets are flat)"}
+    return {"materials": out, "paper": "fabrics: single layer near 100 %; multi-layer hard with varying thickness and high inter-layer friction; high-friction layers and wrinkled paper fail"}
 
 
 def markdown_report(sections: dict[str, dict[str, Any]]) -> str:

@@ -18,7 +18,7 @@ the top one (Sec. V-D-3): that is the ``cotton-high-friction`` stack, layer-on-l
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from rotipbot.exceptions import InvalidInputError
 
@@ -35,11 +35,17 @@ class Material:
     mu_table: float  # sheet on the stand
     texture: str  # for tactile rendering: smooth | woven | knit | felted
     colour: tuple[float, float, float]
+    wrinkle: float = 0.0  # m, amplitude of wrinkles running along the feed direction
 
     @property
     def bending_rigidity(self) -> float:
-        """D = E h^3 / 12 (N m): bending moment per unit width per unit curvature."""
-        return self.young * self.thickness**3 / 12.0
+        """D = E h^3 / 12 (N m): bending moment per unit width per unit curvature.
+
+        Wrinkles of amplitude a running along the strip corrugate its cross-section: the second
+        moment per unit width grows from h^3/12 to h^3/12 + h a^2/2 (a sine profile), which is
+        why a wrinkled page will not buckle into the gap (paper Sec. V-D-3, Fig. 16).
+        """
+        return self.young * (self.thickness**3 / 12.0 + self.thickness * self.wrinkle**2 / 2.0)
 
 
 FABRIC_TIP_FRICTION = 1.0  # silicone tip on a textile
@@ -49,10 +55,12 @@ def _fabric(name: str, h: float, D: float, gsm: float, mu_ss: float, texture: st
     return Material(name, h, gsm / 1000.0, 12.0 * D / h**3, 0.3, FABRIC_TIP_FRICTION, mu_ss, 0.3, texture, colour)
 
 
+_PRINTER = Material("printer", 1.0e-4, 0.080, 828e6, 0.3, 0.5, 0.3, 0.1, "smooth", (0.97, 0.97, 0.95))
+
 MATERIALS: dict[str, Material] = {
     m.name: m
     for m in (
-        Material("printer", 1.0e-4, 0.080, 828e6, 0.3, 0.5, 0.3, 0.1, "smooth", (0.97, 0.97, 0.95)),
+        _PRINTER,
         Material("coated", 7.0e-5, 0.090, 1.2e9, 0.3, 0.4, 0.2, 0.1, "smooth", (0.92, 0.9, 0.85)),
         Material("plastic", 8.0e-5, 0.072, 1.5e9, 0.4, 0.6, 0.3, 0.15, "smooth", (0.85, 0.92, 0.97)),
         _fabric("silk", 1.0e-4, 1.0e-6, 60.0, 0.3, "woven", (0.9, 0.3, 0.3)),
@@ -62,6 +70,9 @@ MATERIALS: dict[str, Material] = {
         # the paper's first failure case (Sec. V-D-3): layers that grip each other harder
         # than the tip grips the top one
         _fabric("cotton-high-friction", 3.0e-4, 5.0e-6, 120.0, 1.2, "woven", (0.3, 0.4, 0.7)),
+        # the paper's second failure case: printer paper with 0.3 mm wrinkles along the feed
+        # direction, 55x stiffer in bending
+        replace(_PRINTER, name="printer-wrinkled", wrinkle=3.0e-4),
     )
 }
 

@@ -1,0 +1,29 @@
+import numpy as np
+import pytest
+
+from rotipbot.exceptions import InvalidInputError
+from rotipbot.sim.materials import get_material
+
+
+def test_flat_sheet_bending_rigidity_is_the_plate_formula():
+    m = get_material("printer")
+    assert m.bending_rigidity == pytest.approx(828e6 * 1e-4**3 / 12)
+
+
+def test_wrinkles_stiffen_bending_by_the_corrugated_section_second_moment():
+    """Integrate z^2 over the area of a sine-corrugated section (a band of thickness h about
+    z = a sin(2 pi y / lambda)) on a grid: the wrinkled page's D is E times that per unit width."""
+    m = get_material("printer-wrinkled")
+    h, a, lam = m.thickness, m.wrinkle, 5e-3
+    y = np.linspace(0.0, lam, 2001)[:-1]
+    z = np.linspace(-a - h, a + h, 4001)
+    Y, Z = np.meshgrid(y, z, indexing="ij")
+    inside = np.abs(Z - a * np.sin(2 * np.pi * Y / lam)) <= h / 2
+    second_moment_per_width = float(np.sum(Z**2 * inside) * (y[1] - y[0]) * (z[1] - z[0]) / lam)
+    assert m.bending_rigidity == pytest.approx(m.young * second_moment_per_width, rel=0.01)
+    assert m.bending_rigidity > 50 * get_material("printer").bending_rigidity
+
+
+def test_unknown_material_names_the_known_ones():
+    with pytest.raises(InvalidInputError, match="printer-wrinkled"):
+        get_material("cardboard")
