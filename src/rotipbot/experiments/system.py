@@ -132,9 +132,10 @@ def _method_of(cfg: EpisodeConfig) -> str:
 
 
 # ---- Table VI: ablation ------------------------------------------------------------------
-_NOISY = Strategy(vision_noise_deg=5.0, feed_timeout_s=20.0)  # Table II's orientation error (translation error: see README)
+_NOISY = Strategy(vision_noise_deg=5.0, feed_timeout_s=20.0)  # Table II's orientation error
 ABLATIONS = {
     "RoTipBot": ("rotip", _NOISY),
+    "RoTipBot (+1 mm vision translation error)": ("rotip", replace(_NOISY, vision_noise_mm=1.0)),  # Table II's full vision error
     "TAS (no CA)": ("rotip", replace(_NOISY, continuous_adjustment=False)),
     "S (no TA, no CA)": ("rotip", replace(_NOISY, continuous_adjustment=False, tactile_adjustment=False)),
     "rigid tips": ("rigid", replace(_NOISY, continuous_adjustment=False, tactile_adjustment=False)),  # case 4: no skin, no TA, no CA
