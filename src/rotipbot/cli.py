@@ -353,7 +353,7 @@ for _name, _doc in (
     ("feeding", "Feed time per sheet with and without continuous adjustment (Table III, Fig. 12)."),
     ("grasp", "SR and PPM per material and stand tilt, RoTipBot vs baselines (Table IV)."),
     ("ablation", "RoTipBot, TAS, S, rigid tips, TacRot-like tip (Table VI)."),
-    ("fabrics", "Single- and multi-layer fabric grasps and the high-friction failure case (Sec. V-D-3)."),
+    ("fabrics", "Single- and multi-layer fabric grasps and the two failure cases: high-friction layers, wrinkled paper (Sec. V-D-3)."),
     ("perception", "The same episodes with the simulator's ground-truth perception and with the shipped models in the loop."),
 ):
     _system_bench_command(_name, _doc)
