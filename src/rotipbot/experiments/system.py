@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections import Counter
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
@@ -309,8 +310,8 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
     if "fabrics" in sections:
         lines += ["## Fabrics and failure cases (Sec. V-D-3)", "", "| material | single-layer SR | multi-layer SR | aborts |", "|---|---|---|---|"]
         for m, by in sections["fabrics"]["materials"].items():
-            ab = [a["reason"] for c in by.values() for a in c["aborts"]]
-            lines.append(f"| {m} | {by.get('single', {}).get('sr', float('nan')):.2f} | {by.get('multi', {}).get('sr', float('nan')):.2f} | {'; '.join(ab) or '-'} |")
+            ab = Counter(a["reason"] for c in by.values() for a in c["aborts"])
+            lines.append(f"| {m} | {by.get('single', {}).get('sr', float('nan')):.2f} | {by.get('multi', {}).get('sr', float('nan')):.2f} | {'; '.join(f'{n} x {r}' for r, n in ab.most_common()) or '-'} |")
         lines += ["", f"paper: {sections['fabrics']['paper']}", ""]
     if "perception" in sections:
         lines += ["## Learned perception in the loop: SR / exact grasps / PPM", "", "| perception | printer | coated | plastic |", "|---|---|---|---|"]
