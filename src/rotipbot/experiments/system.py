@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from rotipbot._atomic import write_json
-from rotipbot.exceptions import RotipbotError
 from rotipbot.control.episode import Strategy
+from rotipbot.exceptions import RotipbotError
 from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.sim.episode import EpisodeConfig, run_contact_trial, run_sim_episode
 

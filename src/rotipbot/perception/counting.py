@@ -18,7 +18,6 @@ from rotipbot.geometry import align, rotation_about
 from rotipbot.geometry.checks import finite_array, unit_vector
 from rotipbot.sensor.model import RoTipModel
 
-
 COAST = 3  # frames: how far a lost track is extrapolated, and how long a held edge vouches for its fragments
 
 

@@ -4,9 +4,9 @@ strategy of ``rotipbot.control.episode``, and the ground truth that scores it.""
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
