@@ -56,3 +56,20 @@ def test_perception_bench_pairs_the_same_episodes_and_scores_them():
     names = list(PERCEPTION)
     assert s["perception"][names[0]]["coated"]["exact"] == 0.0 and s["perception"][names[0]]["printer"]["exact"] == 1.0
     assert s["perception"][names[1]]["plastic"]["sr"] == pytest.approx(1 - 1 / target)
+
+
+def test_summaries_say_why_an_sr_is_below_one():
+    """Exact grasps and counts that ran ahead of the sheets fed, from the episodes' ground truth."""
+    from rotipbot.experiments.system import ablation_jobs, grasp_jobs, summarise_ablation, summarise_grasp
+
+    def result(counted, grasped, aborted=None, target=8):
+        return {"success_rate": 1 - abs(grasped - target) / target, "ppm": 10.0, "counted": counted, "grasped": grasped, "target": target, "aborted": aborted}
+
+    jobs = ablation_jobs(quick=True)[:2]  # RoTipBot, two episodes of 8 sheets
+    v = summarise_ablation(jobs, [result(8, 8), result(8, 6)])["variants"]["RoTipBot"]
+    assert (v["sr"], v["exact"], v["counted_ahead"], v["aborts"]) == (0.875, 0.5, 1, [])
+    v = summarise_ablation(jobs, [result(8, 7, aborted={"phase": "feed", "reason": "x"}), result(8, 8)])["variants"]["RoTipBot"]
+    assert (v["exact"], v["counted_ahead"], len(v["aborts"])) == (0.5, 0, 1)  # an aborted episode was not stopped by its count
+    jobs = grasp_jobs(quick=True)[:1]
+    cell = summarise_grasp(jobs, [result(3, 2, target=3)])["methods"]["RoTipBot"][jobs[0][1].material]["0"]
+    assert (cell["exact"], cell["counted_ahead"], cell["episodes"]) == (0.0, 1, 1)

@@ -96,6 +96,12 @@ def _mean(xs: list[float]) -> float:
     return float(np.mean(xs)) if xs else float("nan")
 
 
+def _outcomes(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Why an SR is below 1: the share of exact grasps, and the finished episodes whose count
+    ran ahead of the sheets the simulator had fed (a sheet counted twice)."""
+    return {"exact": _mean([float(r["grasped"] == r["target"]) for r in results]), "counted_ahead": sum(not r["aborted"] and r["counted"] > r["grasped"] for r in results)}
+
+
 # ---- Table IV: against the state of the art ------------------------------------------------
 GRASP_METHODS = ("RoTipBot", "RoTipBot (w/o counting)", "single sheet per closure")
 
@@ -116,13 +122,11 @@ def summarise_grasp(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) 
     rows: dict[str, Any] = {m: {} for m in GRASP_METHODS}
     for (_, cfg), res in zip(jobs, results):
         name = _method_of(cfg)
-        cell = rows[name].setdefault(cfg.material, {}).setdefault(str(int(cfg.stand_tilt_deg)), {"sr": [], "ppm": []})
-        cell["sr"].append(res["success_rate"])
-        cell["ppm"].append(res["ppm"])
+        rows[name].setdefault(cfg.material, {}).setdefault(str(int(cfg.stand_tilt_deg)), []).append(res)
     for name, by_mat in rows.items():
         for mat, by_tilt in by_mat.items():
-            for tilt, c in by_tilt.items():
-                by_tilt[tilt] = {"sr": _mean(c["sr"]), "ppm": _mean(c["ppm"]), "episodes": len(c["sr"])}
+            for tilt, rs in by_tilt.items():
+                by_tilt[tilt] = {"sr": _mean([r["success_rate"] for r in rs]), "ppm": _mean([r["ppm"] for r in rs]), "episodes": len(rs), **_outcomes(rs)}
     return {"methods": rows, "paper": PAPER_TABLE_IV}
 
 
@@ -157,7 +161,7 @@ def summarise_ablation(jobs: list[tuple[str, Any]], results: list[dict[str, Any]
         rows.setdefault(name, []).append(res)
     out = {}
     for name, rs in rows.items():
-        out[name] = {"sr": _mean([r["success_rate"] for r in rs]), "episodes": len(rs), "aborts": [r["aborted"] for r in rs if r["aborted"]], "paper_sr": PAPER_TABLE_VI.get(name)}
+        out[name] = {"sr": _mean([r["success_rate"] for r in rs]), "episodes": len(rs), "aborts": [r["aborted"] for r in rs if r["aborted"]], "paper_sr": PAPER_TABLE_VI.get(name), **_outcomes(rs)}
     return {"variants": out}
 
 
@@ -319,9 +323,10 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
             lines.append(f"| {m} | " + " | ".join("-" if mat not in by else f"{by[mat]['sr']:.2f} / {by[mat]['exact']:.2f} / {by[mat]['ppm']:.1f}" for mat in ("printer", "coated", "plastic")) + " |")
         lines += ["", f"target {sections['perception']['target']} sheets per episode; not in the paper (its perception is the real sensor's).", ""]
     if "ablation" in sections:
-        lines += ["## Ablation (Table VI)", "", "| variant | SR | paper SR | episodes |", "|---|---|---|---|"]
+        lines += ["## Ablation (Table VI)", "", "| variant | SR | paper SR | episodes | exact grasps | aborted | counted ahead of the sheets fed |", "|---|---|---|---|---|---|---|"]
         for m, r in sections["ablation"]["variants"].items():
-            lines.append(f"| {m} | {r['sr']:.2f} | {r['paper_sr']} | {r['episodes']} |")
+            paper = "-" if r["paper_sr"] is None else r["paper_sr"]
+            lines.append(f"| {m} | {r['sr']:.2f} | {paper} | {r['episodes']} | {r['exact']:.2f} | {len(r['aborts'])} | {r['counted_ahead']} |")
         lines.append("")
     return "\n".join(lines) + "\n"
 
