@@ -59,3 +59,20 @@ def test_each_system_bench_offers_the_same_options_and_runs_its_own_bench(monkey
         assert r.exit_code == 0 and "--seed" in r.output and "---" not in r.output  # no internal option leaks
         assert runner.invoke(app, ["bench", name, "--out", "unused"]).exit_code == 0
     assert calls == ["contact", "feeding", "grasp", "ablation", "fabrics", "perception"]
+
+
+def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
+    """A look at a long bench in progress: two of the quick contact bench's 16 trials are
+    stored; --stored summarises those two and runs nothing."""
+    from rotipbot.experiments.system import contact_jobs, run_jobs
+
+    out = tmp_path / "contact"
+    run_jobs(contact_jobs(quick=True)[:2], out)
+    r = runner.invoke(app, ["bench", "contact", "--quick", "--stored", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    summary = json.loads((out / "contact.json").read_text())
+    assert (summary["episodes_stored"], summary["episodes_total"]) == (2, 16)
+    assert summary["methods"]["vision"]["trials"] == 2 and list(summary["methods"]) == ["vision"]
+    assert len(list((out / "episodes").glob("*.json"))) == 2
+    r = runner.invoke(app, ["bench", "contact", "--quick", "--stored", "--out", str(tmp_path / "empty")])
+    assert r.exit_code == 2 and "no stored episodes" in r.output

@@ -13,7 +13,7 @@ from rich.console import Console
 from rich.progress import track
 from rich.table import Table
 
-from rotipbot.exceptions import CalibrationDataError, RotipbotError
+from rotipbot.exceptions import CalibrationDataError, InvalidInputError, RotipbotError
 from rotipbot.sensor.calibration import (
     DEFAULT_SENSOR,
     load_calibration,
@@ -318,18 +318,25 @@ def bench_counting(
 Workers = Annotated[int, typer.Option("--workers", "-j", help="Episodes run in this many local processes (results are identical); default: one per core.")]
 DEFAULT_WORKERS = max(1, min(4, os.cpu_count() or 1))
 Quick = Annotated[bool, typer.Option("--quick", help="Fewer, shorter episodes (the bench all --quick budget).")]
+Stored = Annotated[bool, typer.Option("--stored", help="Run nothing: summarise the episodes already stored in OUT/episodes (a look at a long bench in progress).")]
 Backend = Annotated[str, typer.Option("--backend", help="local (processes on this machine) or ray (the cluster RAY_ADDRESS names; needs the cluster extra).")]
 
 
-def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, backend: str = "local") -> dict:
-    """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json."""
+def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, backend: str = "local", stored: bool = False) -> dict:
+    """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
+    ``stored``: run nothing, summarise the episodes already in DIR/episodes."""
     from rotipbot._atomic import write_json
     from rotipbot.experiments import system
 
     jobs = getattr(system, f"{name}_jobs")(quick, seed)
+    n_jobs = len(jobs)
+    if stored:
+        jobs = system.stored_jobs(jobs, out)
+        if not jobs:
+            raise InvalidInputError(f"no stored episodes of bench {name} in {out / 'episodes'}")
     results = system.run_jobs(jobs, out, workers, progress=_progress(f"{name}: {len(jobs)} episodes"), backend=backend)
     summary = getattr(system, f"summarise_{name}")(jobs, results)
-    summary.update(quick=quick, seed=seed, wall_s=sum(r.get("wall_s", 0.0) for r in results))
+    summary.update(quick=quick, seed=seed, wall_s=sum(r.get("wall_s", 0.0) for r in results), episodes_stored=len(jobs), episodes_total=n_jobs)
     write_json(out / f"{name}.json", summary)
     if name == "feeding":
         system.plot_feeding(summary, out / "feeding.png")
@@ -341,8 +348,8 @@ def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, ba
 def _system_bench_command(name: str, doc: str) -> None:
     """One ``bench <name>`` command per system bench; the name is bound here, not exposed as an option."""
 
-    def _cmd(out: OutDir = Path(f"results/{name}"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0) -> None:
-        _run(_system_bench, name, out, quick, workers, seed, backend)
+    def _cmd(out: OutDir = Path(f"results/{name}"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, stored: Stored = False) -> None:
+        _run(_system_bench, name, out, quick, workers, seed, backend, stored)
 
     _cmd.__doc__ = doc
     bench.command(name)(_cmd)

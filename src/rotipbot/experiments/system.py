@@ -55,6 +55,11 @@ def _run_one(job: tuple[str, Any]) -> dict[str, Any]:
     return run_contact_trial(*cfg)
 
 
+def stored_jobs(jobs: list[tuple[str, Any]], out: Path) -> list[tuple[str, Any]]:
+    """The jobs whose results ``run_jobs`` has already written to ``out/episodes``."""
+    return [j for j in jobs if (out / "episodes" / f"{_key(*j)}.json").is_file()]
+
+
 def run_jobs(jobs: list[tuple[str, Any]], out: Path, workers: int = 1, progress: Progress = lambda x: x, backend: str = "local") -> list[dict[str, Any]]:
     """Every job's result, from ``out/episodes`` where it exists, else run: in this process,
     in ``workers`` local processes, or (``backend="ray"``) as Ray tasks on the cluster that
