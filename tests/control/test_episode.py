@@ -48,7 +48,8 @@ def test_counting_survives_dropped_tactile_frames():
 @pytest.mark.parametrize("material, feeds", [("cotton", True), ("cotton-high-friction", False)])
 def test_a_fabric_layer_separates_only_if_the_tip_grips_it_harder_than_the_layer_below(material, feeds):
     """Coulomb (paper Appendix B, Sec. V-D-3): the tip drags the top layer only while its
-    friction on it exceeds the layer-on-layer friction (1.0 vs 0.5 for cotton, vs 1.2)."""
+    friction on it exceeds the layer-on-layer friction (1.0 vs 0.5 for cotton, vs 1.2).
+    Given longer than 6 s the high-friction layers creep in together (bench fabrics)."""
     from rotipbot.sim.materials import get_material
 
     m = get_material(material)
