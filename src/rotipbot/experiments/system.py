@@ -55,18 +55,22 @@ def _run_one(job: tuple[str, Any]) -> dict[str, Any]:
     return run_contact_trial(*cfg)
 
 
+def _result_path(out: Path, job: tuple[str, Any]) -> Path:
+    """Where ``run_jobs`` keeps a job's result."""
+    return out / "episodes" / f"{_key(*job)}.json"
+
+
 def stored_jobs(jobs: list[tuple[str, Any]], out: Path) -> list[tuple[str, Any]]:
     """The jobs whose results ``run_jobs`` has already written to ``out/episodes``."""
-    return [j for j in jobs if (out / "episodes" / f"{_key(*j)}.json").is_file()]
+    return [j for j in jobs if _result_path(out, j).is_file()]
 
 
 def run_jobs(jobs: list[tuple[str, Any]], out: Path, workers: int = 1, progress: Progress = lambda x: x, backend: str = "local") -> list[dict[str, Any]]:
     """Every job's result, from ``out/episodes`` where it exists, else run: in this process,
     in ``workers`` local processes, or (``backend="ray"``) as Ray tasks on the cluster that
     ``RAY_ADDRESS`` names (a local one when unset). Each result is written as it arrives."""
-    folder = out / "episodes"
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = [folder / f"{_key(*j)}.json" for j in jobs]
+    (out / "episodes").mkdir(parents=True, exist_ok=True)
+    paths = [_result_path(out, j) for j in jobs]
     todo = [i for i, p in enumerate(paths) if not p.is_file()]
     if backend == "ray":
         for i, res in zip(todo, progress(_ray_map([jobs[i] for i in todo]))):
