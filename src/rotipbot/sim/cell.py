@@ -344,7 +344,9 @@ class SimCell:
         """T_W^E of the (kinematic) end-effector."""
         R = np.zeros(9)
         mujoco.mju_quat2Mat(R, self.data.mocap_quat[self.mocap])
-        return se3.make(R.reshape(3, 3), self.data.mocap_pos[self.mocap])
+        T = np.eye(4)  # built directly: a unit quaternion's matrix needs no validation, and this runs every step
+        T[:3, :3], T[:3, 3] = R.reshape(3, 3), self.data.mocap_pos[self.mocap]
+        return T
 
     # ---- geometry in the stand frame ---------------------------------------------------
     @cached_property

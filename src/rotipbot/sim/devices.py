@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
 from rotipbot.exceptions import InvalidInputError, InvalidPoseError
 from rotipbot.geometry import rotation_about, se3
@@ -91,6 +90,7 @@ class SimArm(_SimDevice, Arm):
         self._target: NDArray[np.float64] | None = None
         self._twist_cmd: NDArray[np.float64] | None = None
         self._vel = np.zeros(6)  # world (v, w)
+        self._target_quat = np.zeros(4)
         self._stopped = False
         cell.add_hook(self._servo)
 
@@ -112,6 +112,7 @@ class SimArm(_SimDevice, Arm):
         if np.linalg.norm(T[:3, 3]) > self.config.reach:
             raise InvalidPoseError(f"pose at {np.round(T[:3, 3], 3).tolist()} m is beyond the arm's reach of {self.config.reach} m")
         self._target, self._twist_cmd = T, None
+        mujoco.mju_mat2Quat(self._target_quat, T[:3, :3].ravel())
 
     def send_twist(self, twist: NDArray[np.float64]) -> None:
         self._check()
@@ -120,26 +121,30 @@ class SimArm(_SimDevice, Arm):
     def reset_protective_stop(self) -> None:
         self._stopped = False
 
-    def _error(self, T: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Straight-line translation and world-frame rotation vector to the target."""
+    def _error(self) -> NDArray[np.float64]:
+        """Straight-line translation and world-frame rotation vector from the current pose
+        to the target (quaternion algebra: this runs before every physics step)."""
         assert self._target is not None
-        dR = Rotation.from_matrix(self._target[:3, :3] @ T[:3, :3].T).as_rotvec()
-        return np.concatenate([self._target[:3, 3] - T[:3, 3], dR])
+        d = self.cell.data
+        q_inv, dq, rotvec = np.zeros(4), np.zeros(4), np.zeros(3)
+        mujoco.mju_negQuat(q_inv, d.mocap_quat[self.cell.mocap])
+        mujoco.mju_mulQuat(dq, self._target_quat, q_inv)
+        mujoco.mju_quat2Vel(rotvec, dq, 1.0)
+        return np.concatenate([self._target[:3, 3] - d.mocap_pos[self.cell.mocap], rotvec])
 
     def at_target(self, tol: float = 1e-5) -> bool:
         self._check()
-        return self._target is None or float(np.linalg.norm(self._error(self.pose()))) < tol
+        return self._target is None or float(np.linalg.norm(self._error())) < tol
 
     def _servo(self, cell: SimCell) -> None:
         dt = cell.model.opt.timestep
         if np.linalg.norm(cell.data.sensor("ft_force").data) > self.config.force_limit:
             self._stopped = True
-        T = self.pose()
         c = self.config
         if self._stopped:
             desired = np.zeros(6)
         elif self._target is not None:
-            e = self._error(T)
+            e = self._error()
             desired = np.zeros(6)
             for sl, vmax, amax in ((slice(0, 3), c.max_speed, c.max_accel), (slice(3, 6), c.max_angular_speed, c.max_angular_accel)):
                 dist = np.linalg.norm(e[sl])
@@ -160,13 +165,18 @@ class SimArm(_SimDevice, Arm):
             if n > amax * dt:
                 dv *= amax * dt / n
             self._vel[sl] += dv
-        if self._target is not None and np.linalg.norm(self._error(T)) < 1e-9:
+        if self._target is not None and np.linalg.norm(self._error()) < 1e-9:
             self._vel[:] = 0
-        R_new = Rotation.from_rotvec(self._vel[3:] * dt).as_matrix() @ T[:3, :3]
-        q = np.zeros(4)
-        mujoco.mju_mat2Quat(q, R_new.ravel())
-        cell.data.mocap_pos[cell.mocap] = T[:3, 3] + self._vel[:3] * dt
-        cell.data.mocap_quat[cell.mocap] = q
+        i = cell.mocap
+        turn = self._vel[3:] * dt
+        angle = float(np.linalg.norm(turn))
+        if angle > 0:
+            dq, q = np.zeros(4), np.zeros(4)
+            mujoco.mju_axisAngle2Quat(dq, turn / angle, angle)
+            mujoco.mju_mulQuat(q, dq, cell.data.mocap_quat[i])
+            mujoco.mju_normalize4(q)
+            cell.data.mocap_quat[i] = q
+        cell.data.mocap_pos[i] += self._vel[:3] * dt
 
 
 class SimGripper(_SimDevice, Gripper):
