@@ -2,6 +2,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from rotipbot.exceptions import InvalidInputError, InvalidPoseError
 from rotipbot.geometry import se3
@@ -113,6 +114,27 @@ def test_arm_respects_speed_limit_and_stops_on_force(make_rig):
             rig.clock.sleep(0.01)
             rig.arm.send_twist(np.array([0.0, 0.0, -0.05, 0.0, 0.0, 0.0]))
 
+
+def test_arm_turns_along_the_geodesic_to_a_rotated_target(make_rig):
+    """The servo turns about the world-frame axis of R_target R^T (the geodesic), within
+    the angular speed limit, and ends on the target pose."""
+    rig = make_rig(n_sheets=1)
+    T0 = rig.arm.pose()
+    axis = np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])
+    R_goal = Rotation.from_rotvec(axis * math.radians(40.0)).as_matrix() @ T0[:3, :3]
+    rig.arm.send_pose(se3.make(R_goal, T0[:3, 3] + [0.02, 0.0, 0.03]))
+    rates = []
+    for _ in range(150):
+        rig.clock.sleep(0.01)
+        state = rig.arm.read()
+        rates.append(np.linalg.norm(state.twist[3:]))
+        turned = Rotation.from_matrix(state.pose[:3, :3] @ T0[:3, :3].T).as_rotvec()
+        if np.linalg.norm(turned) > 1e-3:
+            assert turned / np.linalg.norm(turned) == pytest.approx(axis, abs=1e-6)
+    assert max(rates) <= rig.arm.config.max_angular_speed + 1e-9
+    assert rig.arm.at_target(1e-6)
+    np.testing.assert_allclose(rig.arm.pose()[:3, :3], R_goal, atol=1e-6)
+    np.testing.assert_allclose(rig.arm.pose()[:3, 3], T0[:3, 3] + [0.02, 0.0, 0.03], atol=1e-6)
 
 def test_tip_motor_speed_and_tacrot_limit(make_rig):
     rig = make_rig(n_sheets=1, tip=TipSpec(variant="tacrot"))
