@@ -73,6 +73,8 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     summary = json.loads((out / "contact.json").read_text())
     assert (summary["episodes_stored"], summary["episodes_total"]) == (2, 16)
     assert summary["methods"]["vision"]["trials"] == 2 and list(summary["methods"]) == ["vision"]
+    spent = sum(json.loads(f.read_text())["wall_s"] for f in (out / "episodes").glob("*.json"))
+    assert f"| contact | 2 of 16 | {spent:.0f} |" in r.output  # the report says what the stored trials cost
     assert len(list((out / "episodes").glob("*.json"))) == 2
     r = runner.invoke(app, ["bench", "contact", "--quick", "--stored", "--out", str(tmp_path / "empty")])
     assert r.exit_code == 2 and "no stored episodes" in r.output

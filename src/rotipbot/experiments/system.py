@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import time
 from collections import Counter
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
@@ -50,9 +51,10 @@ def _key(kind: str, cfg: Any) -> str:
 def _run_one(job: tuple[str, Any]) -> dict[str, Any]:
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     kind, cfg = job
-    if kind == "episode":
-        return run_sim_episode(cfg)
-    return run_contact_trial(*cfg)
+    t0 = time.perf_counter()
+    res = run_sim_episode(cfg) if kind == "episode" else run_contact_trial(*cfg)
+    res.setdefault("wall_s", time.perf_counter() - t0)  # episodes time themselves; trials are timed here
+    return res
 
 
 def _result_path(out: Path, job: tuple[str, Any]) -> Path:
@@ -336,6 +338,13 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
         for m, r in sections["ablation"]["variants"].items():
             paper = "-" if r["paper_sr"] is None else r["paper_sr"]
             lines.append(f"| {m} | {r['sr']:.2f} | {paper} | {r['episodes']} | {r['exact']:.2f} | {len(r['aborts'])} | {r['counted_ahead']} |")
+        lines.append("")
+    timed = {n: r for n, r in sections.items() if "wall_s" in r}
+    if timed:  # what the numbers cost, also when they were resumed from stored episodes
+        lines += ["## Episode time", "", "| bench | episodes | episode wall time (s) |", "|---|---|---|"]
+        lines += [f"| {n} | {r['episodes_stored']} of {r['episodes_total']} | {r['wall_s']:.0f} |" for n, r in timed.items()]
+        if len(timed) > 1:
+            lines.append(f"| all | {sum(r['episodes_stored'] for r in timed.values())} of {sum(r['episodes_total'] for r in timed.values())} | {sum(r['wall_s'] for r in timed.values()):.0f} |")
         lines.append("")
     return "\n".join(lines) + "\n"
 
