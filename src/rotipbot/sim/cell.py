@@ -47,6 +47,7 @@ _BLOCK, _PASSIVE, _ACTIVE, _STAND = 1 << 20, 1 << 21, 1 << 22, 1 << 23
 BLOCK_BASE = 0.003  # m of block below the bottom sheet: the block never vanishes
 STAND_ORIGIN = np.array([0.45, 0.0, 0.0])
 CAMERA_OFFSET = np.array([0.0, 0.07, -0.1])  # RGB-D optical centre in E: translation only (paper Sec. III-B)
+MARKER_SIZE = 0.030  # m, the printed square with its white margin (the black square: 22.5 mm)
 MARKER_POS_S = np.array([0.035, 0.0, 0.0])  # ArUco centre on the top sheet, corner frame  # corner of the stack in the world (UR5e base at the origin)
 GRIPPER_MASS = 0.925  # kg, Robotiq 2F-85
 GRIP_FORCE_RANGE = (20.0, 235.0)  # N, Robotiq 2F-85
@@ -154,6 +155,26 @@ def _aruco_png(directory: Path) -> Path:
     return path
 
 
+def _marker_pieces(cuts: NDArray[np.float64]) -> list[tuple[float, float]]:
+    """The printed marker split at the sheet's segment joints (``cuts``: m from the marker's
+    left side), one piece per segment, so that the print bends with the sheet."""
+    c = sorted({0.0, MARKER_SIZE} | {float(x) for x in cuts if 0.0 < x < MARKER_SIZE})
+    return list(zip(c[:-1], c[1:]))
+
+
+def _marker_mesh(name: str, a: float, b: float) -> str:
+    """A thin plate for the marker's piece from ``a`` to ``b``, centred on its geom, whose
+    texture coordinates address that part of the one marker texture (no seams between
+    pieces). The texture's u runs along +x, its v along -y."""
+    w, half, t = b - a, MARKER_SIZE / 2, 1e-5
+    corners = [(x, y) for x in (-w / 2, w / 2) for y in (-half, half)]
+    vertex = " ".join(f"{x:.9g} {y:.9g} {z:.9g}" for z in (-t / 2, t / 2) for x, y in corners)
+    uv = " ".join(f"{(a + w / 2 + x) / MARKER_SIZE:.9g} {(half - y) / MARKER_SIZE:.9g}" for _z in (0, 1) for x, y in corners)
+    # vertices: bottom 0-3, top 4-7, each (x-, y-), (x-, y+), (x+, y-), (x+, y+)
+    face = "0 1 3 0 3 2 4 6 7 4 7 5 0 2 6 0 6 4 1 5 7 1 7 3 0 4 5 0 5 1 2 3 7 2 7 6"
+    return f'<mesh name="{name}" vertex="{vertex}" texcoord="{uv}" face="{face}"/>'
+
+
 @dataclass(frozen=True)
 class Layout:
     """Positions the controller needs: where things are in the stand frame S."""
@@ -182,6 +203,9 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
     gc = 1.0 - 1.0 / ms
     n_chain0 = N if cfg.deformable is None else min(cfg.deformable, N)
 
+    marker_x0 = MARKER_POS_S[0] - MARKER_SIZE / 2
+    marker = _marker_pieces(xs - marker_x0) if cfg.location == "corner" else []
+
     def sheet_xml(i: int) -> str:
         active = i >= N - n_chain0
         ct = (1 << i) if active else 0
@@ -200,9 +224,13 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
                          f'contype="{ct}" conaffinity="{ca}" friction="{mat.mu_sheet}" group="3"/>')
             parts.append(f'<geom name="sheet{i}_v{j}" type="box" pos="{seg / 2:.9g} 0 0" size="{seg / 2:.9g} {widths[j] / 2:.9g} {h / 2:.9g}" '
                          f'contype="0" conaffinity="0" mass="0" rgba="{_fmt(mat.colour)} 1" group="1"/>')
-            if i == N - 1 and cfg.location == "corner" and abs(xs[j] + seg / 2 - MARKER_POS_S[0]) <= seg / 2:
-                parts.append(f'<geom name="marker" type="box" pos="{seg / 2:.9g} 0 {h / 2 + 2e-4:.9g}" size="0.015 0.015 1e-6" '
-                             'material="aruco" contype="0" conaffinity="0" mass="0" group="1"/>')
+            if i == N - 1:
+                for k, (a, b) in enumerate(marker):
+                    if xs[j] <= marker_x0 + (a + b) / 2 < xs[j] + seg:
+                        parts.append(f'<geom name="marker{k}" type="mesh" mesh="marker{k}" pos="{marker_x0 + (a + b) / 2 - xs[j]:.9g} 0 {h / 2 + 2e-4:.9g}" '
+                                     'material="aruco" contype="0" conaffinity="0" mass="0" group="1"/>')
+                if marker and xs[j] <= MARKER_POS_S[0] < xs[j] + seg:
+                    parts.append(f'<site name="marker" pos="{MARKER_POS_S[0] - xs[j]:.9g} 0 {h / 2 + 2e-4:.9g}" group="5" rgba="0 0 0 0"/>')
         parts.append("</body>" * nseg)
         return "".join(parts)
 
@@ -243,6 +271,7 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
   <asset>
     <texture name="aruco" type="2d" file="{aruco}"/>
     <material name="aruco" texture="aruco"/>
+    {"".join(_marker_mesh(f"marker{k}", a, b) for k, (a, b) in enumerate(marker))}
     <texture name="grid" type="2d" builtin="checker" width="256" height="256" rgb1="0.55 0.5 0.45" rgb2="0.5 0.45 0.4"/>
     <material name="table" texture="grid" texrepeat="8 8"/>
   </asset>
@@ -306,6 +335,7 @@ class SimCell:
         self._capsules = np.array([[m.geom(f"sheet{i}_c{j}").id for j in range(self.n_seg)] for i in range(N)])
         self._bodies = np.array([[m.body(f"sheet{i}_{j}").id for j in range(self.n_seg)] for i in range(N)])
         self._block = m.geom("block").id
+        self.marker_geoms = [g for g in range(m.ngeom) if m.geom(g).name.startswith("marker")]  # the printed marker's pieces
         self.tip_geom = {n: m.geom(f"tip_{n}").id for n in ("active", "passive")}
         self.roll_joint = {n: m.joint(f"{n}_roll").id for n in ("active", "passive")}
         self.roll_actuator = {n: m.actuator(f"roll_{n}").id for n in ("active", "passive")}

@@ -52,12 +52,11 @@ def _setup(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None
     ep = Episode(rig, camera, cell.sensor_model, cfg.strategy, cfg.target, on_event, seed=cfg.seed)
     # the cell's calibrated constants: where the marker is printed relative to the stack's
     # corner, and where the fingers should meet the stack relative to it
-    marker_S = cell.to_stand(cell.data.geom("marker").xpos[None])[0]
+    marker_S = cell.to_stand(cell.data.site("marker").xpos[None])[0]
     T_M_T = se3.inverse(se3.make(p=marker_S)) @ cell.T_S_W @ press_pose(cell, ACTIVE_OFFSET, 0.0, clearance=0.0)
     if cfg.occlude_marker:  # something lies on the marker
-        g = cell.model.geom("marker").id
-        cell.model.geom_matid[g] = -1
-        cell.model.geom_rgba[g] = (0.9, 0.9, 0.9, 1.0)
+        cell.model.geom_matid[cell.marker_geoms] = -1
+        cell.model.geom_rgba[cell.marker_geoms] = (0.9, 0.9, 0.9, 1.0)
     if cfg.stall_tip:
         cell.model.actuator_forcerange[cell.roll_actuator["active"]] = (-1e-6, 1e-6)
     return rig, camera, ep, [camera_view_pose(cell, marker_S, d) for d in VIEW_DISTANCES], T_M_T
