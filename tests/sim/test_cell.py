@@ -115,6 +115,24 @@ def test_arm_respects_speed_limit_and_stops_on_force(make_rig):
             rig.arm.send_twist(np.array([0.0, 0.0, -0.05, 0.0, 0.0, 0.0]))
 
 
+def test_protective_stop_ignores_a_contact_impulse_but_not_a_sustained_force(make_rig):
+    """The stop watches the low-passed TCP force, as a UR5e's joint-current estimate does:
+    400 N for one 1 ms step (a contact solver impulse) passes, 400 N held for 30 ms stops."""
+    rig = make_rig(n_sheets=1)
+    gripper = rig.cell.model.body("gripper").id
+    rig.clock.sleep(0.05)
+    rig.cell.data.xfrc_applied[gripper, :3] = (0.0, 0.0, 400.0)
+    rig.cell.step(1)
+    rig.cell.data.xfrc_applied[gripper, :3] = 0.0
+    rig.cell.step(1)
+    assert np.linalg.norm(rig.cell.data.sensor("ft_force").data) < rig.arm.config.force_limit  # the impulse is over
+    rig.cell.step(20)
+    assert not rig.arm.read().protective_stop
+    rig.cell.data.xfrc_applied[gripper, :3] = (0.0, 0.0, 400.0)
+    rig.cell.step(30)
+    assert rig.arm.read().protective_stop
+
+
 def test_arm_turns_along_the_geodesic_to_a_rotated_target(make_rig):
     """The servo turns about the world-frame axis of R_target R^T (the geodesic), within
     the angular speed limit, and ends on the target pose."""

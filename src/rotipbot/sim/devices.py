@@ -78,6 +78,7 @@ class ArmConfig:
     max_angular_speed: float = 1.0  # rad/s
     max_angular_accel: float = 4.0  # rad/s^2
     force_limit: float = 150.0  # N: protective stop (UR5e default)
+    force_filter_s: float = 0.01  # s: the stop watches the low-passed TCP force (UR5e: estimated from joint currents), not 1 ms contact impulses
     reach: float = 0.85
 
 
@@ -92,6 +93,7 @@ class SimArm(_SimDevice, Arm):
         self._vel = np.zeros(6)  # world (v, w)
         self._target_quat = np.zeros(4)
         self._stopped = False
+        self._force = 0.0  # low-passed wrist force (N)
         cell.add_hook(self._servo)
 
     def pose(self) -> NDArray[np.float64]:
@@ -138,7 +140,8 @@ class SimArm(_SimDevice, Arm):
 
     def _servo(self, cell: SimCell) -> None:
         dt = cell.model.opt.timestep
-        if np.linalg.norm(cell.data.sensor("ft_force").data) > self.config.force_limit:
+        self._force += dt / (self.config.force_filter_s + dt) * (float(np.linalg.norm(cell.data.sensor("ft_force").data)) - self._force)
+        if self._force > self.config.force_limit:
             self._stopped = True
         c = self.config
         if self._stopped:
