@@ -43,8 +43,13 @@ PAPER_TABLE_III = {"w/o CA": {"1-3": "1.14 +- 0.30", "4-6": "1.78 +- 0.80", "7-9
 PAPER_TABLE_VI = {"RoTipBot": 0.949, "TAS (no CA)": 0.637, "S (no TA, no CA)": 0.282, "rigid tips": 0.0}  # TacRot-like: not in the paper
 
 
+# Part of every stored result's key: bump it when a change alters what an episode does, so
+# that a resumed bench never mixes results of the old code with the new.
+RESULTS_VERSION = 2
+
+
 def _key(kind: str, cfg: Any) -> str:
-    blob = json.dumps({"kind": kind, "cfg": cfg.to_dict() if hasattr(cfg, "to_dict") else list(cfg)}, sort_keys=True, default=str)
+    blob = json.dumps({"kind": kind, "cfg": cfg.to_dict() if hasattr(cfg, "to_dict") else list(cfg), "version": RESULTS_VERSION}, sort_keys=True, default=str)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 
