@@ -141,8 +141,8 @@ def bench_sim_speed(
         f"({np.mean(times) if times else float('nan'):.2f} s per sheet), {result['episode_wall_s']:.1f} s wall (target <= 60 s)"
     )
     console.print(
-        f"fidelity ({fid['scenario']}): moved sheets reduced {fid['moved_sheets_reduced']} vs full {fid['moved_sheets_full']}, "
-        f"feed {fid['feed_mm_reduced']:.2f} vs {fid['feed_mm_full']:.2f} mm, forces within "
+        f"fidelity ({fid['scenario']}): the same sheets move in {fid['same_sheets_move']} of {fid['placements']}, "
+        f"feed {fid['feed_mm_reduced']:.2f} +- {fid['feed_mm_std_reduced']:.2f} vs {fid['feed_mm_full']:.2f} +- {fid['feed_mm_std_full']:.2f} mm, mean forces within "
         f"{100 * max(fid['force_rel_diff'].values()):.0f} % -> {'PASS' if fid['within_20_percent'] else 'FAIL'} (20 % criterion)"
     )
     console.print(f"wrote {json_path} and {png_path}")
