@@ -45,3 +45,24 @@ def test_rgbd_sees_the_aruco_marker(make_rig):
         found += ids is not None and 0 in ids.ravel()
     cam.disconnect()
     assert found >= 3
+
+
+def test_a_tip_feels_only_the_sheets_it_can_touch(make_rig):
+    """In the reduced stack a fed sheet collides with the active tip only while it is the
+    last one fed; older ones can pass through the tip. Those must not indent its membrane
+    (they did, and the counter saw their ends cross its line again): while four sheets are
+    fed, every frame of the active tip shows only the sheets it can touch."""
+    from rotipbot.sim.scenarios import PressRoll, press, roll
+
+    rig = make_rig(n_sheets=5)
+    seen: set[int] = set()
+
+    def check(r):
+        reading = r.tactile["active"].read()
+        ids = set(np.unique(reading.object_id[reading.depth > 0]).tolist()) - {-2}
+        assert ids <= set(r.cell.sheets_touching("active")), (r.cell.fed, ids)
+        seen.update(ids)
+
+    press(rig, PressRoll())
+    roll(rig, PressRoll(roll_time=6.0), on_step=check, until=lambda r: len(r.cell.fed) >= 4)
+    assert len(rig.cell.fed) >= 4 and seen >= {1, 2, 3, 4}  # the fed sheets were felt while touchable

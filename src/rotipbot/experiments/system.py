@@ -45,7 +45,7 @@ PAPER_TABLE_VI = {"RoTipBot": 0.949, "TAS (no CA)": 0.637, "S (no TA, no CA)": 0
 
 # Part of every stored result's key: bump it when a change alters what an episode does, so
 # that a resumed bench never mixes results of the old code with the new.
-RESULTS_VERSION = 2
+RESULTS_VERSION = 3
 
 
 def _key(kind: str, cfg: Any) -> str:
@@ -120,6 +120,9 @@ def _outcomes(results: list[dict[str, Any]]) -> dict[str, Any]:
 
 # ---- Table IV: against the state of the art ------------------------------------------------
 GRASP_METHODS = ("RoTipBot", "RoTipBot (w/o counting)", "single sheet per closure")
+# The stack holds more sheets than the target (the paper grasps ten pages from a stack), so a
+# miscount grasps too many or too few instead of running out of sheets to feed.
+SPARE_SHEETS = 5
 
 
 def grasp_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
@@ -129,7 +132,7 @@ def grasp_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
     tilts = (0.0, 60.0) if quick else (0.0, 30.0, 60.0)
     strategies = {"RoTipBot": (Strategy(), n), "RoTipBot (w/o counting)": (Strategy(counting=False), n), "single sheet per closure": (Strategy(), 1)}
     return [
-        ("episode", EpisodeConfig(material=material, n_sheets=n, target=target, stand_tilt_deg=tilt, strategy=strategy, seed=seed + r))
+        ("episode", EpisodeConfig(material=material, n_sheets=n + SPARE_SHEETS, target=target, stand_tilt_deg=tilt, strategy=strategy, seed=seed + r))
         for strategy, target in strategies.values() for material in ("printer", "coated", "plastic") for tilt in tilts for r in range(reps)
     ]
 
@@ -167,7 +170,7 @@ ABLATIONS = {
 def ablation_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
     """10 sheets (8 quick: still more than the +-720 deg tip can feed) per episode."""
     reps, n = (2, 8) if quick else (10, 10)
-    return [("episode", EpisodeConfig(n_sheets=n, target=n, tip=tip, strategy=s, seed=seed + r)) for _name, (tip, s) in ABLATIONS.items() for r in range(reps)]
+    return [("episode", EpisodeConfig(n_sheets=n + SPARE_SHEETS, target=n, tip=tip, strategy=s, seed=seed + r)) for _name, (tip, s) in ABLATIONS.items() for r in range(reps)]
 
 
 def summarise_ablation(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:

@@ -447,6 +447,12 @@ class SimCell:
         self._set_tip_reach("active", bits | _PASSIVE)
         self._set_tip_reach("passive", bits | _ACTIVE)
 
+    def sheets_touching(self, name: str) -> list[int]:
+        """The deformable sheets a tip can touch (its contact bits): the reduced stack lets
+        other sheets pass through the tip, and those must not indent its membrane either."""
+        bits = int(self.model.geom_conaffinity[self.tip_geom[name]])
+        return [i for i in range(self.lowest_active, self.cfg.n_sheets) if bits & (1 << i)]
+
     def _set_tip_reach(self, name: str, bits: int) -> None:
         g = self.tip_geom[name]
         self.model.geom_conaffinity[g] = bits

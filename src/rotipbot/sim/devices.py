@@ -399,7 +399,7 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         surface[on_block] = block_top
         owner[on_block] = -2
         mid = cell.cfg.segment / 2
-        for i in range(cell.lowest_active, cell.cfg.n_sheets):
+        for i in cell.sheets_touching(self.finger):
             poly = cell.sheet_polyline(i)
             inside = (p_S[:, 0] >= poly[0, 0]) & (p_S[:, 0] <= poly[-1, 0])
             # the width travels with the material: a corner's V-shaped edges move with the sheet
