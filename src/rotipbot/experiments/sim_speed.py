@@ -2,9 +2,9 @@
 
 Real-time factor = simulated seconds / wall seconds while the active tip feeds; the
 fidelity check runs one scenario with the reduced stack (two deformable sheets on a
-rigid block) and with every sheet deformable, over several stack placements (seeds), and compares what moved and the mean feed and
-forces: one placement's outcome is chaotic (rounding-level changes to the arm's servo moved
-the bottom sheet 0.13 or 0.86 mm).
+rigid block) and with every sheet deformable, over several stack placements (seeds), and
+compares what moved and the mean feed and forces: one placement's outcome is chaotic
+(rounding-level changes to the arm's servo moved the bottom sheet 0.13 or 0.86 mm).
 """
 
 from __future__ import annotations
@@ -116,7 +116,7 @@ def _fidelity(cfg: SimSpeedConfig, red: list[dict[str, Any]], full: list[dict[st
     """Reduced against full over the same placements: means of the feed and the forces
     within 20 %; which sheets move is reported per placement."""
     moved = lambda r: [i for i, d in enumerate(r["edge_travel_mm"]) if abs(d) > cfg.moved_threshold * 1e3]
-    feed = lambda runs: [r["edge_travel_mm"][cfg.fidelity_sheets - 1] for r in runs]
+    feed_r, feed_f = ([r["edge_travel_mm"][cfg.fidelity_sheets - 1] for r in runs] for runs in (red, full))
     mean = lambda runs, k: float(np.mean([r[k] for r in runs]))
     fid = {
         "scenario": f"{cfg.fidelity_sheets} {cfg.fidelity_material} sheets on a stand with friction {cfg.fidelity_stand_friction}, press 4 N, roll {cfg.fidelity_roll_time} s at 90 deg/s, {len(red)} placements",
@@ -124,11 +124,11 @@ def _fidelity(cfg: SimSpeedConfig, red: list[dict[str, Any]], full: list[dict[st
         "moved_sheets_full": [moved(r) for r in full],
         "same_sheets_move": sum(moved(a) == moved(b) for a, b in zip(red, full)),
         "placements": len(red),
-        "feed_mm_reduced": float(np.mean(feed(red))),
-        "feed_mm_full": float(np.mean(feed(full))),
-        "feed_mm_std_reduced": float(np.std(feed(red))),
-        "feed_mm_std_full": float(np.std(feed(full))),
-        "feed_rel_diff": _rel(float(np.mean(feed(red))), float(np.mean(feed(full)))),
+        "feed_mm_reduced": float(np.mean(feed_r)),
+        "feed_mm_full": float(np.mean(feed_f)),
+        "feed_mm_std_reduced": float(np.std(feed_r)),
+        "feed_mm_std_full": float(np.std(feed_f)),
+        "feed_rel_diff": _rel(float(np.mean(feed_r)), float(np.mean(feed_f))),
         "force_rel_diff": {k: _rel(mean(red, k), mean(full, k)) for k in FORCES},
         "forces_reduced": {k: mean(red, k) for k in FORCES},
         "forces_full": {k: mean(full, k) for k in FORCES},

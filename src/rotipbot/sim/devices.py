@@ -144,10 +144,10 @@ class SimArm(_SimDevice, Arm):
         if self._force > self.config.force_limit:
             self._stopped = True
         c = self.config
+        e = None if self._target is None else self._error()  # once per step: the pose moves only at the end
         if self._stopped:
             desired = np.zeros(6)
-        elif self._target is not None:
-            e = self._error()
+        elif e is not None:
             desired = np.zeros(6)
             for sl, vmax, amax in ((slice(0, 3), c.max_speed, c.max_accel), (slice(3, 6), c.max_angular_speed, c.max_angular_accel)):
                 dist = np.linalg.norm(e[sl])
@@ -168,7 +168,7 @@ class SimArm(_SimDevice, Arm):
             if n > amax * dt:
                 dv *= amax * dt / n
             self._vel[sl] += dv
-        if self._target is not None and np.linalg.norm(self._error()) < 1e-9:
+        if e is not None and np.linalg.norm(e) < 1e-9:
             self._vel[:] = 0
         i = cell.mocap
         turn = self._vel[3:] * dt
