@@ -60,12 +60,14 @@ def test_perception_bench_pairs_the_same_episodes_and_scores_them():
 
 def test_summaries_say_why_an_sr_is_below_one():
     """Exact grasps and counts that ran ahead of the sheets fed, from the episodes' ground truth."""
-    from rotipbot.experiments.system import ablation_jobs, grasp_jobs, summarise_ablation, summarise_grasp
+    from rotipbot.experiments.system import ABLATIONS, ablation_jobs, grasp_jobs, summarise_ablation, summarise_grasp
 
     def result(counted, grasped, aborted=None, target=8):
         return {"success_rate": 1 - abs(grasped - target) / target, "ppm": 10.0, "counted": counted, "grasped": grasped, "target": target, "aborted": aborted}
 
-    jobs = ablation_jobs(quick=True)[:2]  # RoTipBot, two episodes of 8 sheets
+    tip, strategy = ABLATIONS["RoTipBot"]
+    jobs = [j for j in ablation_jobs(quick=True) if (j[1].tip, j[1].strategy) == (tip, strategy)]  # two episodes of 8 sheets
+    assert len(jobs) == 2
     v = summarise_ablation(jobs, [result(8, 8), result(8, 6)])["variants"]["RoTipBot"]
     assert (v["sr"], v["exact"], v["counted_ahead"], v["aborts"]) == (0.875, 0.5, 1, [])
     v = summarise_ablation(jobs, [result(8, 7, aborted={"phase": "feed", "reason": "x"}), result(8, 8)])["variants"]["RoTipBot"]
@@ -73,3 +75,15 @@ def test_summaries_say_why_an_sr_is_below_one():
     jobs = grasp_jobs(quick=True)[:1]
     cell = summarise_grasp(jobs, [result(3, 2, target=3)])["methods"]["RoTipBot"][jobs[0][1].material]["0"]
     assert (cell["exact"], cell["counted_ahead"], cell["episodes"]) == (0.0, 1, 1)
+
+
+def test_benches_run_repetition_by_repetition():
+    """A bench stopped early has run every cell of its table about equally often."""
+    from rotipbot.experiments import system
+
+    for make in (system.grasp_jobs, system.ablation_jobs, system.feeding_jobs, system.fabrics_jobs, system.perception_jobs, system.contact_jobs):
+        jobs = make(quick=False)
+        seeds = [cfg[1] if kind == "contact" else cfg.seed for kind, cfg in jobs]
+        assert seeds == sorted(seeds) and len(set(seeds)) > 1, make.__name__
+        first = [j for j, s in zip(jobs, seeds) if s == seeds[0]]
+        assert len(jobs) == len(first) * len(set(seeds)), f"{make.__name__}: every repetition runs every cell"

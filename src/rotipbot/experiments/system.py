@@ -2,7 +2,9 @@
 
 Episodes are independent, seeded and stored one JSON file each under ``DIR/episodes``:
 a bench run again skips what is already there (an interrupted bench resumes), and
-``workers > 1`` spreads episodes over local processes with identical results.
+``workers > 1`` spreads episodes over local processes with identical results. Every job
+list runs repetition by repetition (all cells of seed 0, then of seed 1, ...), so a bench
+stopped early leaves every cell of its table with about the same number of episodes.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import os
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from multiprocessing import get_context
 from pathlib import Path
@@ -86,8 +88,12 @@ def run_jobs(jobs: list[tuple[str, Any]], out: Path, workers: int = 1, progress:
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
     elif workers > 1 and len(todo) > 1:
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            for i, res in zip(todo, progress(pool.map(_run_one, [jobs[i] for i in todo]))):
-                write_json(paths[i], res)
+            # written as each finishes, not in job order: an interrupt loses only the running ones
+            futures = {pool.submit(_run_one, jobs[i]): i for i in todo}
+            done = as_completed(futures)
+            for _ in progress(range(len(futures))):
+                fut = next(done)
+                write_json(paths[futures[fut]], fut.result())
     else:
         for i in progress(todo):
             write_json(paths[i], _run_one(jobs[i]))
@@ -133,7 +139,7 @@ def grasp_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
     strategies = {"RoTipBot": (Strategy(), n), "RoTipBot (w/o counting)": (Strategy(counting=False), n), "single sheet per closure": (Strategy(), 1)}
     return [
         ("episode", EpisodeConfig(material=material, n_sheets=n + SPARE_SHEETS, target=target, stand_tilt_deg=tilt, strategy=strategy, seed=seed + r))
-        for strategy, target in strategies.values() for material in ("printer", "coated", "plastic") for tilt in tilts for r in range(reps)
+        for r in range(reps) for strategy, target in strategies.values() for material in ("printer", "coated", "plastic") for tilt in tilts
     ]
 
 
@@ -170,7 +176,7 @@ ABLATIONS = {
 def ablation_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
     """10 sheets (8 quick: still more than the +-720 deg tip can feed) per episode."""
     reps, n = (2, 8) if quick else (10, 10)
-    return [("episode", EpisodeConfig(n_sheets=n + SPARE_SHEETS, target=n, tip=tip, strategy=s, seed=seed + r)) for _name, (tip, s) in ABLATIONS.items() for r in range(reps)]
+    return [("episode", EpisodeConfig(n_sheets=n + SPARE_SHEETS, target=n, tip=tip, strategy=s, seed=seed + r)) for r in range(reps) for tip, s in ABLATIONS.values()]
 
 
 def summarise_ablation(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -187,7 +193,7 @@ def summarise_ablation(jobs: list[tuple[str, Any]], results: list[dict[str, Any]
 # ---- Table III / Fig. 12: continuous adjustment -------------------------------------------
 def feeding_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
     n, reps = (8, 1) if quick else (15, 3)
-    return [("episode", EpisodeConfig(n_sheets=n, target=n, strategy=Strategy(continuous_adjustment=ca), seed=seed + r)) for ca in (True, False) for r in range(reps)]
+    return [("episode", EpisodeConfig(n_sheets=n, target=n, strategy=Strategy(continuous_adjustment=ca), seed=seed + r)) for r in range(reps) for ca in (True, False)]
 
 
 def summarise_feeding(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -231,7 +237,7 @@ CONTACT_METHODS = ("vision", "vision+force (WA)", "vision+force", "vision+force+
 
 def contact_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
     trials = 4 if quick else 20
-    return [("contact", (m, seed + t, 5.0)) for m in CONTACT_METHODS for t in range(trials)]
+    return [("contact", (m, seed + t, 5.0)) for t in range(trials) for m in CONTACT_METHODS]
 
 
 def summarise_contact(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -255,7 +261,7 @@ def perception_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
     """The same episodes counted by the simulator's ground truth and by the shipped models
     on rendered tactile frames: what the learned perception costs end to end."""
     reps, (n, target) = (1, (5, 3)) if quick else (5, (8, 5))
-    return [("episode", EpisodeConfig(material=m, n_sheets=n, target=target, strategy=s, seed=seed + r)) for s in PERCEPTION.values() for m in ("printer", "coated", "plastic") for r in range(reps)]
+    return [("episode", EpisodeConfig(material=m, n_sheets=n, target=target, strategy=s, seed=seed + r)) for r in range(reps) for s in PERCEPTION.values() for m in ("printer", "coated", "plastic")]
 
 
 def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -282,7 +288,7 @@ def fabrics_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
     """Single-layer (1 of 3) and multi-layer (3 of 5) grasps of each fabric and failure case."""
     reps = 1 if quick else 5
     strategy = Strategy(feed_timeout_s=12.0 if quick else 40.0)  # a layer that does not move within it will not
-    return [("episode", EpisodeConfig(material=m, n_sheets=n, target=t, strategy=strategy, seed=seed + r)) for m in FABRICS for n, t in ((3, 1), (5, 3)) for r in range(reps)]
+    return [("episode", EpisodeConfig(material=m, n_sheets=n, target=t, strategy=strategy, seed=seed + r)) for r in range(reps) for m in FABRICS for n, t in ((3, 1), (5, 3))]
 
 
 def summarise_fabrics(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
