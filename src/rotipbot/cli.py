@@ -338,10 +338,9 @@ def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, ba
     summary = getattr(system, f"summarise_{name}")(jobs, results)
     summary.update(quick=quick, seed=seed, wall_s=sum(r.get("wall_s", 0.0) for r in results), episodes_stored=len(jobs), episodes_total=n_jobs)
     write_json(out / f"{name}.json", summary)
-    if name == "feeding":
-        system.plot_feeding(summary, out / "feeding.png")
+    getattr(system, f"plot_{name}")(summary, out / f"{name}.png")
     console.print(system.markdown_report({name: summary}))
-    console.print(f"wrote {out / (name + '.json')}")
+    console.print(f"wrote {out / (name + '.json')} and {out / (name + '.png')}")
     return summary
 
 
@@ -376,7 +375,8 @@ def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: 
 
     t0 = time.perf_counter()
     sections = {n: _run(_system_bench, n, out / n, quick, workers, seed, backend) for n in ("contact", "feeding", "grasp", "ablation", "fabrics")}
-    report = markdown_report(sections) + f"\nTotal wall time: {time.perf_counter() - t0:.0f} s ({'--quick' if quick else 'full'}, {workers} worker(s)).\n"
+    figures = "".join(f"![{n}]({n}/{n}.png)\n" for n in sections)
+    report = markdown_report(sections) + f"\nTotal wall time: {time.perf_counter() - t0:.0f} s ({'--quick' if quick else 'full'}, {workers} worker(s)).\n\n## Figures\n\n{figures}"
     write_atomic(out / "report.md", lambda p: p.write_text(report))
     console.print(f"wrote {out / 'report.md'}")
 

@@ -26,7 +26,7 @@ import numpy as np
 from rotipbot._atomic import write_json
 from rotipbot.control.episode import Strategy
 from rotipbot.exceptions import RotipbotError
-from rotipbot.experiments.figures import pyplot, save_figure
+from rotipbot.experiments.figures import grouped_bars, pyplot, save_figure
 from rotipbot.sim.episode import EpisodeConfig, run_contact_trial, run_sim_episode
 
 Progress = Callable[[Iterable[Any]], Iterable[Any]]
@@ -155,6 +155,25 @@ def summarise_grasp(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) 
     return {"methods": rows, "paper": PAPER_TABLE_IV}
 
 
+_GRASP_REFERENCE = {"RoTipBot": "RoTipBot", "RoTipBot (w/o counting)": "RoTipBot (w/o counting)", "single sheet per closure": "FlipBot (reported)"}
+
+
+def plot_grasp(result: dict[str, Any], path: Path) -> Path:
+    """SR and PPM per material and tilt; the ticks: the paper's numbers (FlipBot's as
+    reported beside the single-sheet baseline)."""
+    plt = pyplot()
+    rows, paper = result["methods"], result["paper"]
+    cells = sorted({(mat, t) for by in rows.values() for mat, bt in by.items() for t in bt}, key=lambda c: (("printer", "coated", "plastic").index(c[0]), int(c[1])))
+    groups = [f"{mat} {t} deg" for mat, t in cells]
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    for ax, key, label in zip(axes, ("sr", "ppm"), ("SR", "pages per minute")):
+        grouped_bars(ax, groups, {m: [by.get(mat, {}).get(t, {}).get(key, np.nan) for mat, t in cells] for m, by in rows.items()},
+                     {m: [paper.get(_GRASP_REFERENCE[m], {}).get(t, {}).get(mat, {}).get(key) for mat, t in cells] for m in rows})
+        ax.set(ylabel=label)
+    axes[0].set(ylim=(0, 1.1), title="Against the state of the art (Table IV)")
+    return save_figure(fig, path, dpi=110)
+
+
 def _method_of(cfg: EpisodeConfig) -> str:
     if cfg.target == 1:
         return "single sheet per closure"
@@ -188,6 +207,15 @@ def summarise_ablation(jobs: list[tuple[str, Any]], results: list[dict[str, Any]
     for name, rs in rows.items():
         out[name] = {"sr": _mean([r["success_rate"] for r in rs]), "episodes": len(rs), "aborts": [r["aborted"] for r in rs if r["aborted"]], "paper_sr": PAPER_TABLE_VI.get(name), **_outcomes(rs)}
     return {"variants": out}
+
+
+def plot_ablation(result: dict[str, Any], path: Path) -> Path:
+    plt = pyplot()
+    vs = result["variants"]
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    grouped_bars(ax, list(vs), {"SR": [v["sr"] for v in vs.values()], "exact grasps": [v["exact"] for v in vs.values()]}, {"SR": [v["paper_sr"] for v in vs.values()]})
+    ax.set(ylabel="share of episodes / SR", ylim=(0, 1.1), title="Ablation (Table VI)")
+    return save_figure(fig, path, dpi=110)
 
 
 # ---- Table III / Fig. 12: continuous adjustment -------------------------------------------
@@ -250,6 +278,16 @@ def summarise_contact(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]
     }
 
 
+def plot_contact(result: dict[str, Any], path: Path) -> Path:
+    plt = pyplot()
+    ms = result["methods"]
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    grouped_bars(ax, list(ms), {"one finger": [r["one_finger_sr"] for r in ms.values()], "two fingers": [r["two_finger_sr"] for r in ms.values()]},
+                 {"one finger": [r["paper"] and r["paper"][0] for r in ms.values()], "two fingers": [r["paper"] and r["paper"][1] for r in ms.values()]})
+    ax.set(ylabel="contact SR", ylim=(0, 1.1), title=f"Contact reached, {result['vision_noise_deg']:g} deg vision noise (Table II)")
+    return save_figure(fig, path, dpi=110)
+
+
 # ---- learned perception in the loop ----------------------------------------------------------
 PERCEPTION = {
     "ideal (simulator's contact and sheet ids)": Strategy(),
@@ -280,6 +318,16 @@ def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, An
     return {"perception": rows, "target": jobs[0][1].target if jobs else None}
 
 
+def plot_perception(result: dict[str, Any], path: Path) -> Path:
+    plt = pyplot()
+    rows = result["perception"]
+    mats = [m for m in ("printer", "coated", "plastic") if any(m in by for by in rows.values())]
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    grouped_bars(ax, mats, {p: [by.get(m, {}).get("sr", np.nan) for m in mats] for p, by in rows.items()})
+    ax.set(ylabel="SR", ylim=(0, 1.1), title=f"Perception in the loop, target {result['target']}")
+    return save_figure(fig, path, dpi=110)
+
+
 # ---- Sec. V-D-3: fabrics and the failure cases ------------------------------------------------
 FABRICS = ("silk", "cotton", "felt", "denim", "cotton-high-friction", "printer-wrinkled")  # the last two: the paper's failure cases
 
@@ -305,6 +353,15 @@ def summarise_fabrics(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]
     return {"materials": out, "paper": "fabrics: single layer near 100 %; multi-layer hard with varying thickness and high inter-layer friction; high-friction layers and wrinkled paper fail"}
 
 
+def plot_fabrics(result: dict[str, Any], path: Path) -> Path:
+    plt = pyplot()
+    ms = result["materials"]
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    grouped_bars(ax, list(ms), {k: [by.get(k, {}).get("sr", np.nan) for by in ms.values()] for k in ("single", "multi")})
+    ax.set(ylabel="SR", ylim=(0, 1.1), title="Fabrics and the failure cases (Sec. V-D-3)")
+    return save_figure(fig, path, dpi=110)
+
+
 def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
     lines = ["# RoTipBot in simulation: our numbers beside the paper's", ""]
     if "contact" in sections:
@@ -323,13 +380,12 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
     if "grasp" in sections:
         lines += ["## Against the state of the art (Table IV): SR / PPM, ours (paper)", "", "| method | stand angle | printer | coated | plastic |", "|---|---|---|---|---|"]
         paper = sections["grasp"]["paper"]
-        ref = {"RoTipBot": "RoTipBot", "RoTipBot (w/o counting)": "RoTipBot (w/o counting)", "single sheet per closure": "FlipBot (reported)"}
         for m, by_mat in sections["grasp"]["methods"].items():
             for tilt in sorted({t for by in by_mat.values() for t in by}, key=int):
                 cells = []
                 for mat in ("printer", "coated", "plastic"):
                     c = by_mat.get(mat, {}).get(tilt)
-                    p = paper.get(ref[m], {}).get(tilt, {}).get(mat)
+                    p = paper.get(_GRASP_REFERENCE[m], {}).get(tilt, {}).get(mat)
                     ours = "-" if c is None else f"{c['sr']:.2f} / {c['ppm']:.1f}"
                     cells.append(ours + ("" if p is None else f" ({p['sr']:.2f} / {p['ppm']})"))
                 lines.append(f"| {m} | {tilt} | " + " | ".join(cells) + " |")
