@@ -72,9 +72,13 @@ def test_summaries_say_why_an_sr_is_below_one():
     assert (v["sr"], v["exact"], v["counted_ahead"], v["aborts"]) == (0.875, 0.5, 1, [])
     v = summarise_ablation(jobs, [result(8, 7, aborted={"phase": "feed", "reason": "x"}), result(8, 8)])["variants"]["RoTipBot"]
     assert (v["exact"], v["counted_ahead"], len(v["aborts"])) == (0.5, 0, 1)  # an aborted episode was not stopped by its count
+    v = summarise_ablation(jobs, [result(8, 9), result(3, 3, aborted={"phase": "feed", "reason": "only 3 of 8 sheets counted before the feed timeout (20.0 s)"})])["variants"]["RoTipBot"]
+    assert (v["over"], v["under"], v["abort_kinds"]) == (1, 0, {"only # of # sheets counted before the feed timeout (# s)": 1})
     jobs = grasp_jobs(quick=True)[:1]
     cell = summarise_grasp(jobs, [result(3, 2, target=3)])["methods"]["RoTipBot"][jobs[0][1].material]["0"]
-    assert (cell["exact"], cell["counted_ahead"], cell["episodes"]) == (0.0, 1, 1)
+    assert (cell["exact"], cell["counted_ahead"], cell["episodes"], cell["under"]) == (0.0, 1, 1, 1)
+    total = summarise_grasp(jobs, [result(3, 2, target=3)])["totals"]["RoTipBot"]
+    assert (total["episodes"], total["under"]) == (1, 1)
 
 
 def test_benches_run_repetition_by_repetition():

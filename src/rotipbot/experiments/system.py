@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable
@@ -119,9 +120,17 @@ def _mean(xs: list[float]) -> float:
 
 
 def _outcomes(results: list[dict[str, Any]]) -> dict[str, Any]:
-    """Why an SR is below 1: the share of exact grasps, and the finished episodes whose count
-    ran ahead of the sheets the simulator had fed (a sheet counted twice)."""
-    return {"exact": _mean([float(r["grasped"] == r["target"]) for r in results]), "counted_ahead": sum(not r["aborted"] and r["counted"] > r["grasped"] for r in results)}
+    """Why an SR is below 1: the share of exact grasps; the finished episodes that closed on
+    more or fewer sheets than the target, and those whose count ran ahead of the sheets the
+    simulator had fed (a sheet counted twice); the aborts by kind of reason."""
+    done = [r for r in results if not r["aborted"]]
+    return {
+        "exact": _mean([float(r["grasped"] == r["target"]) for r in results]),
+        "over": sum(r["grasped"] > r["target"] for r in done),
+        "under": sum(r["grasped"] < r["target"] for r in done),
+        "counted_ahead": sum(r["counted"] > r["grasped"] for r in done),
+        "abort_kinds": dict(Counter(re.sub(r"\d+(\.\d+)?", "#", r["aborted"]["reason"]) for r in results if r["aborted"]).most_common()),
+    }
 
 
 # ---- Table IV: against the state of the art ------------------------------------------------
@@ -152,7 +161,9 @@ def summarise_grasp(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) 
         for mat, by_tilt in by_mat.items():
             for tilt, rs in by_tilt.items():
                 by_tilt[tilt] = {"sr": _mean([r["success_rate"] for r in rs]), "ppm": _mean([r["ppm"] for r in rs]), "episodes": len(rs), **_outcomes(rs)}
-    return {"methods": rows, "paper": PAPER_TABLE_IV}
+    every = {name: [res for (_, cfg), res in zip(jobs, results) if _method_of(cfg) == name] for name in rows}
+    totals = {name: {"sr": _mean([r["success_rate"] for r in rs]), "episodes": len(rs), **_outcomes(rs)} for name, rs in every.items() if rs}
+    return {"methods": rows, "totals": totals, "paper": PAPER_TABLE_IV}
 
 
 _GRASP_REFERENCE = {"RoTipBot": "RoTipBot", "RoTipBot (w/o counting)": "RoTipBot (w/o counting)", "single sheet per closure": "FlipBot (reported)"}
@@ -362,6 +373,15 @@ def plot_fabrics(result: dict[str, Any], path: Path) -> Path:
     return save_figure(fig, path, dpi=110)
 
 
+_OUTCOME_HEAD = "exact grasps | closed on more | closed on fewer | count ran ahead of the sheets fed | aborted |"
+
+
+def _outcome_cells(r: dict[str, Any]) -> str:
+    """The ``_outcomes`` of a row as table cells (older stored summaries lack some keys)."""
+    aborts = "; ".join(f"{n} x {k}" for k, n in r.get("abort_kinds", {}).items()) or "-"
+    return f"{r['exact']:.2f} | {r.get('over', '-')} | {r.get('under', '-')} | {r['counted_ahead']} | {aborts}"
+
+
 def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
     lines = ["# RoTipBot in simulation: our numbers beside the paper's", ""]
     if "contact" in sections:
@@ -389,6 +409,8 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
                     ours = "-" if c is None else f"{c['sr']:.2f} / {c['ppm']:.1f}"
                     cells.append(ours + ("" if p is None else f" ({p['sr']:.2f} / {p['ppm']})"))
                 lines.append(f"| {m} | {tilt} | " + " | ".join(cells) + " |")
+        lines += ["", "| method | episodes | SR | " + _OUTCOME_HEAD, "|---|---|---|" + "---|" * 5]
+        lines += [f"| {m} | {t['episodes']} | {t['sr']:.2f} | {_outcome_cells(t)} |" for m, t in sections["grasp"].get("totals", {}).items()]
         lines += ["", "The single-sheet baseline (one page per grasp closure, as FlipBot and Flex&Flip are limited to) runs in our cell; "
                   "beside it in brackets FlipBot's numbers as the paper reports them. Flex&Flip (reported): "
                   + "; ".join(f"{t} deg " + ", ".join(f"{mat} {v['sr']:.2f} / {v['ppm']}" for mat, v in by.items()) for t, by in sorted(paper["Flex&Flip (reported)"].items(), key=lambda kv: int(kv[0]))), ""]
@@ -404,10 +426,10 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
             lines.append(f"| {m} | " + " | ".join("-" if mat not in by else f"{by[mat]['sr']:.2f} / {by[mat]['exact']:.2f} / {by[mat]['ppm']:.1f}" for mat in ("printer", "coated", "plastic")) + " |")
         lines += ["", f"target {sections['perception']['target']} sheets per episode; not in the paper (its perception is the real sensor's).", ""]
     if "ablation" in sections:
-        lines += ["## Ablation (Table VI)", "", "| variant | SR | paper SR | episodes | exact grasps | aborted | counted ahead of the sheets fed |", "|---|---|---|---|---|---|---|"]
+        lines += ["## Ablation (Table VI)", "", "| variant | SR | paper SR | episodes | " + _OUTCOME_HEAD, "|---|---|---|---|" + "---|" * 5]
         for m, r in sections["ablation"]["variants"].items():
             paper = "-" if r["paper_sr"] is None else r["paper_sr"]
-            lines.append(f"| {m} | {r['sr']:.2f} | {paper} | {r['episodes']} | {r['exact']:.2f} | {len(r['aborts'])} | {r['counted_ahead']} |")
+            lines.append(f"| {m} | {r['sr']:.2f} | {paper} | {r['episodes']} | {_outcome_cells(r)} |")
         lines.append("")
     timed = {n: r for n, r in sections.items() if "wall_s" in r}
     if timed:  # what the numbers cost, also when they were resumed from stored episodes
