@@ -43,7 +43,7 @@ def test_edge_that_never_crosses_is_not_counted():
 def test_stops_at_target(rng):
     counter = EdgeCounter()
     for centres in synthetic_tracks(10, rng):
-        if counter.update(centres) and counter.reached(4):
+        if counter.update(centres) >= 4:
             break
     assert counter.count == 4
 

@@ -32,7 +32,6 @@ from rotipbot.tactile.render import sheet_boxes
 from rotipbot.vision.aruco import MarkerNotFoundError, detect_marker
 from rotipbot.vision.target import target_pose
 
-PHASES = ("vision", "approach", "adjust", "feed", "grasp", "lift")
 MARKER_LENGTH = 0.0225  # m, black square of the printed marker
 CONTACT_AREA_PX = 400  # segmented contact area (full-resolution pixels) that counts as touching
 GRIP_FORCE = 20.0  # N, the 2F-85's least: thin sheets need little, and more presses the stack into its support

@@ -115,9 +115,6 @@ class EdgeCounter:
         across = np.linalg.norm((c - t.centre) - along * self._d)
         return self.refind and gap > 1 and self.step > 0 and across <= self.match_px and 0 <= along <= self.match_px + 2 * self.step * gap
 
-    def reached(self, target: int) -> bool:
-        return self.count >= target
-
 
 def _merge_duplicates(c: NDArray[np.float64], radius: float) -> NDArray[np.float64]:
     """Average detections closer than ``radius``: one edge boxed twice is still one edge."""

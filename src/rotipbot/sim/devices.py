@@ -272,10 +272,6 @@ class SimWrenchSensor(_SimDevice, WrenchSensor):
         self.tool_mass = float(m.body_subtreemass[body])
         self.site = m.site("ft").id
 
-    def true_external(self) -> NDArray[np.float64]:
-        """External wrench on the tool (contacts) in the end-effector frame, no bias or noise."""
-        return self._external(self.tool_mass, np.zeros(3))
-
     def _external(self, mass: float, cog_offset: NDArray[np.float64]) -> NDArray[np.float64]:
         d = self.cell.data
         R = d.site_xmat[self.site].reshape(3, 3)

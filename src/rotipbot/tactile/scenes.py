@@ -65,17 +65,6 @@ def woven(amplitude: float = 1.5e-4, period: float = 1.2e-3) -> HeightField:
     return field
 
 
-def cylinder(radius: float = 0.002) -> HeightField:
-    """A cable along b lying on the support."""
-
-    def field(a: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int16]]:
-        inside = np.abs(a) < radius
-        top = np.where(inside, radius + np.sqrt(np.clip(radius**2 - a**2, 0, None)), 0.0)
-        return top, np.where(inside, np.int16(-2), np.int16(-1))
-
-    return field
-
-
 def press(model: RoTipModel, normal_C: ArrayLike, press_depth: float, field: HeightField, spin: float = 0.0, shift: ArrayLike = (0.0, 0.0)) -> Contact:
     """Indentation map of ``field`` pressed into the sensor along ``-normal_C`` (camera frame)."""
     pts, valid = membrane_map(model)
