@@ -67,7 +67,7 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     from rotipbot.experiments.system import contact_jobs, run_jobs
 
     out = tmp_path / "contact"
-    run_jobs(contact_jobs(quick=True)[:2], out)
+    run_jobs([j for j in contact_jobs(quick=True) if j[1][0] == "vision"][:2], out)
     r = runner.invoke(app, ["bench", "contact", "--quick", "--stored", "--out", str(out)])
     assert r.exit_code == 0, r.output
     summary = json.loads((out / "contact.json").read_text())
@@ -78,3 +78,10 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     assert len(list((out / "episodes").glob("*.json"))) == 2
     r = runner.invoke(app, ["bench", "contact", "--quick", "--stored", "--out", str(tmp_path / "empty")])
     assert r.exit_code == 2 and "no stored episodes" in r.output
+    # bench all --stored: the report of what is stored, benches with nothing stored left out
+    r = runner.invoke(app, ["bench", "all", "--quick", "--stored", "--out", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    report = (tmp_path / "report.md").read_text()
+    assert "## Two-finger contact (Table II)" in report and "| contact | 2 of 16 |" in report and "## Ablation" not in report
+    assert "Summarised from the stored episodes" in report and "![contact](contact/contact.png)" in report
+    assert len(list((out / "episodes").glob("*.json"))) == 2 and (out / "contact.png").is_file()

@@ -322,9 +322,10 @@ Stored = Annotated[bool, typer.Option("--stored", help="Run nothing: summarise t
 Backend = Annotated[str, typer.Option("--backend", help="local (processes on this machine) or ray (the cluster RAY_ADDRESS names; needs the cluster extra).")]
 
 
-def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, backend: str = "local", stored: bool = False) -> dict:
+def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, backend: str = "local", stored: bool = False, missing_ok: bool = False) -> dict | None:
     """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
-    ``stored``: run nothing, summarise the episodes already in DIR/episodes."""
+    ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
+    error, or with ``missing_ok`` None)."""
     from rotipbot._atomic import write_json
     from rotipbot.experiments import system
 
@@ -333,6 +334,9 @@ def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, ba
     if stored:
         jobs = system.stored_jobs(jobs, out)
         if not jobs:
+            if missing_ok:
+                console.print(f"{name}: no stored episodes in {out / 'episodes'}, left out of the report")
+                return None
             raise InvalidInputError(f"no stored episodes of bench {name} in {out / 'episodes'}")
     results = system.run_jobs(jobs, out, workers, progress=_progress(f"{name}: {len(jobs)} episodes"), backend=backend)
     summary = getattr(system, f"summarise_{name}")(jobs, results)
@@ -366,17 +370,20 @@ for _name, _doc in (
 
 
 @bench.command("all")
-def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0) -> None:
-    """Every system bench, then one Markdown report beside the paper's numbers."""
+def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, stored: Stored = False) -> None:
+    """Every system bench, then one Markdown report beside the paper's numbers (``--stored``:
+    the report of what the benches under OUT have stored so far, running nothing)."""
     import time
 
     from rotipbot._atomic import write_atomic
     from rotipbot.experiments.system import markdown_report
 
     t0 = time.perf_counter()
-    sections = {n: _run(_system_bench, n, out / n, quick, workers, seed, backend) for n in ("contact", "feeding", "grasp", "ablation", "fabrics")}
+    runs = {n: _run(_system_bench, n, out / n, quick, workers, seed, backend, stored, missing_ok=True) for n in ("contact", "feeding", "grasp", "ablation", "fabrics")}
+    sections = {n: r for n, r in runs.items() if r is not None}
     figures = "".join(f"![{n}]({n}/{n}.png)\n" for n in sections)
-    report = markdown_report(sections) + f"\nTotal wall time: {time.perf_counter() - t0:.0f} s ({'--quick' if quick else 'full'}, {workers} worker(s)).\n\n## Figures\n\n{figures}"
+    done = "Summarised from the stored episodes, nothing run" if stored else f"Total wall time: {time.perf_counter() - t0:.0f} s"
+    report = markdown_report(sections) + f"\n{done} ({'--quick' if quick else 'full'}, {workers} worker(s)).\n\n## Figures\n\n{figures}"
     write_atomic(out / "report.md", lambda p: p.write_text(report))
     console.print(f"wrote {out / 'report.md'}")
 
