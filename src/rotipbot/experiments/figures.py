@@ -51,3 +51,11 @@ def grouped_bars(ax: Any, groups: list[str], series: dict[str, list[float]], ref
         handles.append(Line2D([], [], color="k", linewidth=2, label=reference_label))
     ax.set_xticks(x, groups, rotation=20, ha="right")
     ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+
+
+def bar_figure(path: Path, groups: list[str], series: dict[str, list[float]], reference: dict[str, list[float | None]] | None = None, *, ylabel: str, title: str, width: float = 7.0) -> Path:
+    """A bench's rates as ``grouped_bars`` on one axis from 0 to 1, saved as a PNG."""
+    fig, ax = pyplot().subplots(figsize=(width, 3.6))
+    grouped_bars(ax, groups, series, reference)
+    ax.set(ylabel=ylabel, ylim=(0, 1.1), title=title)
+    return save_figure(fig, path, dpi=110)

@@ -27,7 +27,7 @@ import numpy as np
 from rotipbot._atomic import write_json
 from rotipbot.control.episode import Strategy
 from rotipbot.exceptions import RotipbotError
-from rotipbot.experiments.figures import grouped_bars, pyplot, save_figure
+from rotipbot.experiments.figures import bar_figure, grouped_bars, pyplot, save_figure
 from rotipbot.sim.episode import EpisodeConfig, run_contact_trial, run_sim_episode
 
 Progress = Callable[[Iterable[Any]], Iterable[Any]]
@@ -154,14 +154,15 @@ def grasp_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
 
 def summarise_grasp(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
     rows: dict[str, Any] = {m: {} for m in GRASP_METHODS}
+    every: dict[str, list[dict[str, Any]]] = {m: [] for m in GRASP_METHODS}
     for (_, cfg), res in zip(jobs, results):
         name = _method_of(cfg)
         rows[name].setdefault(cfg.material, {}).setdefault(str(int(cfg.stand_tilt_deg)), []).append(res)
+        every[name].append(res)
     for name, by_mat in rows.items():
         for mat, by_tilt in by_mat.items():
             for tilt, rs in by_tilt.items():
                 by_tilt[tilt] = {"sr": _mean([r["success_rate"] for r in rs]), "ppm": _mean([r["ppm"] for r in rs]), "episodes": len(rs), **_outcomes(rs)}
-    every = {name: [res for (_, cfg), res in zip(jobs, results) if _method_of(cfg) == name] for name in rows}
     totals = {name: {"sr": _mean([r["success_rate"] for r in rs]), "episodes": len(rs), **_outcomes(rs)} for name, rs in every.items() if rs}
     return {"methods": rows, "totals": totals, "paper": PAPER_TABLE_IV}
 
@@ -170,7 +171,7 @@ _GRASP_REFERENCE = {"RoTipBot": "RoTipBot", "RoTipBot (w/o counting)": "RoTipBot
 
 
 def plot_grasp(result: dict[str, Any], path: Path) -> Path:
-    """SR and PPM per material and tilt; the ticks: the paper's numbers (FlipBot's as
+    """SR and PPM per material and tilt; the lines: the paper's numbers (FlipBot's as
     reported beside the single-sheet baseline)."""
     plt = pyplot()
     rows, paper = result["methods"], result["paper"]
@@ -221,12 +222,9 @@ def summarise_ablation(jobs: list[tuple[str, Any]], results: list[dict[str, Any]
 
 
 def plot_ablation(result: dict[str, Any], path: Path) -> Path:
-    plt = pyplot()
     vs = result["variants"]
-    fig, ax = plt.subplots(figsize=(8, 3.8))
-    grouped_bars(ax, list(vs), {"SR": [v["sr"] for v in vs.values()], "exact grasps": [v["exact"] for v in vs.values()]}, {"SR": [v["paper_sr"] for v in vs.values()]})
-    ax.set(ylabel="share of episodes / SR", ylim=(0, 1.1), title="Ablation (Table VI)")
-    return save_figure(fig, path, dpi=110)
+    return bar_figure(path, list(vs), {"SR": [v["sr"] for v in vs.values()], "exact grasps": [v["exact"] for v in vs.values()]}, {"SR": [v["paper_sr"] for v in vs.values()]},
+                      ylabel="share of episodes / SR", title="Ablation (Table VI)", width=8.0)
 
 
 # ---- Table III / Fig. 12: continuous adjustment -------------------------------------------
@@ -290,13 +288,10 @@ def summarise_contact(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]
 
 
 def plot_contact(result: dict[str, Any], path: Path) -> Path:
-    plt = pyplot()
     ms = result["methods"]
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    grouped_bars(ax, list(ms), {"one finger": [r["one_finger_sr"] for r in ms.values()], "two fingers": [r["two_finger_sr"] for r in ms.values()]},
-                 {"one finger": [r["paper"] and r["paper"][0] for r in ms.values()], "two fingers": [r["paper"] and r["paper"][1] for r in ms.values()]})
-    ax.set(ylabel="contact SR", ylim=(0, 1.1), title=f"Contact reached, {result['vision_noise_deg']:g} deg vision noise (Table II)")
-    return save_figure(fig, path, dpi=110)
+    return bar_figure(path, list(ms), {"one finger": [r["one_finger_sr"] for r in ms.values()], "two fingers": [r["two_finger_sr"] for r in ms.values()]},
+                      {"one finger": [r["paper"] and r["paper"][0] for r in ms.values()], "two fingers": [r["paper"] and r["paper"][1] for r in ms.values()]},
+                      ylabel="contact SR", title=f"Contact reached, {result['vision_noise_deg']:g} deg vision noise (Table II)")
 
 
 # ---- learned perception in the loop ----------------------------------------------------------
@@ -330,13 +325,9 @@ def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, An
 
 
 def plot_perception(result: dict[str, Any], path: Path) -> Path:
-    plt = pyplot()
     rows = result["perception"]
     mats = [m for m in ("printer", "coated", "plastic") if any(m in by for by in rows.values())]
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    grouped_bars(ax, mats, {p: [by.get(m, {}).get("sr", np.nan) for m in mats] for p, by in rows.items()})
-    ax.set(ylabel="SR", ylim=(0, 1.1), title=f"Perception in the loop, target {result['target']}")
-    return save_figure(fig, path, dpi=110)
+    return bar_figure(path, mats, {p: [by.get(m, {}).get("sr", np.nan) for m in mats] for p, by in rows.items()}, ylabel="SR", title=f"Perception in the loop, target {result['target']}")
 
 
 # ---- Sec. V-D-3: fabrics and the failure cases ------------------------------------------------
@@ -365,21 +356,17 @@ def summarise_fabrics(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]
 
 
 def plot_fabrics(result: dict[str, Any], path: Path) -> Path:
-    plt = pyplot()
     ms = result["materials"]
-    fig, ax = plt.subplots(figsize=(8, 3.6))
-    grouped_bars(ax, list(ms), {k: [by.get(k, {}).get("sr", np.nan) for by in ms.values()] for k in ("single", "multi")})
-    ax.set(ylabel="SR", ylim=(0, 1.1), title="Fabrics and the failure cases (Sec. V-D-3)")
-    return save_figure(fig, path, dpi=110)
+    return bar_figure(path, list(ms), {k: [by.get(k, {}).get("sr", np.nan) for by in ms.values()] for k in ("single", "multi")}, ylabel="SR", title="Fabrics and the failure cases (Sec. V-D-3)", width=8.0)
 
 
 _OUTCOME_HEAD = "exact grasps | closed on more | closed on fewer | count ran ahead of the sheets fed | aborted |"
 
 
 def _outcome_cells(r: dict[str, Any]) -> str:
-    """The ``_outcomes`` of a row as table cells (older stored summaries lack some keys)."""
-    aborts = "; ".join(f"{n} x {k}" for k, n in r.get("abort_kinds", {}).items()) or "-"
-    return f"{r['exact']:.2f} | {r.get('over', '-')} | {r.get('under', '-')} | {r['counted_ahead']} | {aborts}"
+    """The ``_outcomes`` of a row as the table cells under ``_OUTCOME_HEAD``."""
+    aborts = "; ".join(f"{n} x {k}" for k, n in r["abort_kinds"].items()) or "-"
+    return f"{r['exact']:.2f} | {r['over']} | {r['under']} | {r['counted_ahead']} | {aborts}"
 
 
 def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
@@ -410,7 +397,7 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
                     cells.append(ours + ("" if p is None else f" ({p['sr']:.2f} / {p['ppm']})"))
                 lines.append(f"| {m} | {tilt} | " + " | ".join(cells) + " |")
         lines += ["", "| method | episodes | SR | " + _OUTCOME_HEAD, "|---|---|---|" + "---|" * 5]
-        lines += [f"| {m} | {t['episodes']} | {t['sr']:.2f} | {_outcome_cells(t)} |" for m, t in sections["grasp"].get("totals", {}).items()]
+        lines += [f"| {m} | {t['episodes']} | {t['sr']:.2f} | {_outcome_cells(t)} |" for m, t in sections["grasp"]["totals"].items()]
         lines += ["", "The single-sheet baseline (one page per grasp closure, as FlipBot and Flex&Flip are limited to) runs in our cell; "
                   "beside it in brackets FlipBot's numbers as the paper reports them. Flex&Flip (reported): "
                   + "; ".join(f"{t} deg " + ", ".join(f"{mat} {v['sr']:.2f} / {v['ppm']}" for mat, v in by.items()) for t, by in sorted(paper["Flex&Flip (reported)"].items(), key=lambda kv: int(kv[0]))), ""]
