@@ -26,18 +26,17 @@ def rng():
 
 @pytest.fixture
 def make_episode_setup():
-    """A simulated cell, its wrist camera and a strategy ready to run, closed afterwards."""
+    """A simulated rig, the strategy on it and its marker viewpoints, closed afterwards."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from rotipbot.sim.episode import EpisodeConfig, _setup
+    from rotipbot.sim.episode import EpisodeConfig, build_episode
 
     made = []
 
     def make(**kw):
-        setup = _setup(EpisodeConfig(**kw))
+        setup = build_episode(EpisodeConfig(**kw))
         made.append(setup)
         return setup
 
     yield make
-    for rig, camera, *_ in made:
-        camera.disconnect()
+    for rig, *_ in made:
         rig.close()

@@ -53,7 +53,7 @@ def test_each_system_bench_offers_the_same_options_and_runs_its_own_bench(monkey
     import rotipbot.cli as cli
 
     calls = []
-    monkeypatch.setattr(cli, "_system_bench", lambda name, *a: calls.append(name) or {})
+    monkeypatch.setattr(cli, "_system_bench", lambda name, *a, **kw: calls.append(name) or {})
     for name in ("contact", "feeding", "grasp", "ablation", "fabrics", "perception"):
         r = runner.invoke(app, ["bench", name, "--help"])
         assert r.exit_code == 0 and "--seed" in r.output and "---" not in r.output  # no internal option leaks

@@ -322,14 +322,25 @@ Stored = Annotated[bool, typer.Option("--stored", help="Run nothing: summarise t
 Backend = Annotated[str, typer.Option("--backend", help="local (processes on this machine) or ray (the cluster RAY_ADDRESS names; needs the cluster extra).")]
 
 
-def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, backend: str = "local", stored: bool = False, missing_ok: bool = False) -> dict | None:
+PerceptionOpt = Annotated[str, typer.Option(help="Tactile perception in the loop: oracle (the simulator's ground truth, the upper bound), learned (the shipped models on the rendered images) or learned-contact (learned contact, oracle edges).")]
+
+
+def _check_perception(name: str) -> str:
+    from rotipbot.sim.episode import PERCEPTIONS
+
+    if name not in PERCEPTIONS:
+        raise typer.BadParameter(f"--perception must be one of {', '.join(PERCEPTIONS)}, got {name!r}")
+    return name
+
+
+def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, backend: str = "local", stored: bool = False, missing_ok: bool = False, perception: str = "oracle") -> dict | None:
     """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
     ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
     error, or with ``missing_ok`` None)."""
     from rotipbot._atomic import write_json
     from rotipbot.experiments import system
 
-    jobs = getattr(system, f"{name}_jobs")(quick, seed)
+    jobs = getattr(system, f"{name}_jobs")(quick, seed, perception)
     n_jobs = len(jobs)
     if stored:
         jobs = system.stored_jobs(jobs, out)
@@ -340,7 +351,7 @@ def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, ba
             raise InvalidInputError(f"no stored episodes of bench {name} in {out / 'episodes'}")
     results = system.run_jobs(jobs, out, workers, progress=_progress(f"{name}: {len(jobs)} episodes"), backend=backend)
     summary = getattr(system, f"summarise_{name}")(jobs, results)
-    summary.update(quick=quick, seed=seed, wall_s=sum(r.get("wall_s", 0.0) for r in results), episodes_stored=len(jobs), episodes_total=n_jobs)
+    summary.update(quick=quick, seed=seed, perception=perception, wall_s=sum(r.get("wall_s", 0.0) for r in results), episodes_stored=len(jobs), episodes_total=n_jobs)
     write_json(out / f"{name}.json", summary)
     getattr(system, f"plot_{name}")(summary, out / f"{name}.png")
     console.print(system.markdown_report({name: summary}))
@@ -351,8 +362,8 @@ def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, ba
 def _system_bench_command(name: str, doc: str) -> None:
     """One ``bench <name>`` command per system bench; the name is bound here, not exposed as an option."""
 
-    def _cmd(out: OutDir = Path(f"results/{name}"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, stored: Stored = False) -> None:
-        _run(_system_bench, name, out, quick, workers, seed, backend, stored)
+    def _cmd(out: OutDir = Path(f"results/{name}"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, stored: Stored = False, perception: PerceptionOpt = "oracle") -> None:
+        _run(_system_bench, name, out, quick, workers, seed, backend, stored, perception=_check_perception(perception))
 
     _cmd.__doc__ = doc
     bench.command(name)(_cmd)
@@ -370,7 +381,7 @@ for _name, _doc in (
 
 
 @bench.command("all")
-def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, stored: Stored = False) -> None:
+def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, stored: Stored = False, perception: PerceptionOpt = "oracle") -> None:
     """Every system bench, then one Markdown report beside the paper's numbers (``--stored``:
     the report of what the benches under OUT have stored so far, running nothing)."""
     import time
@@ -379,7 +390,8 @@ def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: 
     from rotipbot.experiments.system import markdown_report
 
     t0 = time.perf_counter()
-    runs = {n: _run(_system_bench, n, out / n, quick, workers, seed, backend, stored, missing_ok=True) for n in ("contact", "feeding", "grasp", "ablation", "fabrics")}
+    perception = _check_perception(perception)
+    runs = {n: _run(_system_bench, n, out / n, quick, workers, seed, backend, stored, missing_ok=True, perception=perception) for n in ("contact", "feeding", "grasp", "ablation", "fabrics")}
     sections = {n: r for n, r in runs.items() if r is not None}
     figures = "".join(f"![{n}]({n}/{n}.png)\n" for n in sections)
     done = "Summarised from the stored episodes, nothing run" if stored else f"Total wall time: {time.perf_counter() - t0:.0f} s"
@@ -396,6 +408,7 @@ def demo(
     tilt: Annotated[float, typer.Option(help="Stand tilt (deg).")] = 0.0,
     seed: int = 0,
     log: Annotated[bool, typer.Option("--log/--no-log", help="Also write every stream and command to DIR/episode.mcap (open in Foxglove; needs the log extra).")] = False,
+    perception: PerceptionOpt = "oracle",
 ) -> None:
     """One full simulated episode: vision, tactile adjustment, counted feeding, grasp; video + report."""
     from rotipbot.experiments.demo import run_demo
@@ -405,8 +418,9 @@ def demo(
         extra = {k: v for k, v in e.items() if k not in ("t", "phase", "what")}
         console.print(f"[dim]{e['t']:6.2f} s[/] [bold]{e['phase']:8s}[/] {e['what']} {extra if extra else ''}")
 
-    console.print(f"episode: {sheets} {material} sheets at {tilt} deg, target {sheets} (simulated time; wall time is longer)")
-    res = _run(run_demo, out, EpisodeConfig(material=material, n_sheets=sheets, target=sheets, stand_tilt_deg=tilt, seed=seed), show, log)
+    perception = _check_perception(perception)
+    console.print(f"episode: {sheets} {material} sheets at {tilt} deg, target {sheets}, perception {perception} (simulated time; wall time is longer)")
+    res = _run(run_demo, out, EpisodeConfig(material=material, n_sheets=sheets, target=sheets, stand_tilt_deg=tilt, seed=seed, perception=perception), show, log)
     status = f"[red]aborted in {res['aborted']['phase']}: {res['aborted']['reason']}[/]" if res["aborted"] else "[green]completed[/]"
     console.print(f"{status}: counted {res['counted']}, grasped {res['grasped']} -> SR {res['success_rate']:.2f}, {res['ppm']:.1f} pages/min over {res['robot_time_s']:.1f} s robot time ({res['wall_s']:.0f} s wall)")
     console.print(f"wrote {out / 'report.md'}, {', '.join(res['files'].values())}")
@@ -462,7 +476,7 @@ def calibrate_intrinsics_cmd(
     """Camera intrinsics from checkerboard views (OpenCV)."""
     import cv2
 
-    from rotipbot.sensor.calibrate import calibrate_intrinsics
+    from rotipbot.calibration.sensor import calibrate_intrinsics
 
     try:
         cols, rows = (int(v) for v in pattern.lower().split("x"))
@@ -488,7 +502,7 @@ def calibrate_offsets_cmd(
     base: Annotated[str, typer.Option(help="Calibration to start from (its intrinsics are kept).")] = DEFAULT_SENSOR,
 ) -> None:
     """Membrane offsets (ox, oy, oz) from flat contacts: vertical and tilted +-45 deg."""
-    from rotipbot.sensor.calibrate import calibrate_offsets, load_offset_data
+    from rotipbot.calibration.sensor import calibrate_offsets, load_offset_data
 
     model = _run(load_calibration, base)
     vertical, tilted = _run(load_offset_data, manifest)

@@ -50,7 +50,7 @@ def test_a_fabric_layer_separates_only_if_the_tip_grips_it_harder_than_the_layer
     """Coulomb (paper Appendix B, Sec. V-D-3): the tip drags the top layer only while its
     friction on it exceeds the layer-on-layer friction (1.0 vs 0.5 for cotton, vs 1.2).
     Given longer than 6 s the high-friction layers creep in together (bench fabrics)."""
-    from rotipbot.sim.materials import get_material
+    from rotipbot.materials import get_material
 
     m = get_material(material)
     assert (m.mu_finger > m.mu_sheet) == feeds
@@ -88,12 +88,12 @@ def test_episode_log_is_a_readable_mcap_file(tmp_path):
         reader = make_reader(f)
         topics = {c.topic for c in reader.get_summary().channels.values()}
         n = reader.get_summary().statistics.message_count
-    assert {"/arm/pose", "/wrench", "/gripper", "/tactile/active/depth", "/camera/rgb", "/events"} <= topics
+    assert {"/arm/pose", "/wrench", "/gripper", "/tactile/active/image", "/camera/rgb", "/events"} <= topics
     assert n > 100
 
 
 def test_episode_with_learned_segmentation_in_the_loop():
-    """Contact areas and planes from rendered tactile images through the shipped DeepLabV3+."""
-    r = run_sim_episode(EpisodeConfig(n_sheets=2, target=1, seed=0, strategy=Strategy(segmentation="learned")))
+    """Contact areas and planes from the simulated sensor's images through the shipped DeepLabV3+."""
+    r = run_sim_episode(EpisodeConfig(n_sheets=2, target=1, seed=0, perception="learned-contact"))
     assert r["aborted"] is None, r["aborted"]
     assert r["two_finger_contact"] and r["counted"] == 1

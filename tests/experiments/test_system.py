@@ -45,17 +45,19 @@ def test_quick_contact_bench_has_every_method():
 
 
 def test_perception_bench_pairs_the_same_episodes_and_scores_them():
-    from rotipbot.experiments.system import PERCEPTION, perception_jobs, summarise_perception
+    from rotipbot.experiments.system import perception_jobs, summarise_perception
+    from rotipbot.sim.episode import PERCEPTIONS
 
     jobs = perception_jobs(quick=True)
-    ideal, learned = (sorted((c.material, c.seed, c.n_sheets, c.target) for _, c in jobs if c.strategy == s) for s in PERCEPTION.values())
-    assert ideal == learned and len(ideal) == 3, "both perceptions see the same episodes"
+    cells = [sorted((c.material, c.seed, c.n_sheets, c.target) for _, c in jobs if c.perception == p) for p in PERCEPTIONS]
+    assert all(c == cells[0] for c in cells) and len(cells[0]) == 3, "every perception sees the same episodes"
     target = jobs[0][1].target
-    results = [{"success_rate": 1 - abs(g - target) / target, "grasped": g, "ppm": 10.0, "aborted": None} for g in (target, target + 1, target, target, target, target - 1)]
-    s = summarise_perception(jobs, results)
-    names = list(PERCEPTION)
-    assert s["perception"][names[0]]["coated"]["exact"] == 0.0 and s["perception"][names[0]]["printer"]["exact"] == 1.0
-    assert s["perception"][names[1]]["plastic"]["sr"] == pytest.approx(1 - 1 / target)
+    grasped = [target, target + 1, target, target, target, target - 1, target, target, target]
+    results = [{"success_rate": 1 - abs(g - target) / target, "grasped": g, "counted": target, "ppm": 10.0, "aborted": None, "fed_at_s": [0.0] * g, "wall_s": 2.0, "robot_time_s": 1.0} for g in grasped]
+    s = summarise_perception(jobs, results)["perception"]
+    by = {(c.perception, c.material): g for (_, c), g in zip(jobs, grasped)}
+    for (p, m), g in by.items():
+        assert s[p][m]["exact"] == float(g == target) and s[p][m]["fed"] == [g] and s[p][m]["wall_per_robot_s"] == 2.0
 
 
 def test_summaries_say_why_an_sr_is_below_one():

@@ -73,3 +73,35 @@ def test_without_refinding_an_edge_lost_across_the_threshold_is_missed(rng):
     for centres in synthetic_tracks(3, rng):
         counter.update([c for c in centres if not -30.0 < c[0] - 319.5 < 40.0])
     assert counter.count == 0
+
+
+def test_along_feed_measures_membrane_points_from_the_tip_axis(offset_model):
+    """The one pixel -> feed mapping, against the sensor model: membrane points at known
+    distances along a feed direction from the axis, projected to pixels, come back."""
+    from rotipbot.geometry import rotation_about
+    from rotipbot.perception.counting import along_feed
+
+    m = offset_model
+    rng = np.random.default_rng(3)
+    d = rotation_about("z", 0.7) @ np.array([1.0, 0.0, 0.0])  # a feed direction across the axis
+    s = rng.uniform(-0.006, 0.006, 12)
+    # points on the hemisphere (the apex side of its centre), at feed position s and some lateral offset
+    lateral = np.cross([0.0, 0.0, 1.0], d)
+    t = rng.uniform(-0.004, 0.004, 12)
+    h = np.sqrt(m.membrane.radius**2 - s**2 - t**2)
+    p = m.membrane.centre + np.outer(s, d) + np.outer(t, lateral) + np.outer(h, [0.0, 0.0, 1.0])
+    px = m.project(p)
+    got = along_feed(m, px, d)
+    assert got.shape == (12, 2) and np.allclose(got[:, 1], 0.0)
+    assert np.allclose(got[:, 0], s, atol=2e-5)
+    assert along_feed(m, np.zeros((0, 2)), d).shape == (0, 2)
+
+
+def test_feed_direction_turns_against_the_spin(model):
+    """The camera spins with the tip: a fixed feed direction turns the other way in its frame."""
+    from rotipbot.perception.counting import feed_direction_C
+
+    a = feed_direction_C([0.0, 0.0, -1.0], 0.0)
+    b = feed_direction_C([0.0, 0.0, -1.0], np.pi / 2)
+    assert np.isclose(np.linalg.norm(a), 1) and np.isclose(a @ b, 0.0, atol=1e-12)
+    assert np.allclose(np.cross(b, a), [0.0, 0.0, 1.0])  # b is a turned by -90 deg about z

@@ -2,21 +2,63 @@ import numpy as np
 import pytest
 
 
-def test_tactile_depth_where_the_tip_presses(pressed_rig):
-    reading = pressed_rig.tactile["active"].read()
-    assert reading.depth.shape == (120, 160) and reading.stride == 4
-    d = reading.depth[reading.depth > 0]
-    assert d.size > 20
-    # the elastomer yielded ~2 mm under ~4.4 N (k = 2000 N/m): that is the deepest indentation
-    assert 1.0e-3 < d.max() < 3.5e-3
-    assert set(np.unique(reading.object_id[reading.depth > 0])) <= {2}  # only the top sheet touches it
-    assert reading.force[2] < -3.5 or np.linalg.norm(reading.force) > 4.0
+def test_the_tactile_frame_is_an_image_with_its_truth_behind_it(pressed_rig):
+    """A frame holds what a real RoTip gives (the RGB image, time, spin, camera pose); the
+    indentation behind it (side channel) peaks where the elastomer yielded ~2 mm under
+    ~4.4 N (k = 2000 N/m), under the top sheet alone, and the image changes there."""
+    sensor = pressed_rig.tactile["active"]
+    frame = sensor.read()
+    assert frame.image.shape == (480, 640, 3) and frame.image.dtype == np.uint8
+    assert frame.timestamp == pytest.approx(pressed_rig.cell.time, abs=1 / 30)
+    assert not hasattr(frame, "depth") and not hasattr(frame, "force")
+    truth = sensor.truth(frame)
+    assert truth.depth.shape == (240, 320) and truth.stride == 2
+    d = truth.depth[truth.depth > 0]
+    assert d.size > 80 and 1.0e-3 < d.max() < 3.5e-3
+    assert set(np.unique(truth.object_id[truth.depth > 0])) <= {2}  # only the top sheet touches it
+    assert truth.force_E[2] < -3.5 or np.linalg.norm(truth.force_E) > 4.0
+    free = sensor.renderer.background
+    ys, xs = np.nonzero(truth.depth > 5e-4)
+    pressed = frame.image[ys * 2, xs * 2].astype(float)
+    assert np.abs(pressed - free[ys * 2, xs * 2]).mean() > 10  # the contact shows in the image
+
+
+def test_frames_come_at_30_hz_of_simulated_time(pressed_rig):
+    sensor = pressed_rig.tactile["passive"]
+    a = sensor.read()
+    assert sensor.read() is a  # the same frame until the camera delivers the next
+    pressed_rig.clock.sleep(1 / 30)
+    b = sensor.read()
+    assert b is not a and b.timestamp - a.timestamp == pytest.approx(1 / 30, abs=2e-3)
+    with pytest.raises(KeyError):
+        pressed_rig.tactile["active"].truth(b)  # the side channel answers for its own frames only
 
 
 def test_tactile_empty_in_free_air(make_rig):
     rig = make_rig(n_sheets=1)
-    r = rig.tactile["passive"].read()
-    assert not r.depth.any() and (r.object_id == -1).all()
+    s = rig.tactile["passive"]
+    f = s.read()
+    t = s.truth(f)
+    assert not t.depth.any() and (t.object_id == -1).all()
+    assert np.abs(f.image.astype(float) - s.renderer.background).mean() < 4  # the background and noise
+
+
+def test_the_sheet_surface_is_smooth_and_keeps_the_layers_apart():
+    """Corner cutting through a sheet's joints: no overshoot beyond the joints' range, the
+    ends stay, and two parallel sheets 0.1 mm apart stay 0.1 mm apart everywhere."""
+    from rotipbot.sim.devices import smooth_polyline
+
+    x = np.linspace(0, 0.06, 11)
+    z = np.where(x < 0.03, 0.0, (x - 0.03) * 0.5)  # a kink
+    poly = np.column_stack([x, np.zeros_like(x), z])
+    s = smooth_polyline(poly)
+    assert len(s) > 4 * len(poly)
+    assert np.allclose(s[0], poly[0]) and np.allclose(s[-1], poly[-1])
+    assert s[:, 2].min() >= z.min() - 1e-12 and s[:, 2].max() <= z.max() + 1e-12
+    slopes = np.diff(s[:, 2]) / np.diff(s[:, 0])
+    assert np.abs(np.diff(slopes)).max() < 0.5 * 0.5  # the kink's slope change is spread over several samples
+    upper = smooth_polyline(poly + [0, 0, 1e-4])
+    assert np.allclose(upper[:, 2] - s[:, 2], 1e-4)
 
 
 def test_rgbd_sees_the_aruco_marker(make_rig):
@@ -28,10 +70,7 @@ def test_rgbd_sees_the_aruco_marker(make_rig):
 
     rig = make_rig(n_sheets=2)
     cam = SimRGBDCamera(rig.cell)
-    try:
-        cam.connect()
-    except Exception as exc:  # pragma: no cover - machines without EGL
-        pytest.skip(f"offscreen rendering unavailable: {exc}")
+    cam.connect()
     det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50))
     found = 0
     for distance in (0.15, 0.2, 0.25, 0.3):
@@ -58,8 +97,12 @@ def test_a_tip_feels_only_the_sheets_it_can_touch(make_rig):
     seen: set[int] = set()
 
     def check(r):
-        reading = r.tactile["active"].read()
-        ids = set(np.unique(reading.object_id[reading.depth > 0]).tolist()) - {-2}
+        s = r.tactile["active"]
+        f = s.read()
+        if f.timestamp < r.cell.time - 1e-9:  # rendered earlier in this 1/30 s: against the sheets touchable then
+            return
+        truth = s.truth(f)
+        ids = set(np.unique(truth.object_id[truth.depth > 0]).tolist()) - {-2}
         assert ids <= set(r.cell.sheets_touching("active")), (r.cell.fed, ids)
         seen.update(ids)
 

@@ -7,12 +7,12 @@ from rotipbot.vision.aruco import MarkerNotFoundError, detect_marker
 
 def test_marker_pose_from_the_simulated_camera_matches_the_stack(make_episode_setup):
     """Recovered marker pose vs the simulator's truth: depth refinement within 2 mm and 2 deg."""
-    rig, camera, ep, views, _ = make_episode_setup(n_sheets=10)
+    rig, ep, views = make_episode_setup(n_sheets=10)
     from rotipbot.geometry import se3
     from rotipbot.sim.cell import CAMERA_OFFSET
 
-    ep._move("vision", views[0])
-    frame = camera.read()
+    ep.move("vision", views[0])
+    frame = rig.camera.read()
     mp = detect_marker(frame.rgb, frame.K, 0.0225, depth=frame.depth)
     T_S_M = rig.cell.T_S_W @ rig.arm.pose() @ se3.make(p=CAMERA_OFFSET) @ mp.T_C_M
     truth = rig.cell.to_stand(rig.cell.data.site("marker").xpos[None])[0]
@@ -37,7 +37,7 @@ def test_the_marker_bends_with_a_limp_sheet_and_stays_readable(make_episode_setu
     from rotipbot.geometry import se3
     from rotipbot.sim.cell import CAMERA_OFFSET, MARKER_SIZE
 
-    rig, camera, ep, views, _ = make_episode_setup(material="silk", n_sheets=3, target=1, seed=2)
+    rig, ep, views = make_episode_setup(material="silk", n_sheets=3, target=1, seed=2)
     m = rig.cell.model
     pieces = [m.geom(g) for g in rig.cell.marker_geoms]
     assert len({p.bodyid[0] for p in pieces}) == len(pieces) > 1  # one piece per segment
@@ -46,8 +46,8 @@ def test_the_marker_bends_with_a_limp_sheet_and_stays_readable(make_episode_setu
     assert sum(extent) == pytest.approx(MARKER_SIZE, abs=1e-6)  # float32 vertices
     truth = rig.cell.to_stand(rig.cell.data.site("marker").xpos[None])[0]
     for v in views:
-        ep._move("vision", v)
-        frame = camera.read()
+        ep.move("vision", v)
+        frame = rig.camera.read()
         mp = detect_marker(frame.rgb, frame.K, 0.0225, depth=frame.depth)
         T_S_M = rig.cell.T_S_W @ rig.arm.pose() @ se3.make(p=CAMERA_OFFSET) @ mp.T_C_M
         assert np.linalg.norm(T_S_M[:3, 3] - truth) < 0.002

@@ -11,33 +11,39 @@ Every phase has a time limit and force limits; a failure ends the episode with a
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from rotipbot.control.adjustment import (
     align_reference_to_contact,
     continuous_adjustment,
 )
-from rotipbot.exceptions import PlaneFitError, RotipbotError
+from rotipbot.exceptions import InvalidInputError, PlaneFitError, RotipbotError
 from rotipbot.geometry import rotation_about, se3
-from rotipbot.hardware.interfaces import ProtectiveStopError, TactileReading
+from rotipbot.hardware.interfaces import ProtectiveStopError, TactileFrame
+from rotipbot.hardware.rig import Rig
 from rotipbot.perception.contact_plane import estimate_contact_plane
-from rotipbot.perception.counting import EdgeCounter, feed_counter
-from rotipbot.tactile.render import sheet_boxes
+from rotipbot.perception.counting import EdgeCounter, along_feed, feed_counter
+from rotipbot.perception.pipeline import TactilePerception
+from rotipbot.sensor.calibration import load_calibration
+from rotipbot.sensor.model import RoTipModel
 from rotipbot.vision.aruco import MarkerNotFoundError, detect_marker
 from rotipbot.vision.target import target_pose
 
-MARKER_LENGTH = 0.0225  # m, black square of the printed marker
 CONTACT_AREA_PX = 400  # segmented contact area (full-resolution pixels) that counts as touching
 GRIP_FORCE = 20.0  # N, the 2F-85's least: thin sheets need little, and more presses the stack into its support
-HELD_PAST_AXIS = 0.0015  # m an edge's box centre must be past the active tip's axis: the box leads the edge itself
 STALL_WINDOW_S = 1.0  # s over which the active tip must turn at least 20 % of its commanded angle
 EPSILON = 0.02  # Algorithm 1: ||e_T[0:3]|| below which PD hands over to feed-forward
+FRAME_RATE = 30.0  # Hz of the RoTip cameras
+STALE_FRAME_S = 0.5  # s: a newest frame older than this means the camera stream froze
+DARK_LEVEL = 16  # grey level: a frame whose brightest pixel is darker has no LED light (camera dark)
+PRESS_BACKOFF = 0.004  # m off the surface where the wrist F/T is zeroed before pressing
+LOG_FRAMES = 128  # active-tip frames kept for reports (thinned evenly over the feed)
 
 
 class Abort(RotipbotError):
@@ -54,13 +60,13 @@ class Strategy:
     continuous_adjustment: bool = True  # (beta, dx, dz) after each fed sheet
     counting: bool = True  # stop on the tactile count; off: fixed time per sheet (t_feed = l_c / v_feed)
     feed_angle_deg: float = 60.0
-    normal_force: float = 4.0  # N per finger
+    normal_force: float = 4.0  # N per finger, from the wrist F/T (both tips share the press)
     roll_speed_deg_s: float = 90.0
     pre_contact_offset: float = 0.012  # m back along the approach axis
     feed_forward_speed: float = 0.01  # m/s towards the surface below EPSILON
     kp: float = 2.0
     kd: float = 0.1
-    force_limit: float = 25.0  # N on a tip before the phase aborts
+    force_limit: float = 25.0  # N per finger (wrist force / 2) before the phase aborts
     vision_noise_deg: float = 0.0  # std of an orientation error added to the vision estimate
     vision_noise_mm: float = 0.0
     max_alignments: int = 6
@@ -68,8 +74,16 @@ class Strategy:
     phase_timeout_s: float = 20.0
     feed_timeout_s: float = 40.0
     l_c: float = 0.015  # m from the active tip to the corner: the fixed-time feed length per sheet
-    segmentation: str = "ideal"  # contact masks: "ideal" (indentation > 0) or "learned" (rendered image -> shipped model)
-    edge_detection: str = "ideal"  # sheet edges: "ideal" (the sheet ids under the tip) or "learned" (rendered image -> YOLO11)
+
+    def __post_init__(self) -> None:
+        for name in ("normal_force", "roll_speed_deg_s", "force_limit", "phase_timeout_s", "feed_timeout_s", "l_c", "feed_forward_speed"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InvalidInputError(f"Strategy.{name} must be a positive number, got {v!r}")
+        if not 0.0 < self.feed_angle_deg < 90.0:
+            raise InvalidInputError(f"Strategy.feed_angle_deg must be in (0, 90), got {self.feed_angle_deg}")
+        if self.max_alignments < 1:
+            raise InvalidInputError(f"Strategy.max_alignments must be at least 1, got {self.max_alignments}")
 
 
 @dataclass
@@ -78,47 +92,59 @@ class EpisodeLog:
 
     events: list[dict[str, Any]] = field(default_factory=list)
     count_at: list[float] = field(default_factory=list)
-    tactile_frames: list[NDArray[np.float32]] = field(default_factory=list)
+    tactile_frames: list[NDArray[np.uint8]] = field(default_factory=list)  # active tip while feeding, half resolution
+    _every: int = 1
+    _seen: int = 0
 
     def event(self, t: float, phase: str, what: str, **data: Any) -> None:
         self.events.append({"t": round(t, 4), "phase": phase, "what": what, **data})
 
+    def frame(self, image: NDArray[np.uint8]) -> None:
+        """Keep at most LOG_FRAMES frames, evenly spread however long the feed lasts."""
+        if self._seen % self._every == 0:
+            self.tactile_frames.append(image[::2, ::2].copy())
+            if len(self.tactile_frames) >= LOG_FRAMES:
+                self.tactile_frames = self.tactile_frames[::2]
+                self._every *= 2
+        self._seen += 1
+
 
 class Episode:
-    """Runs the strategy on a rig (anything with the SimRig's device attributes)."""
+    """The strategy on a rig: only the devices' interfaces, the rig's calibration and the
+    perception component it is given (the shipped learned models by default)."""
 
-    def __init__(self, rig: Any, camera: Any, model: Any, strategy: Strategy = Strategy(), target: int = 10, on_event: Callable[[dict[str, Any]], None] | None = None, seed: int = 0) -> None:
-        self.rig, self.camera, self.model, self.s = rig, camera, model, strategy
-        self.target = target
+    def __init__(self, rig: Rig, perception: TactilePerception, strategy: Strategy = Strategy(), target: int = 10,
+                 on_event: Callable[[dict[str, Any]], None] | None = None, seed: int = 0, model: RoTipModel | None = None) -> None:
+        if not isinstance(target, int) or target < 1:
+            raise InvalidInputError(f"target must be a positive number of sheets, got {target!r}")
+        self.rig, self.perception, self.s, self.target = rig, perception, strategy, target
+        self.model = model if model is not None else load_calibration(rig.calibration.tactile_sensor)
         self.log = EpisodeLog()
         self.on_event = on_event
         self.rng = np.random.default_rng(seed)
         self.counter: EdgeCounter | None = None
         self.feed_started: float | None = None
-        self._tactile_renderer: Any = None
-        self._seg: Any = None
-        self._recent_masks: list[tuple[TactileReading, NDArray[np.bool_]]] = []
-        self._det: Any = None
+        self._masks: list[tuple[TactileFrame, NDArray[np.bool_]]] = []
 
     # ---- helpers -------------------------------------------------------------------------
     @property
     def t(self) -> float:
         return self.rig.clock.now()
 
-    def _event(self, phase: str, what: str, **data: Any) -> None:
+    def event(self, phase: str, what: str, **data: Any) -> None:
         self.log.event(self.t, phase, what, **data)
         if self.on_event is not None:
             self.on_event(self.log.events[-1])
 
-    def _sleep(self, phase: str, dt: float = 0.01) -> None:
+    def sleep(self, phase: str, dt: float = 0.01) -> None:
         try:
             self.rig.clock.sleep(dt)
         except ProtectiveStopError as exc:
             raise Abort(phase, f"protective stop: {exc}") from exc
-        if self.rig.arm.read().protective_stop:
+        if self.rig.arm.protective_stopped:
             raise Abort(phase, "protective stop: the wrist force exceeded the arm's limit")
 
-    def _move(self, phase: str, T: NDArray[np.float64], timeout: float | None = None) -> None:
+    def move(self, phase: str, T: NDArray[np.float64], timeout: float | None = None) -> None:
         try:
             self.rig.arm.send_pose(T)
         except RotipbotError as exc:
@@ -127,83 +153,74 @@ class Episode:
         while not self.rig.arm.at_target():
             if self.t > t_end:
                 raise Abort(phase, "arm did not reach its target in time")
-            self._sleep(phase)
+            self.sleep(phase)
 
-    def _renderer(self) -> Any:
-        """The tactile images learned perception sees, rendered from a reading's indentation
-        (built on first use: the ideal pipeline never needs it)."""
-        if self._tactile_renderer is None:
-            from rotipbot.tactile import TactileRenderer, load_optics
+    def contact_mask(self, frame: TactileFrame) -> NDArray[np.bool_]:
+        """The perception's contact mask, once per frame (either tip)."""
+        for seen, mask in self._masks:
+            if seen is frame:
+                return mask
+        mask = self.perception.contact(frame)
+        self._masks = [*self._masks[-3:], (frame, mask)]
+        return mask
 
-            self._tactile_renderer = TactileRenderer(self.model, load_optics(self.model.name))
-        return self._tactile_renderer
-
-    def contact_mask(self, r: TactileReading) -> NDArray[np.bool_]:
-        """The tip's contact region. ``segmentation="learned"``: the tactile image (rendered
-        from the reading's indentation, as the sensor's camera would see it) through the
-        shipped DeepLabV3+; ``"ideal"``: wherever the membrane is indented."""
-        h, w = self.model.image_shape
-        if self.s.segmentation == "learned":
-            for seen, mask in self._recent_masks:  # the same frame (either tip): segmented already
-                if seen is r:
-                    return mask
-            if self._seg is None:
-                from rotipbot.perception.learned import OnnxSegmenter, shipped_model
-
-                if shipped_model() is None:
-                    raise Abort("adjust", "no shipped segmentation model: run `rotipbot train segmentation`")
-                self._seg = OnnxSegmenter(shipped_model())
-            mask = self._seg(self._renderer().render(r.depth, rng=self.rng).image)
-            self._recent_masks = [*self._recent_masks[-3:], (r, mask)]
-            return mask
-        return cv2.resize((r.depth > 1e-5).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
-
-    def _read_tactile(self, name: str, phase: str, timeout: float = 1.0) -> TactileReading:
-        """The next frame of a tip, waiting through dropped ones for up to ``timeout``."""
+    def read_tactile(self, name: str, phase: str, timeout: float = 1.0) -> TactileFrame:
+        """The newest frame of a tip, waiting through dropped ones for up to ``timeout``; a
+        stream that stopped, froze or went dark ends the episode with its reason."""
         t_end = self.t + timeout
-        while (r := self.rig.tactile[name].read()) is None:
+        while (f := self.rig.tactile[name].read()) is None:
             if self.t > t_end:
                 raise Abort(phase, f"tactile stream lost ({name} tip: no frame for {timeout:.0f} s)")
-            self._sleep(phase, 1 / 30)
-        return r
+            self.sleep(phase, 1 / FRAME_RATE)
+        if self.t - f.timestamp > STALE_FRAME_S:
+            raise Abort(phase, f"tactile stream frozen ({name} tip: newest frame {self.t - f.timestamp:.1f} s old)")
+        if int(f.image[::4, ::4].max()) < DARK_LEVEL:
+            raise Abort(phase, f"tactile camera dark ({name} tip: no LED light in the frame)")
+        return f
 
-    def _contacts(self, phase: str = "adjust") -> dict[str, TactileReading]:
-        return {n: self._read_tactile(n, phase) for n in ("active", "passive")}
+    def readings(self, phase: str = "adjust") -> dict[str, TactileFrame]:
+        return {n: self.read_tactile(n, phase) for n in ("active", "passive")}
 
-    def _touching(self, readings: dict[str, TactileReading]) -> list[str]:
+    def touching(self, frames: dict[str, TactileFrame] | None = None) -> list[str]:
         """Tips whose segmented contact area exceeds CONTACT_AREA_PX (Algorithm 1)."""
-        if self.s.segmentation == "learned":
-            return [n for n, r in readings.items() if self.contact_mask(r).sum() >= CONTACT_AREA_PX]
-        k = self.model.image_shape[0] // readings["active"].depth.shape[0]
-        return [n for n, r in readings.items() if (r.depth > 1e-5).sum() * k * k >= CONTACT_AREA_PX]
+        frames = self.readings() if frames is None else frames
+        return [n for n, f in frames.items() if int(self.contact_mask(f).sum()) >= CONTACT_AREA_PX]
+
+    def wrist_force_W(self, n: int = 3) -> NDArray[np.float64]:
+        """The force the tool feels, world frame, averaged over ``n`` readings (one per 2 ms)."""
+        fs = []
+        for _ in range(n):
+            fs.append(np.asarray(self.rig.wrench.read(), np.float64)[:3])
+            self.rig.clock.sleep(0.002)
+        return self.rig.arm.pose()[:3, :3] @ np.mean(fs, axis=0)
 
     # ---- phase 1: vision (Sec. IV-A) ---------------------------------------------------
-    def vision(self, views: list[NDArray[np.float64]], T_E_C: NDArray[np.float64], T_M_T: NDArray[np.float64]) -> NDArray[np.float64]:
+    def vision(self, views: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
         """Marker pose from the first of ``views`` (end-effector poses) that shows it, chained by Eq. 1."""
+        cal = self.rig.calibration
+        err: Exception | None = None
         for T_view in views:
-            self._move("vision", T_view)
-            self._sleep("vision", 0.1)
-            frame = self.camera.read()
+            self.move("vision", T_view)
+            self.sleep("vision", 0.1)
+            frame = self.rig.camera.read()
             try:
-                mp = detect_marker(frame.rgb, frame.K, MARKER_LENGTH, depth=frame.depth, rng=self.rng)
+                mp = detect_marker(frame.rgb, frame.K, cal.marker_length, depth=frame.depth, rng=self.rng)
                 break
             except MarkerNotFoundError as exc:
                 err = exc
         else:
             raise Abort("vision", f"{err} from {len(views)} viewpoints")
-        T_W_T = target_pose(self.rig.arm.pose(), T_E_C, mp.T_C_M, T_M_T)
+        T_W_T = target_pose(self.rig.arm.pose(), cal.T_E_camera, mp.T_C_M, cal.T_M_T)
         if self.s.vision_noise_deg or self.s.vision_noise_mm:
             axis = self.rng.normal(size=3)
             axis /= np.linalg.norm(axis)
-            from scipy.spatial.transform import Rotation
-
             dR = Rotation.from_rotvec(axis * math.radians(self.rng.normal(0, self.s.vision_noise_deg))).as_matrix()
             T_W_T = se3.make(dR @ T_W_T[:3, :3], T_W_T[:3, 3] + self.rng.normal(0, self.s.vision_noise_mm / 1e3, 3))
-        self._event("vision", "marker", p_W=np.round(T_W_T[:3, 3], 4).tolist())
+        self.event("vision", "marker", p_W=np.round(T_W_T[:3, 3], 4).tolist())
         return T_W_T
 
     # ---- phase 2/3: Algorithm 1 -------------------------------------------------------------
-    def _servo_to(self, phase: str, T_ref: NDArray[np.float64]) -> list[str]:
+    def servo_to(self, phase: str, T_ref: NDArray[np.float64]) -> list[str]:
         """PD on e_T while ||e_T[0:3]|| > EPSILON, then feed-forward along the approach axis,
         until a tip touches; returns the touching tips."""
         t_end = self.t + self.s.phase_timeout_s
@@ -212,7 +229,7 @@ class Episode:
             if self.t > t_end:
                 raise Abort(phase, "no contact before the phase timeout (surface farther than the vision estimate?)")
             T = self.rig.arm.pose()
-            touching = self._touching(self._contacts())
+            touching = self.touching(self.readings(phase))
             if touching:
                 self.rig.arm.send_twist(np.zeros(6))
                 return touching
@@ -229,7 +246,7 @@ class Episode:
                 self.rig.arm.send_twist(cmd)
             except RotipbotError as exc:
                 raise Abort(phase, str(exc)) from exc
-            self._sleep(phase)
+            self.sleep(phase)
 
     def _creep(self, touching: list[str]) -> list[str]:
         """The membrane is soft: after the first touch, press on by up to ``compliance_creep``
@@ -240,8 +257,8 @@ class Episode:
             if len(touching) == 2:
                 break
             self.rig.arm.send_pose(T @ se3.make(p=[0.0, 0.0, step * (i + 1)]))
-            self._sleep("adjust", 0.01)
-            touching = self._touching(self._contacts())
+            self.sleep("adjust", 0.01)
+            touching = self.touching()
         return touching
 
     def tactile_adjustment(self, T_W_T: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -249,92 +266,87 @@ class Episode:
         T_ref = T_W_T
         for k in range(self.s.max_alignments):
             T_pre = T_ref @ se3.make(p=[0.0, 0.0, -self.s.pre_contact_offset])
-            self._move("approach", T_pre)
-            touching = self._servo_to("adjust", T_ref @ se3.make(p=[0.0, 0.0, 0.02]))
+            self.move("approach", T_pre)
+            touching = self.servo_to("adjust", T_ref @ se3.make(p=[0.0, 0.0, 0.02]))
             touching = self._creep(touching)
-            self._event("adjust", "contact", tips=touching, iteration=k)
+            self.event("adjust", "contact", tips=touching, iteration=k)
             if len(touching) == 2:
                 return self.rig.arm.pose()
-            r = self._contacts()[touching[0]]
+            f = self.readings()[touching[0]]
             try:
-                plane = estimate_contact_plane(self.contact_mask(r), self.model, rng=self.rng)
+                plane = estimate_contact_plane(self.contact_mask(f), self.model, rng=self.rng)
             except PlaneFitError as exc:
                 raise Abort("adjust", f"no plane from the {touching[0]} tip: {exc}") from exc
-            T_W_C = self.rig.arm.pose() @ r.T_E_C
+            T_W_C = self.rig.arm.pose() @ f.T_E_C
             n_W = T_W_C[:3, :3] @ plane.normal
             T_ref = align_reference_to_contact(self.rig.arm.pose(), n_W)
-            self._event("adjust", "align", normal_W=np.round(n_W, 3).tolist())
+            self.event("adjust", "align", normal_W=np.round(n_W, 3).tolist())
         raise Abort("adjust", f"no two-finger contact after {self.s.max_alignments} alignments")
 
     def tilt_and_press(self, T_contact: NDArray[np.float64]) -> NDArray[np.float64]:
         """Tilt about the line through the tips' centres to the feeding angle (a sphere turned
-        about its centre keeps touching the plane), then press to the normal force."""
+        about its centre keeps touching the plane), then press until the wrist feels both
+        tips' normal force and both tips see contact. The wrist F/T is zeroed just off the
+        surface in the tilted pose, as ``zeroFtSensor`` on a UR: what it then reads is the
+        press alone, whatever its payload calibration."""
         down = T_contact[:3, :3][:, 2]
-        T = se3.make(p=-down * 0.002) @ T_contact @ se3.make(rotation_about("x", math.radians(self.s.feed_angle_deg)))
-        self._move("adjust", T)
+        T_tilt = T_contact @ se3.make(rotation_about("x", math.radians(self.s.feed_angle_deg)))
+        T = se3.make(p=-down * PRESS_BACKOFF) @ T_tilt
+        self.move("adjust", T)
+        self.sleep("adjust", 0.1)
+        bias = self.wrist_force_W(20)
+        T = se3.make(p=-down * 0.0015) @ T_tilt  # the membrane is still clear of the sheets here
+        self.move("adjust", T)
         t_end = self.t + self.s.phase_timeout_s
         while True:
-            R = self.rig.arm.pose()[:3, :3]
-            f = [float(-down @ (R @ r.force)) for r in self._contacts("adjust").values()]  # pushed back against the press
-            if min(f) >= self.s.normal_force:
+            pressed = float(-(self.wrist_force_W() - bias) @ down)  # the surface pushes the tool back up
+            touching = self.touching(self.readings())
+            if len(touching) == 2 and pressed >= 2 * self.s.normal_force:
                 break
-            if max(f) > self.s.force_limit:
-                raise Abort("adjust", f"tip force {max(f):.1f} N above the limit while pressing")
+            if pressed > 2 * self.s.force_limit:
+                raise Abort("adjust", f"wrist force {pressed:.1f} N above the limit while pressing (tips touching: {touching})")
             if self.t > t_end:
-                raise Abort("adjust", "normal force not reached in time")
+                raise Abort("adjust", f"normal force not reached in time ({pressed:.1f} N at the wrist, tips touching: {touching})")
             T = se3.make(p=down * 2e-4) @ T
-            self._move("adjust", T)
-            self._sleep("adjust", 0.02)
-        self._event("adjust", "pressed", forces=np.round(f, 2).tolist())
+            self.move("adjust", T)
+            self.sleep("adjust", 0.02)
+        self.event("adjust", "pressed", wrist_force=round(pressed, 2))
         return self.rig.arm.pose()
 
+    def straight_approach(self, T_W_T: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Without Algorithm 1 ("S"): straight to the surface pose vision estimated."""
+        self.move("approach", T_W_T)
+        return T_W_T
+
     # ---- phase 4: feeding (Sec. IV-C) ------------------------------------------------------
-    def _feed_velocity(self, r_active: TactileReading, feed_dir_W: NDArray[np.float64]) -> float:
+    def _tip_axis_W(self, f: TactileFrame) -> NDArray[np.float64]:
+        T_W_C = self.rig.arm.pose() @ f.T_E_C
+        return T_W_C[:3, :3] @ self.model.membrane.centre + T_W_C[:3, 3]
+
+    def _feed_velocity(self, f_active: TactileFrame, feed_dir_W: NDArray[np.float64]) -> float:
         """The spin sense whose contact point moves towards the passive tip (the motor
         turns positively about the tip's axis, the camera's z)."""
-        T_W_C = self.rig.arm.pose() @ r_active.T_E_C
+        T_W_C = self.rig.arm.pose() @ f_active.T_E_C
         axis = T_W_C[:3, 2]
-        contact_W = T_W_C[:3, :3] @ estimate_contact_plane(self.contact_mask(r_active), self.model, rng=self.rng).point + T_W_C[:3, 3]
-        surface_velocity = np.cross(axis, contact_W - self._tip_axis_W("active", r_active))
+        contact_W = T_W_C[:3, :3] @ estimate_contact_plane(self.contact_mask(f_active), self.model, rng=self.rng).point + T_W_C[:3, 3]
+        surface_velocity = np.cross(axis, contact_W - self._tip_axis_W(f_active))
         speed = math.radians(self.s.roll_speed_deg_s)
         return speed if surface_velocity @ feed_dir_W > 0 else -speed
 
-    def _tip_axis_W(self, name: str, r: TactileReading) -> NDArray[np.float64]:
-        T_W_C = self.rig.arm.pose() @ r.T_E_C
-        return T_W_C[:3, :3] @ self.model.membrane.centre + T_W_C[:3, 3]
+    def _count(self, f: TactileFrame, feed_dir_W: NDArray[np.float64]) -> int:
+        """Sheet edges in the active tip's frame -> position along the feed from the tip's
+        axis (a sheet whose edge has rolled past the axis is held) -> counter."""
+        assert self.counter is not None
+        centres = self.perception.edges(f, self.contact_mask(f))
+        R_W_C = (self.rig.arm.pose() @ f.T_E_C)[:3, :3]
+        return self.counter.update(along_feed(self.model, centres, R_W_C.T @ feed_dir_W))
 
-    def _edge_centres(self, r: TactileReading) -> list[tuple[float, float]]:
-        """Centres (pixels) of the sheet edges the active tip sees. ``edge_detection="ideal"``:
-        the boxes the renderer labels from the per-pixel sheet ids (a perfect detector);
-        ``"learned"``: the shipped YOLO11 detector on the rendered tactile image."""
-        if self.s.edge_detection == "learned":
-            if self._det is None:
-                from rotipbot.perception.edges import load_detector
-
-                self._det = load_detector()
-            image = self._renderer().render(r.depth, spin_rate=math.radians(self.s.roll_speed_deg_s), rng=self.rng).image
-            return [d.centre for d in self._det(image)]
-        h, w = self.model.image_shape
-        ids = cv2.resize(r.object_id, (w, h), interpolation=cv2.INTER_NEAREST)
-        return [((b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2) for b in sheet_boxes(ids, self.contact_mask(r))]
-
-    def _count(self, r: TactileReading, feed_dir_W: NDArray[np.float64]) -> int:
-        """Sheet edges in the active tip's frame -> position along the feed, measured from the
-        tip's axis (a sheet whose edge has rolled past the axis is held) -> counter."""
-        centres = self._edge_centres(r)
-        along = np.zeros((0, 2))
-        if len(centres):
-            bp = self.model.backproject(np.asarray(centres, np.float64))
-            T_W_C = self.rig.arm.pose() @ r.T_E_C
-            p_W = bp.points[bp.valid] @ T_W_C[:3, :3].T + T_W_C[:3, 3]
-            along = np.column_stack([(p_W - self._tip_axis_W("active", r)) @ feed_dir_W, np.zeros(len(p_W))])
-        return self.counter.update(along)
-
-    def feed(self, T_press: NDArray[np.float64], spacing: float, thickness: float) -> int:
+    def feed(self, T_press: NDArray[np.float64], thickness: float) -> int:
         rig, s = self.rig, self.s
+        spacing = rig.calibration.finger_spacing
         rig.motors["passive"].hold()
-        r0 = {n: self._read_tactile(n, "feed") for n in ("active", "passive")}
-        feed_dir = self._tip_axis_W("passive", r0["passive"]) - self._tip_axis_W("active", r0["active"])  # sheets roll towards the passive tip
+        r0 = self.readings("feed")
+        feed_dir = self._tip_axis_W(r0["passive"]) - self._tip_axis_W(r0["active"])  # sheets roll towards the passive tip
         feed_dir /= np.linalg.norm(feed_dir)
         try:
             v = self._feed_velocity(r0["active"], feed_dir)
@@ -342,11 +354,11 @@ class Episode:
             raise Abort("feed", f"no contact plane under the active tip: {exc}") from exc
         rig.motors["active"].send_velocity(v)
         surface_speed = abs(v) * self.model.membrane.radius
-        self.counter = feed_counter(step=surface_speed / 30, threshold=HELD_PAST_AXIS, refind=s.edge_detection == "learned")
+        self.counter = feed_counter(step=surface_speed / FRAME_RATE, refind=self.perception.loses_edges)
         t0, t_end = self.t, self.t + s.feed_timeout_s
         self.feed_started = t0
         t_fixed = self.target * s.l_c / surface_speed
-        n_done, next_frame, dropped = 0, self.t, 0
+        n_done, last_stamp = 0, -math.inf
         spun = [(self.t, rig.motors["active"].read().angle)]  # the motor's angle over the last second
         while True:
             if self.t > t_end:
@@ -356,29 +368,21 @@ class Episode:
                 spun.pop(0)
             if self.t - t0 > STALL_WINDOW_S and abs(spun[-1][1] - spun[0][1]) < 0.2 * abs(v) * STALL_WINDOW_S:
                 raise Abort("feed", f"stalled tip: the active tip turned {abs(spun[-1][1] - spun[0][1]):.2f} rad in {STALL_WINDOW_S:.0f} s (commanded {abs(v):.2f} rad/s)")
-            if self.t >= next_frame:  # the tactile stream runs at 30 Hz
-                next_frame += 1 / 30
-                r, rp = rig.tactile["active"].read(), rig.tactile["passive"].read()
-                if r is None or rp is None:  # a dropped frame: the counter waits for the next
-                    dropped += 1
-                    if dropped > 30:
-                        raise Abort("feed", "tactile stream lost (no frame for 1 s while feeding)")
-                    self._sleep("feed")
-                    continue
-                dropped = 0
-                if not self._touching({"active": r, "passive": rp}) == ["active", "passive"]:
+            frames = self.readings("feed")
+            if frames["active"].timestamp > last_stamp:  # a new frame (30 Hz): perceive and count
+                last_stamp = frames["active"].timestamp
+                if self.touching(frames) != ["active", "passive"]:
                     raise Abort("feed", "lost contact while feeding")
-                if len(self.log.tactile_frames) < 600:
-                    self.log.tactile_frames.append(r.depth.copy())
-                n = self._count(r, feed_dir)
+                self.log.frame(frames["active"].image)
+                n = self._count(frames["active"], feed_dir)
                 if s.counting and n > n_done:
                     self.log.count_at.append(self.t - t0)
-                    self._event("feed", "counted", count=n)
+                    self.event("feed", "counted", count=n)
                     n_done = n
                     if s.continuous_adjustment:
                         ca = continuous_adjustment(min(n_done, self.target), thickness, spacing)
-                        self._move("feed", ca.apply(T_press), timeout=2.0)
-                        self._event("feed", "adjusted", layers=min(n_done, self.target), beta_deg=round(math.degrees(ca.beta), 4), dx_mm=round(float(ca.dx) * 1e3, 4), dz_mm=round(float(ca.dz) * 1e3, 4))
+                        self.move("feed", ca.apply(T_press), timeout=2.0)
+                        self.event("feed", "adjusted", layers=min(n_done, self.target), beta_deg=round(math.degrees(ca.beta), 4), dx_mm=round(float(ca.dx) * 1e3, 4), dz_mm=round(float(ca.dz) * 1e3, 4))
                 if s.counting and n_done >= self.target:
                     break
                 if not s.counting and self.t - t0 >= t_fixed:
@@ -387,11 +391,11 @@ class Episode:
                     est = min(self.target, int((self.t - t0) / (t_fixed / self.target)))
                     if est > n_done:
                         n_done = est
-                        self._move("feed", continuous_adjustment(est, thickness, spacing).apply(T_press), timeout=2.0)
-            self._sleep("feed")
+                        self.move("feed", continuous_adjustment(est, thickness, spacing).apply(T_press), timeout=2.0)
+            self.sleep("feed")
         rig.motors["active"].send_velocity(0.0)
         rig.motors["active"].hold()
-        self._event("feed", "stopped", counted=self.counter.count, feed_s=round(self.t - t0, 3))
+        self.event("feed", "stopped", counted=self.counter.count, feed_s=round(self.t - t0, 3))
         return self.counter.count
 
     # ---- phase 5/6: grasp and lift -------------------------------------------------------
@@ -401,28 +405,55 @@ class Episode:
         # open a little first, so that closing starts from a relaxed squeeze
         w = min(0.085, rig.gripper.read().width + 0.004)
         rig.gripper.send(w, force_limit=GRIP_FORCE)
-        self._sleep("grasp", 0.3)
+        self.sleep("grasp", 0.3)
         t_end = self.t + self.s.phase_timeout_s
         while w > 0.0 and self.t < t_end:
             w = max(0.0, w - speed * 0.01)
             rig.gripper.send(w, force_limit=GRIP_FORCE)
-            self._sleep("grasp")
+            self.sleep("grasp")
             if rig.gripper.read().width > w + 0.002:  # blocked: the sheets are pinched
                 break
-        self._sleep("grasp", 0.2)
-        self._event("grasp", "closed", width_mm=round(rig.gripper.read().width * 1e3, 2))
+        self.sleep("grasp", 0.2)
+        self.event("grasp", "closed", width_mm=round(rig.gripper.read().width * 1e3, 2))
 
     def lift(self, height: float = 0.03, speed: float = 0.015) -> None:
         """Lift slowly: the sheets' tails still lie on the stack and are dragged along."""
         try:
             self.rig.arm.send_twist(np.array([0.0, 0.0, speed, 0.0, 0.0, 0.0]))
             for _ in range(int(round(height / speed / 0.01))):
-                self._sleep("lift")
+                self.sleep("lift")
             self.rig.arm.send_twist(np.zeros(6))
         except RotipbotError as exc:
             raise Abort("lift", str(exc)) from exc
-        self._sleep("lift", 0.2)
-        self._event("lift", "lifted")
+        self.sleep("lift", 0.2)
+        self.event("lift", "lifted")
+
+    # ---- the whole episode -------------------------------------------------------------------
+    def run(self, views: Sequence[NDArray[np.float64]], sheet_thickness: float) -> dict[str, Any]:
+        """Vision -> Algorithm 1 (or straight, "S") -> tilt and press -> counted feeding with
+        CA -> grasp -> lift. ``views``: end-effector poses from which to look for the marker;
+        ``sheet_thickness``: of the handled material (m), for continuous adjustment."""
+        if not (math.isfinite(sheet_thickness) and 0 < sheet_thickness < 0.005):
+            raise InvalidInputError(f"sheet_thickness must be 0-5 mm (metres), got {sheet_thickness}")
+        out: dict[str, Any] = {"target": self.target, "aborted": None, "counted": 0, "lifted": False, "two_finger_contact": False}
+        t0 = self.t
+        try:
+            T_W_T = self.vision(views)
+            t_approach = self.t
+            T_contact = self.tactile_adjustment(T_W_T) if self.s.tactile_adjustment else self.straight_approach(T_W_T)
+            out["two_finger_contact"] = len(self.touching()) == 2
+            T_press = self.tilt_and_press(T_contact)
+            out["approach_s"] = self.t - t_approach
+            out["counted"] = self.feed(T_press, sheet_thickness)
+            self.grasp()
+            self.lift()
+            out["lifted"] = True
+        except Abort as exc:
+            out["aborted"] = {"phase": exc.phase, "reason": exc.reason}
+            if self.counter is not None:
+                out["counted"] = self.counter.count
+        out.update(robot_time_s=self.t - t0, count_at_s=self.log.count_at, events=self.log.events)
+        return out
 
 
 def episode_summary(result: dict[str, Any]) -> dict[str, Any]:
@@ -431,4 +462,3 @@ def episode_summary(result: dict[str, Any]) -> dict[str, Any]:
     result["success_rate"] = max(0.0, 1 - abs(g - n) / n)
     result["ppm"] = 60.0 * g / result["robot_time_s"] if result["robot_time_s"] > 0 else 0.0
     return result
-

@@ -11,25 +11,15 @@ import numpy as np
 from rotipbot._atomic import write_atomic, write_json
 from rotipbot.sim.devices import render_view
 from rotipbot.sim.episode import EpisodeConfig, run_sim_episode
-from rotipbot.sim.record import _write_video
-from rotipbot.tactile import TactileRenderer, load_optics
+from rotipbot.sim.record import write_video
 
 VIDEO_FPS = 10  # frames grabbed per simulated second
 
 
-def tactile_strip(depths: list[np.ndarray], sensor: str, n: int = 8) -> np.ndarray:
-    """Rendered active-tip frames evenly spaced over the feeding, side by side."""
-    renderer = TactileRenderer(*_sensor(sensor))
-    rng = np.random.default_rng(0)
-    picks = np.linspace(0, len(depths) - 1, min(n, len(depths))).astype(int)
-    frames = [renderer.render(depths[i].astype(np.float32), rng=rng).image[::2, ::2] for i in picks]
-    return np.hstack(frames)
-
-
-def _sensor(name: str):
-    from rotipbot.sensor.calibration import load_calibration
-
-    return load_calibration(name), load_optics(name)
+def tactile_strip(images: list[np.ndarray], n: int = 8) -> np.ndarray:
+    """Active-tip frames, as the strategy saw them, evenly spaced over the feeding."""
+    picks = np.linspace(0, len(images) - 1, min(n, len(images))).astype(int)
+    return np.hstack([images[i] for i in picks])
 
 
 def run_demo(out: Path, cfg: EpisodeConfig | None = None, on_event: Callable[[dict[str, Any]], None] | None = None, log: bool = False) -> dict[str, Any]:
@@ -55,20 +45,23 @@ def run_demo(out: Path, cfg: EpisodeConfig | None = None, on_event: Callable[[di
     rig.close()
     files = {}
     if frames:
-        files["video"] = str(write_atomic(out / "episode.gif", lambda p: _write_video(frames, p, ".gif")))
+        files["video"] = str(write_atomic(out / "episode.gif", lambda p: write_video(frames, p, ".gif")))
     if ep_log.tactile_frames:
         import cv2
 
-        strip = tactile_strip(ep_log.tactile_frames, rig.cell.cfg.sensor)
+        strip = tactile_strip(ep_log.tactile_frames)
         png = cv2.imencode(".png", strip[:, :, ::-1])[1].tobytes()
         files["tactile_strip"] = str(write_atomic(out / "tactile_strip.png", lambda p: Path(p).write_bytes(png)))
     if log:
         files["log"] = str(out / "episode.mcap")
+    files["rig_calibration"] = str(rig.calibration.save(out / "rig.json"))
     res["files"] = files
     write_json(out / "episode.json", res)
     lines = [
         "# RoTipBot demo episode (simulation)", "",
         f"- {cfg.n_sheets} {cfg.material} sheets, stand tilt {cfg.stand_tilt_deg} deg, target {cfg.target}, seed {cfg.seed}",
+        f"- tactile perception: {cfg.perception}" + (" (the simulator's ground truth: the upper bound)" if cfg.perception == "oracle" else ""),
+        f"- press: {res['press']['wrist_estimate_N']:.2f} N at the wrist, {sum(res['press']['true_tip_forces_N']):.2f} N true on the tips" if res.get("press") else "- press: not reached",
         f"- outcome: {'aborted in ' + res['aborted']['phase'] + ': ' + res['aborted']['reason'] if res['aborted'] else 'completed'}",
         f"- counted {res['counted']}, grasped {res['grasped']} (ground truth): SR {res['success_rate']:.2f}",
         f"- robot time {res['robot_time_s']:.1f} s -> {res['ppm']:.1f} pages per minute; wall time {res['wall_s']:.1f} s",

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rotipbot.experiments.figures import pyplot, save_figure
-from rotipbot.perception.counting import feed_coordinates, feed_counter
+from rotipbot.perception.counting import along_feed, feed_counter, feed_direction_C
 from rotipbot.perception.edges import CLASSES, Detection, OnnxEdgeDetector
 from rotipbot.sensor.model import RoTipModel
 from rotipbot.tactile.datasets import EdgeSequence, EdgeSetConfig, edge_sequence, feeding_sequence
@@ -130,10 +130,9 @@ def count_sequence(model: RoTipModel, seq: EdgeSequence, centres: list[list[tupl
     Tracking runs on the position along the feed only: the boxes of one sheet's boundary
     (the two sides of a corner) lie at one feed position, another sheet's elsewhere.
     """
-    counter = feed_counter(step=seq.feed_per_frame, threshold=0.0025)
+    counter = feed_counter(step=seq.feed_per_frame)
     for c, spin in zip(centres, seq.spins):
-        ab = feed_coordinates(model, c, spin, seq.normal_C) * np.array([1.0, 0.0])
-        counter.update(ab[np.all(np.isfinite(ab), axis=1)])
+        counter.update(along_feed(model, c, feed_direction_C(seq.normal_C, spin)))
     return counter.count
 
 

@@ -28,7 +28,8 @@ from rotipbot._atomic import write_json
 from rotipbot.control.episode import Strategy
 from rotipbot.exceptions import RotipbotError
 from rotipbot.experiments.figures import bar_figure, grouped_bars, pyplot, save_figure
-from rotipbot.sim.episode import EpisodeConfig, run_contact_trial, run_sim_episode
+from rotipbot.control.baselines import CONTACT_METHODS
+from rotipbot.sim.episode import DEFAULT_PERCEPTION, PERCEPTIONS, EpisodeConfig, run_contact_trial, run_sim_episode
 
 Progress = Callable[[Iterable[Any]], Iterable[Any]]
 
@@ -48,7 +49,7 @@ PAPER_TABLE_VI = {"RoTipBot": 0.949, "TAS (no CA)": 0.637, "S (no TA, no CA)": 0
 
 # Part of every stored result's key: bump it when a change alters what an episode does, so
 # that a resumed bench never mixes results of the old code with the new.
-RESULTS_VERSION = 3
+RESULTS_VERSION = 4
 
 
 def _key(kind: str, cfg: Any) -> str:
@@ -140,14 +141,14 @@ GRASP_METHODS = ("RoTipBot", "RoTipBot (w/o counting)", "single sheet per closur
 SPARE_SHEETS = 5
 
 
-def grasp_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
+def grasp_jobs(quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION) -> list[tuple[str, Any]]:
     """Each method x material x tilt; the single-sheet baseline (FlipBot / Flex&Flip are
     limited to one page per grasp closure) grasps one sheet per episode."""
     reps, n = (1, 3) if quick else (10, 10)
     tilts = (0.0, 60.0) if quick else (0.0, 30.0, 60.0)
     strategies = {"RoTipBot": (Strategy(), n), "RoTipBot (w/o counting)": (Strategy(counting=False), n), "single sheet per closure": (Strategy(), 1)}
     return [
-        ("episode", EpisodeConfig(material=material, n_sheets=n + SPARE_SHEETS, target=target, stand_tilt_deg=tilt, strategy=strategy, seed=seed + r))
+        ("episode", EpisodeConfig(material=material, n_sheets=n + SPARE_SHEETS, target=target, stand_tilt_deg=tilt, strategy=strategy, perception=perception, seed=seed + r))
         for r in range(reps) for strategy, target in strategies.values() for material in ("printer", "coated", "plastic") for tilt in tilts
     ]
 
@@ -204,10 +205,10 @@ ABLATIONS = {
 }
 
 
-def ablation_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
+def ablation_jobs(quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION) -> list[tuple[str, Any]]:
     """10 sheets (8 quick: still more than the +-720 deg tip can feed) per episode."""
     reps, n = (2, 8) if quick else (10, 10)
-    return [("episode", EpisodeConfig(n_sheets=n + SPARE_SHEETS, target=n, tip=tip, strategy=s, seed=seed + r)) for r in range(reps) for tip, s in ABLATIONS.values()]
+    return [("episode", EpisodeConfig(n_sheets=n + SPARE_SHEETS, target=n, tip=tip, strategy=s, perception=perception, seed=seed + r)) for r in range(reps) for tip, s in ABLATIONS.values()]
 
 
 def summarise_ablation(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -228,9 +229,9 @@ def plot_ablation(result: dict[str, Any], path: Path) -> Path:
 
 
 # ---- Table III / Fig. 12: continuous adjustment -------------------------------------------
-def feeding_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
+def feeding_jobs(quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION) -> list[tuple[str, Any]]:
     n, reps = (8, 1) if quick else (15, 3)
-    return [("episode", EpisodeConfig(n_sheets=n, target=n, strategy=Strategy(continuous_adjustment=ca), seed=seed + r)) for r in range(reps) for ca in (True, False)]
+    return [("episode", EpisodeConfig(n_sheets=n, target=n, strategy=Strategy(continuous_adjustment=ca), perception=perception, seed=seed + r)) for r in range(reps) for ca in (True, False)]
 
 
 def summarise_feeding(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -269,17 +270,16 @@ def plot_feeding(result: dict[str, Any], path: Path) -> Path:
 
 
 # ---- Table II: two-finger contact -------------------------------------------------------------
-CONTACT_METHODS = ("vision", "vision+force (WA)", "vision+force", "vision+force+tactile")
 
 
-def contact_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
+def contact_jobs(quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION) -> list[tuple[str, Any]]:
     trials = 4 if quick else 20
-    return [("contact", (m, seed + t, 5.0)) for t in range(trials) for m in CONTACT_METHODS]
+    return [("contact", (m, seed + t, 5.0, 5, perception)) for t in range(trials) for m in CONTACT_METHODS]
 
 
 def summarise_contact(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for (_, (method, _, _)), res in zip(jobs, results):
+    for (_, (method, *_)), res in zip(jobs, results):
         out.setdefault(method, []).append(res)
     return {
         "methods": {m: {"one_finger_sr": _mean([r["one_finger"] for r in rs]), "two_finger_sr": _mean([r["two_finger"] for r in rs]), "trials": len(rs), "paper": PAPER_TABLE_II.get(m)} for m, rs in out.items()},
@@ -295,24 +295,20 @@ def plot_contact(result: dict[str, Any], path: Path) -> Path:
 
 
 # ---- learned perception in the loop ----------------------------------------------------------
-PERCEPTION = {
-    "ideal (simulator's contact and sheet ids)": Strategy(),
-    "learned (shipped segmenter + YOLO11 on rendered frames)": Strategy(segmentation="learned", edge_detection="learned"),
-}
-
-
-def perception_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
-    """The same episodes counted by the simulator's ground truth and by the shipped models
-    on rendered tactile frames: what the learned perception costs end to end."""
-    reps, (n, target) = (1, (5, 3)) if quick else (5, (8, 5))
-    return [("episode", EpisodeConfig(material=m, n_sheets=n, target=target, strategy=s, seed=seed + r)) for r in range(reps) for s in PERCEPTION.values() for m in ("printer", "coated", "plastic")]
+def perception_jobs(quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION) -> list[tuple[str, Any]]:
+    """The same episodes with each perception (``perception`` is ignored: all of them run):
+    the oracle, the shipped models, and the learned contact with the oracle's edges (which
+    tells a segmentation failure from a detection one). Target 10 from 15 sheets, 0 deg."""
+    reps, (n, target) = (1, (8, 5)) if quick else (10, (15, 10))
+    return [("episode", EpisodeConfig(material=m, n_sheets=n, target=target, perception=p, seed=seed + r)) for r in range(reps) for p in PERCEPTIONS for m in ("printer", "coated", "plastic")]
 
 
 def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
     rows: dict[str, Any] = {}
     for (_, cfg), res in zip(jobs, results):
-        name = next(k for k, s in PERCEPTION.items() if s == cfg.strategy)
-        c = rows.setdefault(name, {}).setdefault(cfg.material, {"sr": [], "exact": [], "ppm": [], "aborts": []})
+        c = rows.setdefault(cfg.perception, {}).setdefault(cfg.material, {"sr": [], "exact": [], "ppm": [], "aborts": [], "fed": [], "counted": [], "grasped": [], "wall_s": [], "robot_s": []})
+        for k, v in (("fed", len(res["fed_at_s"])), ("counted", res["counted"]), ("grasped", res["grasped"]), ("wall_s", res["wall_s"]), ("robot_s", res["robot_time_s"])):
+            c[k].append(v)
         c["sr"].append(res["success_rate"])
         c["exact"].append(float(res["grasped"] == cfg.target))
         c["ppm"].append(res["ppm"])
@@ -320,7 +316,8 @@ def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, An
             c["aborts"].append(res["aborted"])
     for by in rows.values():
         for mat, c in by.items():
-            by[mat] = {"sr": _mean(c["sr"]), "exact": _mean(c["exact"]), "ppm": _mean(c["ppm"]), "episodes": len(c["sr"]), "aborts": c["aborts"]}
+            by[mat] = {"sr": _mean(c["sr"]), "exact": _mean(c["exact"]), "ppm": _mean(c["ppm"]), "episodes": len(c["sr"]), "aborts": c["aborts"],
+                       "fed": c["fed"], "counted": c["counted"], "grasped": c["grasped"], "wall_per_robot_s": sum(c["wall_s"]) / max(sum(c["robot_s"]), 1e-9)}
     return {"perception": rows, "target": jobs[0][1].target if jobs else None}
 
 
@@ -334,11 +331,11 @@ def plot_perception(result: dict[str, Any], path: Path) -> Path:
 FABRICS = ("silk", "cotton", "felt", "denim", "cotton-high-friction", "printer-wrinkled")  # the last two: the paper's failure cases
 
 
-def fabrics_jobs(quick: bool, seed: int = 0) -> list[tuple[str, Any]]:
+def fabrics_jobs(quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION) -> list[tuple[str, Any]]:
     """Single-layer (1 of 3) and multi-layer (3 of 5) grasps of each fabric and failure case."""
     reps = 1 if quick else 5
     strategy = Strategy(feed_timeout_s=12.0 if quick else 40.0)  # a layer that does not move within it will not
-    return [("episode", EpisodeConfig(material=m, n_sheets=n, target=t, strategy=strategy, seed=seed + r)) for r in range(reps) for m in FABRICS for n, t in ((3, 1), (5, 3))]
+    return [("episode", EpisodeConfig(material=m, n_sheets=n, target=t, strategy=strategy, perception=perception, seed=seed + r)) for r in range(reps) for m in FABRICS for n, t in ((3, 1), (5, 3))]
 
 
 def summarise_fabrics(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:

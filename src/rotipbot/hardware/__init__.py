@@ -3,6 +3,7 @@
 from rotipbot.hardware.interfaces import (
     Arm,
     ArmState,
+    Clock,
     Device,
     DeviceNotConnectedError,
     Gripper,
@@ -10,14 +11,16 @@ from rotipbot.hardware.interfaces import (
     ProtectiveStopError,
     RGBDCamera,
     RGBDFrame,
-    TactileReading,
+    TactileFrame,
     TactileSensor,
     TipMotor,
     TipMotorState,
+    WallClock,
     WrenchSensor,
 )
+from rotipbot.hardware.rig import Rig, RigCalibration, load_rig_calibration
 
 __all__ = [
-    "Arm", "ArmState", "Device", "DeviceNotConnectedError", "Gripper", "GripperState", "ProtectiveStopError",
-    "RGBDCamera", "RGBDFrame", "TactileReading", "TactileSensor", "TipMotor", "TipMotorState", "WrenchSensor",
+    "Arm", "ArmState", "Clock", "Rig", "RigCalibration", "WallClock", "load_rig_calibration", "Device", "DeviceNotConnectedError", "Gripper", "GripperState", "ProtectiveStopError",
+    "RGBDCamera", "RGBDFrame", "TactileFrame", "TactileSensor", "TipMotor", "TipMotorState", "WrenchSensor",
 ]

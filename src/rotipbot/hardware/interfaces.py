@@ -8,12 +8,13 @@ poses are 4x4 transforms in the robot's world (base) frame.
 from __future__ import annotations
 
 import abc
+import time
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from rotipbot.exceptions import RotipbotError
+from rotipbot.exceptions import InvalidInputError, RotipbotError
 
 
 class DeviceNotConnectedError(RotipbotError):
@@ -56,11 +57,43 @@ class ArmState:
     protective_stop: bool
 
 
+class Clock(abc.ABC):
+    """The time a controller runs on: wall time on a real cell, simulated time in MuJoCo
+    (where sleeping is what advances the physics)."""
+
+    @abc.abstractmethod
+    def now(self) -> float:
+        """Seconds since an arbitrary, fixed origin."""
+
+    @abc.abstractmethod
+    def sleep(self, seconds: float) -> None: ...
+
+
+class WallClock(Clock):
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep(self, seconds: float) -> None:
+        time.sleep(max(0.0, seconds))
+
+
 class Arm(Device):
     """A Cartesian-controlled arm: the end-effector E follows a commanded pose."""
 
     @abc.abstractmethod
     def read(self) -> ArmState: ...
+
+    def pose(self) -> NDArray[np.float64]:
+        """T_W^E now."""
+        return self.read().pose
+
+    @property
+    def protective_stopped(self) -> bool:
+        return self.read().protective_stop
+
+    @abc.abstractmethod
+    def at_target(self, tol: float = 1e-5) -> bool:
+        """Whether the last ``send_pose`` target has been reached (True after a twist command)."""
 
     @abc.abstractmethod
     def send_pose(self, T_W_E: NDArray[np.float64]) -> None:
@@ -126,18 +159,28 @@ class WrenchSensor(Device):
 
 
 @dataclass(frozen=True)
-class TactileReading:
-    """What one RoTip senses. ``depth`` is the membrane indentation (m) per image pixel
-    (on a grid of ``stride`` pixels), ``object_id`` which object indents it (-1: none)."""
+class TactileFrame:
+    """What one RoTip gives: its camera's RGB image, when it was taken, and where the camera
+    was (the tip's spin angle and ``T_E_C``, the camera in the end-effector frame, which
+    follows the gripper width and the spin). Nothing else: no depth, ids or force."""
 
-    depth: NDArray[np.float32]
-    object_id: NDArray[np.int16]
-    stride: int
-    force: NDArray[np.float64]  # total contact force on the tip, end-effector frame
-    spin: float  # tip angle (rad) when read
-    T_E_C: NDArray[np.float64]  # the sensor camera in the end-effector frame when read (mount, gripper width, spin)
+    image: NDArray[np.uint8]  # HxWx3, RGB
+    timestamp: float  # s, on the rig's clock
+    spin: float  # rad, unwrapped
+    T_E_C: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        im = self.image
+        if not isinstance(im, np.ndarray) or im.dtype != np.uint8 or im.ndim != 3 or im.shape[2] != 3:
+            raise InvalidInputError(f"tactile image must be a uint8 HxWx3 RGB array, got {getattr(im, 'dtype', type(im))} {getattr(im, 'shape', '')}")
+        if not np.isfinite(self.timestamp) or not np.isfinite(self.spin):
+            raise InvalidInputError(f"tactile frame timestamp and spin must be finite, got {self.timestamp}, {self.spin}")
+        if np.shape(self.T_E_C) != (4, 4) or not np.all(np.isfinite(self.T_E_C)):
+            raise InvalidInputError(f"T_E_C must be a finite 4x4 transform, got shape {np.shape(self.T_E_C)}")
 
 
 class TactileSensor(Device):
     @abc.abstractmethod
-    def read(self) -> TactileReading: ...
+    def read(self) -> TactileFrame | None:
+        """The newest frame (the same one until the camera delivers the next), or None when
+        none has arrived (a dropped stream)."""

@@ -132,25 +132,38 @@ def _merge_duplicates(c: NDArray[np.float64], radius: float) -> NDArray[np.float
     return np.array(out).reshape(-1, 2)
 
 
-def feed_counter(step: float, threshold: float, refind: bool = True) -> EdgeCounter:
-    """A counter for edge positions along the feed in metres on the tip (1-D: b = 0), tuned
-    on rendered feedings: one sheet's boxes lie within 2.5 mm, sheets are fed one at a time.
-    ``refind=False`` for a detector that never loses an edge inside the contact (the
-    simulator's sheet ids), where re-finding could only join two sheets' edges."""
+HELD_PAST_AXIS = 0.0015  # m an edge must be past the active tip's axis to count as held: a box leads the edge itself
+
+
+def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_AXIS) -> EdgeCounter:
+    """A counter for edge positions along the feed in metres from the active tip's axis
+    (``along_feed``; 1-D: b = 0), tuned on rendered feedings: one sheet's boxes lie within
+    2.5 mm, sheets are fed one at a time. ``step``: metres fed per frame. ``refind=False``
+    for a detector that never loses an edge inside the contact (the simulator's oracle),
+    where re-finding could only join two sheets' edges."""
     return EdgeCounter(direction=(1.0, 0.0), origin=(0.0, 0.0), threshold=threshold, match_px=0.003, merge_px=0.0025, max_missed=10, same_edge=0.0035, back_px=0.001, step=step, refind=refind)
 
 
-def feed_coordinates(model: RoTipModel, pixels: ArrayLike, spin: float, normal_C: ArrayLike = (0.0, 0.0, -1.0)) -> NDArray[np.float64]:
-    """Pixels of detected edges -> (a, b) metres in the pressed object's plane, unspun.
+def along_feed(model: RoTipModel, pixels: ArrayLike, feed_dir_C: ArrayLike) -> NDArray[np.float64]:
+    """Detected edges' pixels -> (N, 2) counter coordinates: metres along the feed from the
+    tip's spin axis (where the membrane point seen at each pixel lies), and 0.
 
-    The camera turns with the tip, so an edge's pixel moves with the spin as well as with
-    the feed; backprojecting onto the membrane and undoing the (known) motor angle leaves
-    only the feed, along a. ``normal_C`` is the object's normal in the unspun camera frame.
+    The one pixel -> feed mapping of the project. ``feed_dir_C``: the direction in which
+    fed sheets move, in the camera frame of the frame the pixels come from (the camera spins
+    with the tip, so this direction turns in the image as the tip rolls). Pixels that see
+    no membrane are dropped.
     """
     px = np.asarray(pixels, np.float64).reshape(-1, 2)
     if not len(px):
         return np.zeros((0, 2))
-    p = model.backproject(px).points - model.membrane.centre
+    d = unit_vector(feed_dir_C, "feed_dir_C")
+    bp = model.backproject(px)
+    p = bp.points[bp.valid] - model.membrane.centre
+    return np.column_stack([p @ d, np.zeros(len(p))])
+
+
+def feed_direction_C(normal_C: ArrayLike, spin: float) -> NDArray[np.float64]:
+    """The feed direction in the spun camera frame of a tip pressed on a plane with normal
+    ``normal_C`` (unspun camera frame) and rolling it along that plane's a-axis."""
     R = align(np.array([0.0, 0.0, 1.0]), unit_vector(normal_C, "normal_C"))
-    q = (p @ rotation_about("z", -spin)) @ R
-    return q[:, :2]
+    return rotation_about("z", -spin) @ R[:, 0]

@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from rotipbot.exceptions import InvalidInputError, RotipbotError
 from rotipbot.geometry import rotation_about, se3
 from rotipbot.sensor.calibration import load_calibration
-from rotipbot.sim.materials import Material, get_material
+from rotipbot.materials import Material, get_material
 
 MAX_SHEETS = 15  # what the stand holds
 TIP_VARIANTS = ("rotip", "rigid", "tacrot")
@@ -47,7 +47,8 @@ _BLOCK, _PASSIVE, _ACTIVE, _STAND = 1 << 20, 1 << 21, 1 << 22, 1 << 23
 BLOCK_BASE = 0.003  # m of block below the bottom sheet: the block never vanishes
 STAND_ORIGIN = np.array([0.45, 0.0, 0.0])
 CAMERA_OFFSET = np.array([0.0, 0.07, -0.1])  # RGB-D optical centre in E: translation only (paper Sec. III-B)
-MARKER_SIZE = 0.030  # m, the printed square with its white margin (the black square: 22.5 mm)
+MARKER_SIZE = 0.030  # m, the printed square with its white margin
+MARKER_LENGTH = 0.0225  # m, its black square (what ArUco measures)
 MARKER_POS_S = np.array([0.035, 0.0, 0.0])  # ArUco centre on the top sheet, corner frame  # corner of the stack in the world (UR5e base at the origin)
 GRIPPER_MASS = 0.925  # kg, Robotiq 2F-85
 GRIP_FORCE_RANGE = (20.0, 235.0)  # N, Robotiq 2F-85

@@ -7,6 +7,7 @@ as simulated time passes (``SimClock.sleep``), exactly as real devices act betwe
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -19,18 +20,21 @@ from rotipbot.geometry.checks import finite_array, transform
 from rotipbot.hardware.interfaces import (
     Arm,
     ArmState,
+    Clock,
     Gripper,
     GripperState,
     ProtectiveStopError,
     RGBDCamera,
     RGBDFrame,
-    TactileReading,
+    TactileFrame,
     TactileSensor,
     TipMotor,
     TipMotorState,
     WrenchSensor,
 )
 from rotipbot.sensor.synthetic import membrane_map
+from rotipbot.tactile.optics import load_optics
+from rotipbot.tactile.render import TactileRenderer
 from rotipbot.sim.cell import (
     GRIP_FORCE_RANGE,
     GRIP_OVERDRIVE,
@@ -40,8 +44,8 @@ from rotipbot.sim.cell import (
 )
 
 
-class SimClock:
-    """Time for controllers: sleeping advances the physics."""
+class SimClock(Clock):
+    """Simulated time: sleeping advances the physics."""
 
     def __init__(self, cell: SimCell) -> None:
         self.cell = cell
@@ -98,6 +102,11 @@ class SimArm(_SimDevice, Arm):
 
     def pose(self) -> NDArray[np.float64]:
         return self.cell.ee_pose()
+
+    @property
+    def target(self) -> NDArray[np.float64] | None:
+        """The pose the arm is moving to (None under a twist command)."""
+        return self._target
 
     def read(self) -> ArmState:
         self._require_connected()
@@ -353,66 +362,129 @@ class SimRGBDCamera(_SimDevice, RGBDCamera):
         return RGBDFrame(rgb=rgb, depth=depth, K=self.K)
 
 
-class SimTactileSensor(_SimDevice, TactileSensor):
-    """Per-pixel membrane indentation of one RoTip, from the sheets' geometry.
+@dataclass(frozen=True)
+class TactileTruth:
+    """The simulator's ground truth behind one tactile frame (never on a real sensor):
+    membrane indentation (m) and which object causes it (-1: none, -2: the stack block,
+    else the sheet's index) on a grid of ``stride`` pixels, and the tip's contact force."""
 
-    The tip's rigid capsule barely penetrates (its compliance is a joint), so the
-    indentation is measured against the *undeformed* membrane: the tip pose with the
-    compliance joint's deflection taken out, i.e. as the elastomer would be if it had not
-    yielded.
+    depth: NDArray[np.float32]
+    object_id: NDArray[np.int16]
+    stride: int
+    force_E: NDArray[np.float64]
+
+
+SMOOTHING_PASSES = 3  # corner-cutting passes: 8 points per 6 mm segment
+
+
+def smooth_polyline(poly: NDArray[np.float64], passes: int = SMOOTHING_PASSES) -> NDArray[np.float64]:
+    """A smooth sheet surface from its chain of rigid segments, by Chaikin's corner cutting
+    (a quadratic B-spline; the ends stay where they are). Unlike an interpolating spline it
+    never overshoots the joints, so sheets lying 0.1 mm apart never cross."""
+    p = np.asarray(poly, np.float64)
+    for _ in range(passes):
+        if len(p) < 3:
+            break
+        q = 0.75 * p[:-1] + 0.25 * p[1:]
+        r = 0.25 * p[:-1] + 0.75 * p[1:]
+        p = np.vstack([p[:1], np.column_stack([q, r]).reshape(-1, 3)[1:-1], p[-1:]])
+    return p
+
+
+class SimTactileSensor(_SimDevice, TactileSensor):
+    """One RoTip: its camera image, rendered from the sheets' geometry at 30 Hz of simulated
+    time, with the rotational blur of the tip's actual spin rate.
+
+    The indentation is measured against the *undeformed* membrane (the tip pose with the
+    compliance joint's deflection taken out: the tip's rigid capsule barely penetrates), on
+    a grid of ``stride`` pixels against a smooth surface through each sheet's joints, and
+    the renderer's elastomer smoothing rounds it further. ``truth(frame)`` is the side
+    channel to the ground truth behind a frame, for scoring and the labelled oracle.
     """
 
-    def __init__(self, cell: SimCell, finger: str, stride: int = 4) -> None:
+    RATE = 30.0  # Hz
+    KEEP = 4  # frames whose truth stays reachable
+
+    def __init__(self, cell: SimCell, finger: str, stride: int = 2, seed: int = 0) -> None:
         super().__init__(cell)
         self.finger = finger
         self.stride = stride
         model = cell.sensor_model
         pts, valid = membrane_map(model)
-        self._pts = pts[::stride, ::stride]
         self._valid = valid[::stride, ::stride]
-        self._tip_frame_pts = (self._pts[self._valid] - model.membrane.centre)
+        self._tip_frame_pts = pts[::stride, ::stride][self._valid] - model.membrane.centre
+        self.renderer = TactileRenderer(model, load_optics(model.name))
+        self.rng = np.random.default_rng(seed)
         m = cell.model
         self._finger_body = m.body(f"finger_{finger}").id
         self._roll_q = m.jnt_qposadr[cell.roll_joint[finger]]
+        self._roll_v = m.jnt_dofadr[cell.roll_joint[finger]]
+        self._tick = -1
+        self._recent: list[tuple[TactileFrame, TactileTruth]] = []
+        self.listeners: list[Callable[[TactileFrame, TactileTruth], None]] = []  # each new frame with its truth (dataset recording)
 
     def _undeformed_pose(self) -> NDArray[np.float64]:
         d = self.cell.data
         T_W_F = se3.make(d.xmat[self._finger_body].reshape(3, 3), d.xpos[self._finger_body])
         return T_W_F @ se3.make(rotation_about("z", float(d.qpos[self._roll_q])))
 
-    def read(self) -> TactileReading:
-        self._require_connected()
+    def indentation(self, T_W_tip: NDArray[np.float64]) -> tuple[NDArray[np.float32], NDArray[np.int16]]:
         cell = self.cell
-        T = self._undeformed_pose()
-        p_S = cell.to_stand(self._tip_frame_pts @ T[:3, :3].T + T[:3, 3])
-        surface = np.full(len(p_S), -np.inf)
-        owner = np.full(len(p_S), -1, dtype=np.int16)
-        lay = cell.layout
+        p_S = cell.to_stand(self._tip_frame_pts @ T_W_tip[:3, :3].T + T_W_tip[:3, 3])
         h = cell.material.thickness
-        block_top = cell.block_top()
-        lateral = np.abs(p_S[:, 1])
+        sheets = [(i, smooth_polyline(cell.sheet_polyline(i))) for i in cell.sheets_touching(self.finger)]
+        z_max = max([cell.block_top(), *(float(poly[:, 2].max()) + h for _, poly in sheets)])
+        near = np.flatnonzero(p_S[:, 2] < z_max)  # only the membrane's lowest part can touch anything
+        q = p_S[near]
+        surface = np.full(len(q), -np.inf)
+        owner = np.full(len(q), -1, dtype=np.int16)
+        lateral = np.abs(q[:, 1])
         on_block = lateral < 0.16
-        surface[on_block] = block_top
+        surface[on_block] = cell.block_top()
         owner[on_block] = -2
-        mid = cell.cfg.segment / 2
-        for i in cell.sheets_touching(self.finger):
-            poly = cell.sheet_polyline(i)
-            inside = (p_S[:, 0] >= poly[0, 0]) & (p_S[:, 0] <= poly[-1, 0])
+        lay, mid = cell.layout, cell.cfg.segment / 2
+        for i, poly in sheets:
+            joints = cell.sheet_polyline(i)
+            inside = (q[:, 0] >= poly[0, 0]) & (q[:, 0] <= poly[-1, 0])
             # the width travels with the material: a corner's V-shaped edges move with the sheet
-            w = np.interp(p_S[:, 0], poly[:-1, 0] + mid, lay.widths)
+            w = np.interp(q[:, 0], joints[:-1, 0] + mid, lay.widths)
             inside &= lateral <= w / 2
-            z = np.interp(p_S[:, 0], poly[:, 0], poly[:, 2]) + h / 2
+            z = np.interp(q[:, 0], poly[:, 0], poly[:, 2]) + h / 2
             top = inside & (z > surface)
             surface[top] = z[top]
             owner[top] = i
-        depth = np.clip(surface - p_S[:, 2], 0.0, None)
-        owner[depth <= 0] = -1
-        shape = self._valid.shape
-        dmap = np.zeros(shape, np.float32)
-        omap = np.full(shape, -1, np.int16)
+        depth = np.zeros(len(p_S))
+        ids = np.full(len(p_S), -1, dtype=np.int16)
+        depth[near] = np.clip(surface - q[:, 2], 0.0, None)
+        ids[near] = np.where(depth[near] > 0, owner, -1)
+        dmap = np.zeros(self._valid.shape, np.float32)
+        omap = np.full(self._valid.shape, -1, np.int16)
         dmap[self._valid] = depth
-        omap[self._valid] = owner
-        f_W = cell.tip_contact_force(self.finger)
-        R_W_E = cell.ee_pose()[:3, :3]
+        omap[self._valid] = ids
+        return dmap, omap
+
+    def read(self) -> TactileFrame:
+        self._require_connected()
+        cell = self.cell
+        tick = int(math.floor(cell.time * self.RATE + 1e-9))
+        if tick == self._tick:
+            return self._recent[-1][0]
+        self._tick = tick
+        T = self._undeformed_pose()
+        depth, ids = self.indentation(T)
+        spin_rate = float(cell.data.qvel[self._roll_v])
+        image = self.renderer.render(depth, spin_rate=spin_rate, exposure=1.0 / self.RATE, rng=self.rng).image
         T_E_C = se3.inverse(cell.ee_pose()) @ T @ se3.make(p=-cell.sensor_model.membrane.centre)
-        return TactileReading(depth=dmap, object_id=omap, stride=self.stride, force=R_W_E.T @ f_W, spin=float(cell.data.qpos[self._roll_q]), T_E_C=T_E_C)
+        frame = TactileFrame(image=image, timestamp=cell.time, spin=float(cell.data.qpos[self._roll_q]), T_E_C=T_E_C)
+        truth = TactileTruth(depth, ids, self.stride, cell.ee_pose()[:3, :3].T @ cell.tip_contact_force(self.finger))
+        self._recent = [*self._recent[-(self.KEEP - 1):], (frame, truth)]
+        for fn in self.listeners:
+            fn(frame, truth)
+        return frame
+
+    def truth(self, frame: TactileFrame) -> TactileTruth:
+        """Ground truth behind one of this sensor's recent frames (simulation only)."""
+        for f, t in self._recent:
+            if f is frame:
+                return t
+        raise KeyError("not one of this sensor's last frames")

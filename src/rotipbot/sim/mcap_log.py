@@ -84,7 +84,7 @@ class McapLog:
 
 def episode_logger(log: McapLog, rig: Any, rate_hz: float = 30.0):
     """A per-step hook that logs the rig's streams at ``rate_hz``: arm pose and commanded
-    target, wrist wrench, gripper, tip angles and speeds, both tactile maps."""
+    target, wrist wrench, gripper, tip angles and speeds, both tips' tactile images."""
     state = {"next": 0.0}
 
     def hook(cell: Any) -> None:
@@ -93,7 +93,7 @@ def episode_logger(log: McapLog, rig: Any, rate_hz: float = 30.0):
         state["next"] += 1.0 / rate_hz
         t = cell.time
         log.pose("/arm/pose", t, rig.arm.pose())
-        target = getattr(rig.arm, "_target", None)
+        target = rig.arm.target
         if target is not None:
             log.pose("/arm/command", t, target)
         log.write("/wrench", t, {"force_torque": [float(x) for x in rig.wrench.read()]})
@@ -102,8 +102,8 @@ def episode_logger(log: McapLog, rig: Any, rate_hz: float = 30.0):
         for name in ("active", "passive"):
             m = rig.motors[name].read()
             log.write(f"/tip/{name}/motor", t, {k: float(v) for k, v in vars(m).items() if isinstance(v, (int, float))})
-            r = rig.tactile[name].read()
-            log.depth_image(f"/tactile/{name}/depth", t, r.depth)
-            log.write(f"/tactile/{name}/force", t, {"force_E": [float(x) for x in r.force], "contact_px": int((r.depth > 1e-5).sum())})
+            f = rig.tactile[name].read()
+            if f is not None:
+                log.png(f"/tactile/{name}/image", f.timestamp, f.image)
 
     return hook

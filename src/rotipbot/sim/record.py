@@ -36,11 +36,11 @@ def record_press_and_roll(cfg: CellConfig, out: Path, roll_time: float = 4.0, ca
         renderer.close()
         fed, edges = rig.cell.sheets_between_fingers(), [rig.cell.edge_x(i) for i in range(cfg.n_sheets)]
         rig.close()
-    write_atomic(out, lambda p: _write_video(frames, p, out.suffix.lower()))
+    write_atomic(out, lambda p: write_video(frames, p, out.suffix.lower()))
     return {"frames": len(frames), "sheets_fed": fed, "top_edge_travel_mm": edges[-1] * 1e3}
 
 
-def _write_video(frames: list[np.ndarray], path: Path, kind: str) -> None:
+def write_video(frames: list[np.ndarray], path: Path, kind: str) -> None:
     if kind == ".gif":
         from PIL import Image
 

@@ -3,39 +3,39 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from rotipbot.geometry import rotation_about, se3
-from rotipbot.sim.cell import CAMERA_OFFSET, HALF_SPACING, CellConfig, SimCell
+from rotipbot.hardware.rig import Rig, RigCalibration
+from rotipbot.sim.cell import CAMERA_OFFSET, HALF_SPACING, MARKER_LENGTH, CellConfig, SimCell
 from rotipbot.sim.devices import (
     SimArm,
     SimClock,
     SimGripper,
+    SimRGBDCamera,
     SimTactileSensor,
     SimTipMotor,
     SimWrenchSensor,
 )
 
+ACTIVE_OFFSET = 0.015  # m from the corner to the active tip along the bisector, where the fingers meet the stack
 
-@dataclass
-class SimRig:
-    """A cell with its devices connected, as a controller would receive them."""
+
+@dataclass(kw_only=True)
+class SimRig(Rig):
+    """A simulated cell's devices, connected, as the strategy receives a real cell's; the
+    cell itself (``cell``) is for scoring, scripted scenes and fault injection only."""
 
     cell: SimCell
-    clock: SimClock
-    arm: SimArm
-    gripper: SimGripper
-    motors: dict[str, SimTipMotor]
-    wrench: SimWrenchSensor
-    tactile: dict[str, SimTactileSensor] = field(default_factory=dict)
+    tactile: dict[str, SimTactileSensor]  # type: ignore[assignment]
 
     @classmethod
-    def create(cls, cfg: CellConfig = CellConfig(), active_tactile_stride: int = 4) -> SimRig:
-        """``active_tactile_stride``: the pixel grid of the active tip's indentation map (1 for
-        learned perception, which needs full-resolution edges)."""
+    def create(cls, cfg: CellConfig = CellConfig(), tactile_stride: int = 2) -> SimRig:
+        """``tactile_stride``: the pixel grid on which the tips' indentation is computed
+        before the renderer draws the full-resolution image."""
         cell = SimCell(cfg)
         rig = cls(
             cell=cell,
@@ -44,14 +44,32 @@ class SimRig:
             gripper=SimGripper(cell),
             motors={n: SimTipMotor(cell, n) for n in ("active", "passive")},
             wrench=SimWrenchSensor(cell, seed=cfg.seed),
-            tactile={"active": SimTactileSensor(cell, "active", stride=active_tactile_stride), "passive": SimTactileSensor(cell, "passive")},
+            tactile={n: SimTactileSensor(cell, n, stride=tactile_stride, seed=cfg.seed + k) for k, n in enumerate(("active", "passive"))},
+            camera=SimRGBDCamera(cell, seed=cfg.seed),
+            calibration=sim_calibration(cell),
         )
-        for d in (rig.arm, rig.gripper, rig.wrench, *rig.motors.values(), *rig.tactile.values()):
+        for d in (rig.arm, rig.gripper, rig.wrench, rig.camera, *rig.motors.values(), *rig.tactile.values()):
             d.connect()
         return rig
 
     def close(self) -> None:
+        self.camera.disconnect()
         self.cell.close()
+
+
+def sim_calibration(cell: SimCell) -> RigCalibration:
+    """The simulated cell's constants, as a lab would measure them on its robot: the wrist
+    camera's mount, the fingers' mounts and spacing, the marker and where the fingers should
+    meet the stack relative to it."""
+    marker_S = cell.to_stand(cell.data.site("marker").xpos[None])[0]
+    T_M_T = se3.inverse(se3.make(p=marker_S)) @ cell.T_S_W @ press_pose(cell, ACTIVE_OFFSET, 0.0, clearance=0.0)
+    T_E_W = se3.inverse(cell.ee_pose())
+    fingers = {}
+    for n in ("active", "passive"):
+        b = cell.model.body(f"finger_{n}").id
+        fingers[n] = T_E_W @ se3.make(cell.data.xmat[b].reshape(3, 3), cell.data.xpos[b])
+    return RigCalibration(T_E_camera=se3.make(p=CAMERA_OFFSET), finger_spacing=2 * HALF_SPACING, T_E_finger=fingers,
+                          marker_length=MARKER_LENGTH, T_M_T=T_M_T, tactile_sensor=cell.cfg.sensor)
 
 
 def stack_top(cell: SimCell) -> float:

@@ -24,7 +24,7 @@ from rotipbot._atomic import write_json
 from rotipbot.geometry import rotation_about
 from rotipbot.perception.edges import CROP, contact_centre, crop_window
 from rotipbot.sensor.model import RoTipModel
-from rotipbot.sim.materials import get_material
+from rotipbot.materials import get_material
 from rotipbot.tactile import scenes
 from rotipbot.tactile.optics import Optics
 from rotipbot.tactile.render import Box, TactileRenderer

@@ -50,7 +50,7 @@ class Box:
 
 
 @dataclass(frozen=True)
-class TactileFrame:
+class RenderedFrame:
     image: NDArray[np.uint8]  # HxWx3, RGB
     mask: NDArray[np.bool_]  # ground-truth contact
     boxes: tuple[Box, ...]
@@ -128,7 +128,7 @@ class TactileRenderer:
         spin_rate: float = 0.0,
         exposure: float = 1.0 / 30.0,
         rng: np.random.Generator | None = None,
-    ) -> TactileFrame:
+    ) -> RenderedFrame:
         """Tactile image of an indentation map (full resolution or a coarser grid of the same aspect)."""
         d = np.asarray(depth)
         if d.ndim != 2 or not np.issubdtype(d.dtype, np.floating) or not np.all(np.isfinite(d)):
@@ -165,7 +165,7 @@ class TactileRenderer:
             img += cv2.resize(noise, (w, h), interpolation=cv2.INTER_NEAREST)
         image = np.clip(img, 0, 255).astype(np.uint8)
         boxes = () if object_id is None else sheet_boxes(self._full_res(np.asarray(object_id, np.int16), cv2.INTER_NEAREST), mask)
-        return TactileFrame(image=image, mask=mask, boxes=boxes)
+        return RenderedFrame(image=image, mask=mask, boxes=boxes)
 
 
 def sheet_boxes(object_id: NDArray[np.integer], mask: NDArray[np.bool_], min_pixels: int = 30) -> tuple[Box, ...]:

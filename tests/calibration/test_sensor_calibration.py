@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rotipbot.exceptions import CalibrationDataError
-from rotipbot.sensor.calibrate import (
+from rotipbot.calibration.sensor import (
     calibrate_intrinsics,
     calibrate_offsets,
     load_offset_data,

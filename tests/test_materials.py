@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from rotipbot.exceptions import InvalidInputError
-from rotipbot.sim.materials import get_material
+from rotipbot.materials import get_material
 
 
 def test_flat_sheet_bending_rigidity_is_the_plate_formula():
