@@ -351,7 +351,13 @@ def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, ba
             raise InvalidInputError(f"no stored episodes of bench {name} in {out / 'episodes'}")
     results = system.run_jobs(jobs, out, workers, progress=_progress(f"{name}: {len(jobs)} episodes"), backend=backend)
     summary = getattr(system, f"summarise_{name}")(jobs, results)
-    summary.update(quick=quick, seed=seed, perception=perception, wall_s=sum(r.get("wall_s", 0.0) for r in results), episodes_stored=len(jobs), episodes_total=n_jobs)
+    if name == "perception" and not stored:
+        from rotipbot.experiments.perception_cost import perception_cost
+
+        summary["cost"] = perception_cost()
+    from rotipbot.experiments.provenance import environment
+
+    summary.update(environment=environment(), quick=quick, seed=seed, perception=perception, wall_s=sum(r.get("wall_s", 0.0) for r in results), episodes_stored=len(jobs), episodes_total=n_jobs)
     write_json(out / f"{name}.json", summary)
     getattr(system, f"plot_{name}")(summary, out / f"{name}.png")
     console.print(system.markdown_report({name: summary}))

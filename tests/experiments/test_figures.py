@@ -24,7 +24,8 @@ def test_grouped_bars_draw_each_value_and_its_reference():
 
 
 def _res(grasped, target):
-    return {"success_rate": 1 - abs(grasped - target) / target, "ppm": 12.0, "counted": target, "grasped": grasped, "target": target, "aborted": None, "one_finger": True, "two_finger": grasped == target}
+    return {"success_rate": 1 - abs(grasped - target) / target, "ppm": 12.0, "counted": target, "grasped": grasped, "target": target, "aborted": None, "one_finger": True, "two_finger": grasped == target,
+            "fed_at_s": [0.0] * grasped, "wall_s": 2.0, "robot_time_s": 1.0}
 
 
 @pytest.mark.parametrize("name", ["contact", "grasp", "ablation", "fabrics", "perception"])

@@ -11,7 +11,7 @@ JOBS = [("contact", ("vision", 3, 5.0)), ("contact", ("vision+force+tactile", 3,
 
 
 def _strip(rs):
-    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rs]
+    return [{k: v for k, v in r.items() if k not in ("wall_s", "environment")} for r in rs]  # how long and where it ran may differ
 
 
 def test_resume_and_local_workers_give_identical_results(tmp_path):

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from rotipbot._atomic import write_atomic, write_json
+from rotipbot.experiments.provenance import environment
 from rotipbot.sim.devices import render_view
 from rotipbot.sim.episode import EpisodeConfig, run_sim_episode
 from rotipbot.sim.record import write_video
@@ -56,6 +57,7 @@ def run_demo(out: Path, cfg: EpisodeConfig | None = None, on_event: Callable[[di
         files["log"] = str(out / "episode.mcap")
     files["rig_calibration"] = str(rig.calibration.save(out / "rig.json"))
     res["files"] = files
+    res["environment"] = environment()
     write_json(out / "episode.json", res)
     lines = [
         "# RoTipBot demo episode (simulation)", "",
@@ -66,6 +68,7 @@ def run_demo(out: Path, cfg: EpisodeConfig | None = None, on_event: Callable[[di
         f"- counted {res['counted']}, grasped {res['grasped']} (ground truth): SR {res['success_rate']:.2f}",
         f"- robot time {res['robot_time_s']:.1f} s -> {res['ppm']:.1f} pages per minute; wall time {res['wall_s']:.1f} s",
         f"- count times (s into feeding): {', '.join(f'{t:.2f}' for t in res['count_at_s'])}", "",
+        f"- produced with rotipbot {res['environment']['versions']['rotipbot']} (commit {res['environment']['commit']}), MuJoCo {res['environment']['versions']['mujoco']}, onnxruntime {res['environment']['versions']['onnxruntime']}, on {res['environment']['machine']}, {res['environment']['time']}", "",
         "| t (s) | phase | event |", "|---|---|---|",
         *[f"| {e['t']:.2f} | {e['phase']} | {e['what']} |" for e in res["events"]],
     ]

@@ -27,6 +27,7 @@ import numpy as np
 from rotipbot._atomic import write_json
 from rotipbot.control.episode import Strategy
 from rotipbot.exceptions import RotipbotError
+from rotipbot.experiments.provenance import environment
 from rotipbot.experiments.figures import bar_figure, grouped_bars, pyplot, save_figure
 from rotipbot.control.baselines import CONTACT_METHODS
 from rotipbot.sim.episode import DEFAULT_PERCEPTION, PERCEPTIONS, EpisodeConfig, run_contact_trial, run_sim_episode
@@ -63,6 +64,7 @@ def _run_one(job: tuple[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     res = run_sim_episode(cfg) if kind == "episode" else run_contact_trial(*cfg)
     res.setdefault("wall_s", time.perf_counter() - t0)  # episodes time themselves; trials are timed here
+    res["environment"] = environment()
     return res
 
 
@@ -120,6 +122,11 @@ def _mean(xs: list[float]) -> float:
     return float(np.mean(xs)) if xs else float("nan")
 
 
+def _abort_kind(aborted: dict[str, str]) -> str:
+    """An abort's reason with its numbers left out, so that like aborts are counted together."""
+    return re.sub(r"\d+(\.\d+)?", "#", aborted["reason"])
+
+
 def _outcomes(results: list[dict[str, Any]]) -> dict[str, Any]:
     """Why an SR is below 1: the share of exact grasps; the finished episodes that closed on
     more or fewer sheets than the target, and those whose count ran ahead of the sheets the
@@ -130,7 +137,7 @@ def _outcomes(results: list[dict[str, Any]]) -> dict[str, Any]:
         "over": sum(r["grasped"] > r["target"] for r in done),
         "under": sum(r["grasped"] < r["target"] for r in done),
         "counted_ahead": sum(r["counted"] > r["grasped"] for r in done),
-        "abort_kinds": dict(Counter(re.sub(r"\d+(\.\d+)?", "#", r["aborted"]["reason"]) for r in results if r["aborted"]).most_common()),
+        "abort_kinds": dict(Counter(_abort_kind(r["aborted"]) for r in results if r["aborted"]).most_common()),
     }
 
 
@@ -408,7 +415,19 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
         lines += ["## Learned perception in the loop: SR / exact grasps / PPM", "", "| perception | printer | coated | plastic |", "|---|---|---|---|"]
         for m, by in sections["perception"]["perception"].items():
             lines.append(f"| {m} | " + " | ".join("-" if mat not in by else f"{by[mat]['sr']:.2f} / {by[mat]['exact']:.2f} / {by[mat]['ppm']:.1f}" for mat in ("printer", "coated", "plastic")) + " |")
-        lines += ["", f"target {sections['perception']['target']} sheets per episode; not in the paper (its perception is the real sensor's).", ""]
+        lines += ["", f"target {sections['perception']['target']} sheets per episode; not in the paper (its perception is the real sensor's).", "",
+                  "| perception | material | sheets fed (truth) | counted | grasped | why it missed | wall s per robot s |", "|---|---|---|---|---|---|---|"]
+        for m, by in sections["perception"]["perception"].items():
+            for mat, c in by.items():
+                why = "; ".join(f"{n} x {k}" for k, n in Counter(_abort_kind(a) for a in c["aborts"]).items()) or "-"
+                lines.append(f"| {m} | {mat} | {c['fed']} | {c['counted']} | {c['grasped']} | {why} | {c['wall_per_robot_s']:.1f} |")
+        lines.append("")
+        cost = sections["perception"].get("cost")
+        if cost:
+            lines += ["Per pair of frames (both tips), median over a simulated feeding:", "", "| stage | ms |", "|---|---|"]
+            lines += [f"| {k} | {v:.1f} |" for k, v in cost["median_ms"].items()]
+            lines += [f"| learned perception (segment + detect + count) | {cost['perception_ms']:.1f} (budget {cost['budget_ms']:.1f} at 30 Hz) |",
+                      f"| with the simulated sensor's rendering | {cost['with_render_ms']:.1f} |", ""]
     if "ablation" in sections:
         lines += ["## Ablation (Table VI)", "", "| variant | SR | paper SR | episodes | " + _OUTCOME_HEAD, "|---|---|---|---|" + "---|" * 5]
         for m, r in sections["ablation"]["variants"].items():
@@ -421,6 +440,13 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
         lines += [f"| {n} | {r['episodes_stored']} of {r['episodes_total']} | {r['wall_s']:.0f} |" for n, r in timed.items()]
         if len(timed) > 1:
             lines.append(f"| all | {sum(r['episodes_stored'] for r in timed.values())} of {sum(r['episodes_total'] for r in timed.values())} | {sum(r['wall_s'] for r in timed.values()):.0f} |")
+        lines.append("")
+    made = {n: r for n, r in sections.items() if "environment" in r}
+    if made:
+        lines += ["## Produced with", "", "| bench | perception | commit | rotipbot | MuJoCo | onnxruntime | machine | time |", "|---|---|---|---|---|---|---|---|"]
+        for n, r in made.items():
+            e, v = r["environment"], r["environment"]["versions"]
+            lines.append(f"| {n} | {r.get('perception', '-')} | {e['commit']} | {v['rotipbot']} | {v['mujoco']} | {v['onnxruntime']} | {e['machine']} | {e['time']} |")
         lines.append("")
     return "\n".join(lines) + "\n"
 

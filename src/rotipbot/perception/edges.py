@@ -174,9 +174,68 @@ def _offline_env(workdir: Path) -> None:
     os.environ.update({"YOLO_CONFIG_DIR": str(cfg), "YOLO_OFFLINE": "1", "YOLO_AUTOINSTALL": "False", "YOLO_VERBOSE": "True"})
 
 
+def yolo_from_onnx(onnx_path: Path, out: Path, calibration_images: list[Path]) -> Path:
+    """A trainable YOLO11n checkpoint (``.pt``) that computes what a shipped detector's ONNX
+    file computes, so that a detector can be fine-tuned when only its ONNX file was kept.
+
+    The export fused each convolution with its batch norm; here every fused convolution is
+    split again into the convolution and a batch norm whose statistics are measured on
+    ``calibration_images`` and whose affine part undoes them: in eval mode the network is
+    the exported one, in training mode (batch statistics) it starts close to it.
+    """
+    import onnx
+    import torch
+    from onnx import numpy_helper
+    from ultralytics import YOLO
+    from ultralytics.nn.modules.conv import Conv
+    from ultralytics.nn.tasks import DetectionModel
+
+    weights = {i.name: torch.from_numpy(numpy_helper.to_array(i).copy()) for i in onnx.load(str(onnx_path)).graph.initializer}
+    model = DetectionModel("yolo11n.yaml", nc=len(CLASSES), verbose=False)
+    model.names = dict(enumerate(CLASSES))
+    convs = {n: m for n, m in model.named_modules() if isinstance(m, Conv)}
+    state = model.state_dict()
+    with torch.no_grad():
+        for name, tensor in weights.items():
+            owner = name.rsplit(".", 2)[0]
+            if owner in convs:  # a fused Conv+BN: weight and bias
+                conv = convs[owner]
+                if name.endswith("conv.weight"):
+                    conv.conv.weight.copy_(tensor)
+                else:
+                    conv.bn.weight.fill_(1.0)
+                    conv.bn.bias.copy_(tensor)
+                    conv.bn.running_mean.zero_()
+                    conv.bn.running_var.fill_(1.0 - conv.bn.eps)
+            elif name in state:
+                state[name].copy_(tensor)
+            else:
+                raise RotipbotError(f"{onnx_path}: initializer {name} has no place in YOLO11n")
+        # measure each batch norm's input on real frames, then make it normalise and restore them
+        stats: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+        hooks = [c.bn.register_forward_hook(lambda mod, inp, _o, n=n: stats.__setitem__(n, (inp[0].mean((0, 2, 3)), inp[0].var((0, 2, 3))))) for n, c in convs.items()]
+        batch = torch.cat([torch.from_numpy(letterbox(cv2.imread(str(p))[:, :, ::-1].copy(), 320)[0]) for p in calibration_images])
+        model.eval()
+        model(batch)
+        for h in hooks:
+            h.remove()
+        for n, c in convs.items():
+            mean, var = stats[n]
+            c.bn.running_mean.copy_(mean)
+            c.bn.running_var.copy_(var)
+            c.bn.bias.copy_(c.bn.bias + mean)
+            c.bn.weight.copy_(torch.sqrt(var + c.bn.eps))
+    yolo = YOLO("yolo11n.yaml")
+    yolo.model = model
+    out.parent.mkdir(parents=True, exist_ok=True)
+    yolo.save(str(out))
+    return out
+
+
 def train_edges(data: Path, out: Path, epochs: int = 30, imgsz: int = 320, batch: int = 16, seed: int = 0, workdir: Path = Path("results/train/edges"), fraction: float = 1.0, init: Path | None = None) -> dict[str, Any]:
     """Train YOLO11n from ``yolo11n.yaml`` (no pretrained weights) or go on from the weights
-    of an earlier run of this command (``init``, a ``.pt``), export ONNX + card."""
+    of an earlier run of this command (``init``: its ``.pt``, or a detector's ``.onnx``
+    such as the shipped one), export ONNX + card."""
     if not (data / "data.yaml").is_file():
         raise RotipbotError(f"no YOLO dataset at {data}: write one with `rotipbot data edges`")
     workdir = workdir.resolve()
@@ -190,7 +249,10 @@ def train_edges(data: Path, out: Path, epochs: int = 30, imgsz: int = 320, batch
         if not init.is_file():
             raise RotipbotError(f"no weights at {init} to go on from")
         start = workdir / "init.pt"  # the run folder is rewritten while training
-        shutil.copy(init, start)
+        if init.suffix == ".onnx":  # a shipped detector: rebuilt as a trainable checkpoint
+            yolo_from_onnx(init, start, sorted((data / "images" / "train").glob("*.png"))[::25][:32])
+        else:
+            shutil.copy(init, start)
         model = YOLO(str(start))
     else:
         model = YOLO("yolo11n.yaml")

@@ -60,8 +60,10 @@ class SimRig(Rig):
 def sim_calibration(cell: SimCell) -> RigCalibration:
     """The simulated cell's constants, as a lab would measure them on its robot: the wrist
     camera's mount, the fingers' mounts and spacing, the marker and where the fingers should
-    meet the stack relative to it."""
-    marker_S = cell.to_stand(cell.data.site("marker").xpos[None])[0]
+    meet the stack relative to it (a scene without a printed marker, away from the corner,
+    measures from the stack's corner frame instead)."""
+    has_marker = "marker" in [cell.model.site(i).name for i in range(cell.model.nsite)]
+    marker_S = cell.to_stand(cell.data.site("marker").xpos[None])[0] if has_marker else np.zeros(3)
     T_M_T = se3.inverse(se3.make(p=marker_S)) @ cell.T_S_W @ press_pose(cell, ACTIVE_OFFSET, 0.0, clearance=0.0)
     T_E_W = se3.inverse(cell.ee_pose())
     fingers = {}
