@@ -189,6 +189,21 @@ def sim_record(
     console.print(f"wrote {out}: {info['frames']} frames; top sheet's corner moved {info['top_edge_travel_mm']:.1f} mm, {info['sheets_fed']} sheets fed")
 
 
+@sim.command("tactile-strip")
+def sim_tactile_strip(
+    out: Annotated[Path, typer.Option("--out", "-o", help="PNG to write.")] = Path("results/tactile_before_after.png"),
+    material: str = "printer",
+    sheets: int = 6,
+    seed: int = 0,
+) -> None:
+    """The active tip's image while feeding: rigid segments on a 4-px grid (top) vs the smooth sheet surface the sensor renders (bottom)."""
+    from rotipbot.sim.cell import CellConfig
+    from rotipbot.sim.record import tactile_before_after
+
+    info = _run(lambda: tactile_before_after(CellConfig(material=material, n_sheets=sheets, seed=seed), out))
+    console.print(f"wrote {out}: {info['frames']} moments")
+
+
 @train.command("segmentation")
 def train_segmentation_cmd(
     data_dir: Annotated[Path, typer.Option("--data", help="Dataset from `rotipbot data segmentation`.")] = Path("results/data/segmentation"),
@@ -218,7 +233,7 @@ def train_edges_cmd(
     imgsz: int = 320,
     batch: int = 16,
     fraction: Annotated[float, typer.Option(help="Fraction of the training images to use.")] = 1.0,
-    init: Annotated[Path | None, typer.Option(help="Go on from these weights (a .pt of an earlier run) instead of from scratch.")] = None,
+    init: Annotated[Path | None, typer.Option(help="Go on from these weights (a .pt of an earlier run, or a detector's .onnx such as the shipped one) instead of from scratch.")] = None,
     workdir: Annotated[Path, typer.Option(help="Where ultralytics writes the run (weights/last.pt, results.csv).")] = Path("results/train/edges"),
     seed: int = 0,
 ) -> None:

@@ -405,10 +405,10 @@ class SimTactileSensor(_SimDevice, TactileSensor):
     RATE = 30.0  # Hz
     KEEP = 4  # frames whose truth stays reachable
 
-    def __init__(self, cell: SimCell, finger: str, stride: int = 2, seed: int = 0) -> None:
+    def __init__(self, cell: SimCell, finger: str, stride: int = 2, seed: int = 0, smoothing_passes: int = SMOOTHING_PASSES) -> None:
         super().__init__(cell)
         self.finger = finger
-        self.stride = stride
+        self.stride, self.smoothing_passes = stride, smoothing_passes
         model = cell.sensor_model
         pts, valid = membrane_map(model)
         self._valid = valid[::stride, ::stride]
@@ -432,7 +432,7 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         cell = self.cell
         p_S = cell.to_stand(self._tip_frame_pts @ T_W_tip[:3, :3].T + T_W_tip[:3, 3])
         h = cell.material.thickness
-        sheets = [(i, smooth_polyline(cell.sheet_polyline(i))) for i in cell.sheets_touching(self.finger)]
+        sheets = [(i, smooth_polyline(cell.sheet_polyline(i), self.smoothing_passes)) for i in cell.sheets_touching(self.finger)]
         z_max = max([cell.block_top(), *(float(poly[:, 2].max()) + h for _, poly in sheets)])
         near = np.flatnonzero(p_S[:, 2] < z_max)  # only the membrane's lowest part can touch anything
         q = p_S[near]

@@ -40,6 +40,37 @@ def record_press_and_roll(cfg: CellConfig, out: Path, roll_time: float = 4.0, ca
     return {"frames": len(frames), "sheets_fed": fed, "top_edge_travel_mm": edges[-1] * 1e3}
 
 
+def tactile_before_after(cfg: CellConfig, out: Path, frames: int = 6, roll_time: float = 3.0) -> dict:
+    """The active tip's image while feeding, at the same moments, from two indentation
+    models: the rigid 6 mm segments on a 4-px grid (top row) and the smooth sheet surface
+    on a 2-px grid that the simulated sensor renders (bottom row)."""
+    import cv2
+
+    from rotipbot.sim.devices import SimTactileSensor
+
+    rig = SimRig.create(cfg)
+    coarse = SimTactileSensor(rig.cell, "active", stride=4, seed=cfg.seed, smoothing_passes=0)
+    coarse.connect()
+    shots: list[tuple[np.ndarray, np.ndarray]] = []
+    every = max(1, int(round(roll_time * 100 / frames)))
+    step = {"k": 0}
+
+    def grab(r: SimRig) -> None:
+        step["k"] += 1
+        if step["k"] % every == 0 and len(shots) < frames:
+            shots.append((coarse.read().image, r.tactile["active"].read().image))
+
+    try:
+        press(rig)
+        roll(rig, PressRoll(roll_time=roll_time), on_step=grab)
+    finally:
+        rig.close()
+    rows = [np.hstack([s[k][::2, ::2] for s in shots]) for k in (0, 1)]
+    png = cv2.imencode(".png", np.vstack(rows)[:, :, ::-1])[1].tobytes()
+    write_atomic(out, lambda p: Path(p).write_bytes(png))
+    return {"frames": len(shots)}
+
+
 def write_video(frames: list[np.ndarray], path: Path, kind: str) -> None:
     if kind == ".gif":
         from PIL import Image
