@@ -316,6 +316,8 @@ def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, An
         c = rows.setdefault(cfg.perception, {}).setdefault(cfg.material, {"sr": [], "exact": [], "ppm": [], "aborts": [], "fed": [], "counted": [], "grasped": [], "wall_s": [], "robot_s": []})
         for k, v in (("fed", len(res["fed_at_s"])), ("counted", res["counted"]), ("grasped", res["grasped"]), ("wall_s", res["wall_s"]), ("robot_s", res["robot_time_s"])):
             c[k].append(v)
+        if res.get("press"):  # pressed at all: the wrist's estimate against the tips' true normal force
+            c.setdefault("press_error_N", []).append(res["press"]["error_N"])
         c["sr"].append(res["success_rate"])
         c["exact"].append(float(res["grasped"] == cfg.target))
         c["ppm"].append(res["ppm"])
@@ -324,7 +326,8 @@ def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, An
     for by in rows.values():
         for mat, c in by.items():
             by[mat] = {"sr": _mean(c["sr"]), "exact": _mean(c["exact"]), "ppm": _mean(c["ppm"]), "episodes": len(c["sr"]), "aborts": c["aborts"],
-                       "fed": c["fed"], "counted": c["counted"], "grasped": c["grasped"], "wall_per_robot_s": sum(c["wall_s"]) / max(sum(c["robot_s"]), 1e-9)}
+                       "fed": c["fed"], "counted": c["counted"], "grasped": c["grasped"], "wall_per_robot_s": sum(c["wall_s"]) / max(sum(c["robot_s"]), 1e-9),
+                       "press_error_N": c.get("press_error_N", [])}
     return {"perception": rows, "target": jobs[0][1].target if jobs else None}
 
 
@@ -416,11 +419,13 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
         for m, by in sections["perception"]["perception"].items():
             lines.append(f"| {m} | " + " | ".join("-" if mat not in by else f"{by[mat]['sr']:.2f} / {by[mat]['exact']:.2f} / {by[mat]['ppm']:.1f}" for mat in ("printer", "coated", "plastic")) + " |")
         lines += ["", f"target {sections['perception']['target']} sheets per episode; not in the paper (its perception is the real sensor's).", "",
-                  "| perception | material | sheets fed (truth) | counted | grasped | why it missed | wall s per robot s |", "|---|---|---|---|---|---|---|"]
+                  "| perception | material | sheets fed (truth) | counted | grasped | why it missed | wall s per robot s | press: wrist - true (N) |", "|---|---|---|---|---|---|---|---|"]
         for m, by in sections["perception"]["perception"].items():
             for mat, c in by.items():
                 why = "; ".join(f"{n} x {k}" for k, n in Counter(_abort_kind(a) for a in c["aborts"]).items()) or "-"
-                lines.append(f"| {m} | {mat} | {c['fed']} | {c['counted']} | {c['grasped']} | {why} | {c['wall_per_robot_s']:.1f} |")
+                err = c["press_error_N"]
+                press = f"{np.mean(err):+.2f} +- {np.std(err):.2f} (max {np.max(np.abs(err)):.2f})" if err else "-"
+                lines.append(f"| {m} | {mat} | {c['fed']} | {c['counted']} | {c['grasped']} | {why} | {c['wall_per_robot_s']:.1f} | {press} |")
         lines.append("")
         cost = sections["perception"].get("cost")
         if cost:

@@ -75,46 +75,45 @@ def make_perception(name: str, rig: SimRig) -> TactilePerception:
     return _LEARNED["learned"]
 
 
-class _FaultyTactile(TactileSensor):
+class _Wrapped:
+    """A device around another one: its lifecycle is the inner device's."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+
+    def connect(self) -> None:
+        self.inner.connect()
+
+    def disconnect(self) -> None:
+        self.inner.disconnect()
+
+    @property
+    def is_connected(self) -> bool:
+        return bool(self.inner.is_connected)
+
+
+class _FaultyTactile(_Wrapped, TactileSensor):
     """A tactile sensor whose frames get lost (a USB hiccup) once ``enabled``: ``read()``
     returns None for a share of the frames."""
 
     def __init__(self, sensor: SimTactileSensor, share: float, seed: int) -> None:
-        self.sensor, self.share, self.enabled = sensor, share, False
+        super().__init__(sensor)
+        self.share, self.enabled = share, False
         self.rng = np.random.default_rng(seed)
 
-    def connect(self) -> None:
-        self.sensor.connect()
-
-    def disconnect(self) -> None:
-        self.sensor.disconnect()
-
-    @property
-    def is_connected(self) -> bool:
-        return self.sensor.is_connected
-
     def read(self) -> TactileFrame | None:
-        return None if self.enabled and self.rng.random() < self.share else self.sensor.read()
+        return None if self.enabled and self.rng.random() < self.share else self.inner.read()
 
 
-class _LoggedCamera(RGBDCamera):
+class _LoggedCamera(_Wrapped, RGBDCamera):
     """The wrist camera, each frame also written to the episode log."""
 
     def __init__(self, camera: RGBDCamera, log: Any, clock: Any) -> None:
-        self.camera, self.log, self.clock = camera, log, clock
-
-    def connect(self) -> None:
-        self.camera.connect()
-
-    def disconnect(self) -> None:
-        self.camera.disconnect()
-
-    @property
-    def is_connected(self) -> bool:
-        return self.camera.is_connected
+        super().__init__(camera)
+        self.log, self.clock = log, clock
 
     def read(self) -> RGBDFrame:
-        f = self.camera.read()
+        f = self.inner.read()
         t = self.clock.now()
         self.log.png("/camera/rgb", t, f.rgb)
         self.log.depth_image("/camera/depth", t, f.depth / 1e3)  # millimetres in the 16-bit image
@@ -210,7 +209,7 @@ def run_sim_episode(
 def cell_sensor(rig: SimRig, name: str) -> SimTactileSensor:
     """The simulated sensor behind a tip, through any fault-injection wrapper."""
     t = rig.tactile[name]
-    return t.sensor if isinstance(t, _FaultyTactile) else t
+    return t.inner if isinstance(t, _FaultyTactile) else t
 
 
 def run_contact_trial(method: str, seed: int, vision_noise_deg: float = 5.0, n_sheets: int = 5, perception: str = DEFAULT_PERCEPTION) -> dict[str, Any]:
