@@ -25,8 +25,9 @@ BG, CONTACT = 150, 60  # grey levels of the free membrane and of a contact
 
 
 class World:
-    def __init__(self, model, feed_every: float = 0.8, fault: str | None = None) -> None:
+    def __init__(self, model, feed_every: float = 0.8, fault: str | None = None, slope: float = 0.0) -> None:
         self.model, self.t, self.fault = model, 0.0, fault
+        self.normal = np.array([-slope, 0.0, 1.0]) / np.hypot(slope, 1.0)  # the stack's surface through (0.45, 0, 0)
         self.T = se3.make(rotation_about("x", math.pi), [0.45, 0.0, 0.03])  # E's z points down
         self.twist = np.zeros(6)
         self.spin = {"active": 0.0, "passive": 0.0}
@@ -53,7 +54,7 @@ class World:
 
     def penetration(self, name: str) -> float:
         centre = (self.T @ self.T_E_tip(name))[:3, 3]
-        return max(0.0, self.model.membrane.radius - centre[2])
+        return max(0.0, self.model.membrane.radius - float(self.normal @ (centre - [0.45, 0.0, 0.0])))
 
     def fed(self) -> list[float]:
         """Where each fed sheet's edge lies along the feed from the active tip's axis (m)."""
@@ -135,7 +136,7 @@ class FakeMotor(_Dev, TipMotor):
 
 class FakeWrench(_Dev, WrenchSensor):
     def read(self):
-        f_W = np.array([0.0, 0.0, K_TIP * (self.world.penetration("active") + self.world.penetration("passive"))])
+        f_W = self.world.normal * K_TIP * (self.world.penetration("active") + self.world.penetration("passive"))
         return np.concatenate([self.world.T[:3, :3].T @ f_W + 0.3, np.zeros(3)])  # with an unzeroed bias
 
 
@@ -160,7 +161,7 @@ class FakeTactile(_Dev, TactileSensor):
         image = np.full((*m.image_shape, 3), BG, np.uint8)
         d = w.penetration(self.name)
         if d > 0:
-            image[plane_press_mask(m, R_W_C.T @ [0.0, 0.0, 1.0], d)] = CONTACT
+            image[plane_press_mask(m, R_W_C.T @ w.normal, d)] = CONTACT
         if w.fault == "dark" and w.feed_t0 is not None:
             image[:] = 0
         self.frame = TactileFrame(image=image, timestamp=w.t, spin=w.spin[self.name], T_E_C=T_E_C)
@@ -189,8 +190,8 @@ class StubPerception:
         return self.sensors["active"].edges.get(id(frame), np.zeros((0, 2)))
 
 
-def make_episode(model, target: int = 3, fault: str | None = None, strategy: Strategy = Strategy()):
-    world = World(model, fault=fault)
+def make_episode(model, target: int = 3, fault: str | None = None, strategy: Strategy = Strategy(), slope: float = 0.0):
+    world = World(model, fault=fault, slope=slope)
     tactile = {n: FakeTactile(world, n) for n in ("active", "passive")}
     cal = RigCalibration(T_E_camera=se3.make(p=[0, 0.07, -0.1]), finger_spacing=2 * HALF, T_E_finger={n: world.T_E_tip(n) for n in ("active", "passive")},
                          marker_length=0.0225, T_M_T=np.eye(4))
@@ -229,13 +230,28 @@ def test_the_episode_runs_on_fake_devices_and_stops_at_the_count(model):
     assert out["phases"][:2] == ["adjust:contact", "adjust:pressed"] and out["phases"][-1] == "grasp:closed"
     assert [p for p in out["phases"] if p == "feed:counted"] == ["feed:counted"] * 3
     # pressed from the zeroed wrist (its 0.3 N bias gone) to 2 x 4 N, in 0.2 mm steps of both elastomers
-    pressed = next(e for e in ep.log.events if e["what"] == "pressed")["wrist_force"]
+    event = next(e for e in ep.log.events if e["what"] == "pressed")
+    pressed = event["wrist_force"]
     assert 8.0 <= pressed < 8.0 + 2 * K_TIP * 2e-4
+    # the split from the tactile images: the tips are pressed equally deep, so they share it equally
+    assert event["tip_forces"] == pytest.approx([pressed / 2, pressed / 2], rel=0.05) and min(event["tip_forces"]) >= 4.0
     assert min(world.penetration("active"), world.penetration("passive")) > 1e-3  # both tips still pressed after CA
     # counted when each scripted edge had rolled past the axis by HELD_PAST_AXIS: (3 mm + 1.5 mm) / surface speed after it appeared
     speed = math.radians(90) * model.membrane.radius
     assert ep.log.count_at[0] == pytest.approx(0.0045 / speed, abs=2 / 30)
     assert np.diff(ep.log.count_at) == pytest.approx([world.feed_every] * 2, abs=2 / 30)
+
+
+def test_pressing_goes_on_until_the_lighter_tip_carries_the_normal_force(model):
+    """On a surface sloping 1.5 deg along the tips' line, that vision did not see, one tip
+    sinks deeper: the press stops when the shallower one carries 4 N, not at 8 N in all."""
+    world, ep = make_episode(model, target=1, slope=0.026)
+    T_W_T = se3.make(world.T[:3, :3], [0.45, 0.0, model.membrane.radius + 0.002])
+    ep.tilt_and_press(ep.tactile_adjustment(T_W_T))
+    true = {n: K_TIP * world.penetration(n) for n in ("active", "passive")}
+    est = dict(zip(("active", "passive"), next(e for e in ep.log.events if e["what"] == "pressed")["tip_forces"]))
+    assert min(true.values()) >= 4.0 - 0.5 and max(true.values()) > min(true.values()) + 0.5
+    assert est == pytest.approx(true, abs=0.5)
 
 
 @pytest.mark.parametrize("fault, reason", [("drop", "tactile stream lost"), ("freeze", "tactile stream frozen"), ("dark", "tactile camera dark"), ("stall", "stalled tip")])

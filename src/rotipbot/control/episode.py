@@ -60,7 +60,7 @@ class Strategy:
     continuous_adjustment: bool = True  # (beta, dx, dz) after each fed sheet
     counting: bool = True  # stop on the tactile count; off: fixed time per sheet (t_feed = l_c / v_feed)
     feed_angle_deg: float = 60.0
-    normal_force: float = 4.0  # N per finger, from the wrist F/T (both tips share the press)
+    normal_force: float = 4.0  # N per finger: the wrist F/T's total, split by the tips' indentations
     roll_speed_deg_s: float = 90.0
     pre_contact_offset: float = 0.012  # m back along the approach axis
     feed_forward_speed: float = 0.01  # m/s towards the surface below EPSILON
@@ -283,12 +283,28 @@ class Episode:
             self.event("adjust", "align", normal_W=np.round(n_W, 3).tolist())
         raise Abort("adjust", f"no two-finger contact after {self.s.max_alignments} alignments")
 
+    def indentation(self, frame: TactileFrame) -> float:
+        """How far the touched surface presses into the membrane (m): the hemisphere's
+        radius less its centre's distance to the contact plane the segmented mask implies."""
+        plane = estimate_contact_plane(self.contact_mask(frame), self.model, rng=self.rng)
+        return max(0.0, self.model.membrane.radius - abs(float(plane.normal @ (self.model.membrane.centre - plane.point))))
+
+    def tip_forces(self, wrist_N: float, frames: dict[str, TactileFrame]) -> dict[str, float]:
+        """Each tip's share of the press: the wrist measures the sum, the tactile images the
+        split (the elastomers are alike, so force goes with indentation)."""
+        try:
+            d = {n: self.indentation(f) for n, f in frames.items()}
+        except PlaneFitError:
+            return {n: 0.0 for n in frames}
+        total = sum(d.values())
+        return {n: wrist_N * v / total if total > 0 else 0.0 for n, v in d.items()}
+
     def tilt_and_press(self, T_contact: NDArray[np.float64]) -> NDArray[np.float64]:
         """Tilt about the line through the tips' centres to the feeding angle (a sphere turned
-        about its centre keeps touching the plane), then press until the wrist feels both
-        tips' normal force and both tips see contact. The wrist F/T is zeroed just off the
-        surface in the tilted pose, as ``zeroFtSensor`` on a UR: what it then reads is the
-        press alone, whatever its payload calibration."""
+        about its centre keeps touching the plane), then press until each tip carries the
+        normal force: the wrist F/T gives the total, the tactile images each tip's share.
+        The wrist is zeroed just off the surface in the tilted pose, as ``zeroFtSensor`` on
+        a UR: what it then reads is the press alone, whatever its payload calibration."""
         down = T_contact[:3, :3][:, 2]
         T_tilt = T_contact @ se3.make(rotation_about("x", math.radians(self.s.feed_angle_deg)))
         T = se3.make(p=-down * PRESS_BACKOFF) @ T_tilt
@@ -300,17 +316,19 @@ class Episode:
         t_end = self.t + self.s.phase_timeout_s
         while True:
             pressed = float(-(self.wrist_force_W() - bias) @ down)  # the surface pushes the tool back up
-            touching = self.touching(self.readings())
-            if len(touching) == 2 and pressed >= 2 * self.s.normal_force:
+            frames = self.readings()
+            touching = self.touching(frames)
+            tips = self.tip_forces(pressed, frames) if len(touching) == 2 else {n: 0.0 for n in frames}
+            if min(tips.values()) >= self.s.normal_force:
                 break
-            if pressed > 2 * self.s.force_limit:
-                raise Abort("adjust", f"wrist force {pressed:.1f} N above the limit while pressing (tips touching: {touching})")
+            if max(tips.values()) > self.s.force_limit or pressed > 2 * self.s.force_limit:
+                raise Abort("adjust", f"tip force above the limit while pressing ({pressed:.1f} N at the wrist, tips {', '.join(f'{n} {f:.1f} N' for n, f in tips.items())})")
             if self.t > t_end:
                 raise Abort("adjust", f"normal force not reached in time ({pressed:.1f} N at the wrist, tips touching: {touching})")
             T = se3.make(p=down * 2e-4) @ T
             self.move("adjust", T)
             self.sleep("adjust", 0.02)
-        self.event("adjust", "pressed", wrist_force=round(pressed, 2))
+        self.event("adjust", "pressed", wrist_force=round(pressed, 2), tip_forces=[round(tips[n], 2) for n in ("active", "passive")])
         return self.rig.arm.pose()
 
     def straight_approach(self, T_W_T: NDArray[np.float64]) -> NDArray[np.float64]:

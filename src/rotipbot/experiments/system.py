@@ -50,7 +50,7 @@ PAPER_TABLE_VI = {"RoTipBot": 0.949, "TAS (no CA)": 0.637, "S (no TA, no CA)": 0
 
 # Part of every stored result's key: bump it when a change alters what an episode does, so
 # that a resumed bench never mixes results of the old code with the new.
-RESULTS_VERSION = 4
+RESULTS_VERSION = 5
 
 
 def _key(kind: str, cfg: Any) -> str:

@@ -155,7 +155,8 @@ def run_sim_episode(
         if e["what"] == "pressed":
             n_W = rig.cell.layout.T_W_S[:3, 2]  # the stack's normal: what the press is measured along
             f = [float(rig.cell.tip_contact_force(n) @ n_W) for n in ("active", "passive")]
-            truth["press"] = {"wrist_estimate_N": e["wrist_force"], "true_tip_forces_N": [round(x, 3) for x in f], "error_N": round(e["wrist_force"] - sum(f), 3)}
+            truth["press"] = {"wrist_estimate_N": e["wrist_force"], "tip_estimates_N": e["tip_forces"], "true_tip_forces_N": [round(x, 3) for x in f],
+                              "error_N": round(e["wrist_force"] - sum(f), 3), "tip_errors_N": [round(a - b, 3) for a, b in zip(e["tip_forces"], f)]}
             for t in rig.tactile.values():
                 if isinstance(t, _FaultyTactile):
                     t.enabled = True
