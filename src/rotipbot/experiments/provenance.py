@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import platform
 import subprocess
@@ -26,14 +27,17 @@ def _commit() -> str | None:
     return sha + ("+dirty" if dirty else "")
 
 
-def environment() -> dict[str, Any]:
+@functools.cache
+def _static() -> dict[str, Any]:
+    """Read once per process: the code and packages it loaded, not what the checkout has become since."""
     versions = {}
     for p in PACKAGES:
         try:
             versions[p] = metadata.version(p)
         except metadata.PackageNotFoundError:
             versions[p] = None
-    return {
-        "versions": versions, "commit": _commit(), "python": platform.python_version(),
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()}", "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-    }
+    return {"versions": versions, "commit": _commit(), "python": platform.python_version(), "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()}"}
+
+
+def environment() -> dict[str, Any]:
+    return {**_static(), "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
