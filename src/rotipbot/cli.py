@@ -372,7 +372,7 @@ def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, ba
         summary["cost"] = perception_cost()
     from rotipbot.experiments.provenance import environment
 
-    summary.update(environment=environment(), quick=quick, seed=seed, perception=perception, wall_s=sum(r.get("wall_s", 0.0) for r in results), episodes_stored=len(jobs), episodes_total=n_jobs)
+    summary.update(environment=environment(), quick=quick, seed=seed, perception_mode=perception, wall_s=sum(r.get("wall_s", 0.0) for r in results), episodes_stored=len(jobs), episodes_total=n_jobs)
     write_json(out / f"{name}.json", summary)
     getattr(system, f"plot_{name}")(summary, out / f"{name}.png")
     console.print(system.markdown_report({name: summary}))

@@ -451,7 +451,7 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
         lines += ["## Produced with", "", "| bench | perception | commit | rotipbot | MuJoCo | onnxruntime | machine | time |", "|---|---|---|---|---|---|---|---|"]
         for n, r in made.items():
             e, v = r["environment"], r["environment"]["versions"]
-            lines.append(f"| {n} | {r.get('perception', '-')} | {e['commit']} | {v['rotipbot']} | {v['mujoco']} | {v['onnxruntime']} | {e['machine']} | {e['time']} |")
+            lines.append(f"| {n} | {r.get('perception_mode', '-')} | {e['commit']} | {v['rotipbot']} | {v['mujoco']} | {v['onnxruntime']} | {e['machine']} | {e['time']} |")
         lines.append("")
     return "\n".join(lines) + "\n"
 
