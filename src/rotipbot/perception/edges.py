@@ -114,6 +114,7 @@ class OnnxEdgeDetector:
         self.card = json.loads(p.with_suffix(".json").read_text())
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")  # idle threads must not spin: two models and the physics share the cores
         opts.inter_op_num_threads = 1
         self.session = ort.InferenceSession(str(p), opts, providers=["CPUExecutionProvider"])
         self.input_name = self.session.get_inputs()[0].name

@@ -65,6 +65,7 @@ class OnnxSegmenter:
         self.card = json.loads(card.read_text())
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")  # idle threads must not spin: two models and the physics share the cores
         opts.inter_op_num_threads = 1
         self.session = ort.InferenceSession(str(p), opts, providers=["CPUExecutionProvider"])
         self.input_size = int(self.card["input_size"])
