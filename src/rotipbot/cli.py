@@ -352,7 +352,7 @@ def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, ba
     """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
     ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
     error, or with ``missing_ok`` None)."""
-    from rotipbot._atomic import write_json
+    from rotipbot._atomic import write_atomic, write_json
     from rotipbot.experiments import system
 
     jobs = getattr(system, f"{name}_jobs")(quick, seed, perception)
@@ -372,11 +372,13 @@ def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, ba
         summary["cost"] = perception_cost()
     from rotipbot.experiments.provenance import environment
 
-    summary.update(environment=environment(), quick=quick, seed=seed, perception_mode=perception, wall_s=sum(r.get("wall_s", 0.0) for r in results), episodes_stored=len(jobs), episodes_total=n_jobs)
+    summary.update(environment=environment(), quick=quick, seed=seed, perception_mode="all three" if name == "perception" else perception, wall_s=sum(r.get("wall_s", 0.0) for r in results), episodes_stored=len(jobs), episodes_total=n_jobs)
     write_json(out / f"{name}.json", summary)
     getattr(system, f"plot_{name}")(summary, out / f"{name}.png")
-    console.print(system.markdown_report({name: summary}))
-    console.print(f"wrote {out / (name + '.json')} and {out / (name + '.png')}")
+    report = system.markdown_report({name: summary})
+    write_atomic(out / f"{name}.md", lambda p: p.write_text(report))
+    console.print(report)
+    console.print(f"wrote {out / (name + '.json')}, {out / (name + '.md')} and {out / (name + '.png')}")
     return summary
 
 
