@@ -1,10 +1,9 @@
 """One RoTipBot episode (paper Sec. IV): vision-guided approach, tactile adjustment
 (Algorithm 1), feeding with continuous adjustment and tactile counting, grasp, lift.
 
-The strategy talks only to the device interfaces of ``rotipbot.hardware`` (arm, gripper,
-tip motors, RGB-D camera, tactile sensors) plus the few cell constants a real setup
-calibrates (camera mount, finger spacing, marker size and its offset to the corner).
-Every phase has a time limit and force limits; a failure ends the episode with a reason
+The strategy talks only to a ``rotipbot.hardware.Rig`` (the devices' interfaces and the
+cell's ``RigCalibration``) and to the tactile perception it is given; it sees the tactile
+sensors' RGB images, never a simulator's ground truth. Every phase has a time limit and force limits; a failure ends the episode with a reason
 (``Abort``) instead of an exception.
 """
 

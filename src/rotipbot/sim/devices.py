@@ -432,7 +432,8 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         cell = self.cell
         p_S = cell.to_stand(self._tip_frame_pts @ T_W_tip[:3, :3].T + T_W_tip[:3, 3])
         h = cell.material.thickness
-        sheets = [(i, smooth_polyline(cell.sheet_polyline(i), self.smoothing_passes)) for i in cell.sheets_touching(self.finger)]
+        joints = {i: cell.sheet_polyline(i) for i in cell.sheets_touching(self.finger)}
+        sheets = [(i, smooth_polyline(j, self.smoothing_passes)) for i, j in joints.items()]
         z_max = max([cell.block_top(), *(float(poly[:, 2].max()) + h for _, poly in sheets)])
         near = np.flatnonzero(p_S[:, 2] < z_max)  # only the membrane's lowest part can touch anything
         q = p_S[near]
@@ -444,10 +445,9 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         owner[on_block] = -2
         lay, mid = cell.layout, cell.cfg.segment / 2
         for i, poly in sheets:
-            joints = cell.sheet_polyline(i)
             inside = (q[:, 0] >= poly[0, 0]) & (q[:, 0] <= poly[-1, 0])
             # the width travels with the material: a corner's V-shaped edges move with the sheet
-            w = np.interp(q[:, 0], joints[:-1, 0] + mid, lay.widths)
+            w = np.interp(q[:, 0], joints[i][:-1, 0] + mid, lay.widths)
             inside &= lateral <= w / 2
             z = np.interp(q[:, 0], poly[:, 0], poly[:, 2]) + h / 2
             top = inside & (z > surface)
