@@ -337,24 +337,27 @@ Stored = Annotated[bool, typer.Option("--stored", help="Run nothing: summarise t
 Backend = Annotated[str, typer.Option("--backend", help="local (processes on this machine) or ray (the cluster RAY_ADDRESS names; needs the cluster extra).")]
 
 
-PerceptionOpt = Annotated[str, typer.Option(help="Tactile perception in the loop: oracle (the simulator's ground truth, the upper bound), learned (the shipped models on the rendered images) or learned-contact (learned contact, oracle edges).")]
+PerceptionOpt = Annotated[str | None, typer.Option(help="Tactile perception in the loop: oracle (the simulator's ground truth, the upper bound; the default), learned (the shipped models on the rendered images) or learned-contact (learned contact, oracle edges).")]
 
 
-def _check_perception(name: str) -> str:
-    from rotipbot.sim.episode import PERCEPTIONS
+def _check_perception(name: str | None) -> str:
+    from rotipbot.sim.episode import DEFAULT_PERCEPTION, PERCEPTIONS
 
+    if name is None:
+        return DEFAULT_PERCEPTION
     if name not in PERCEPTIONS:
         raise typer.BadParameter(f"--perception must be one of {', '.join(PERCEPTIONS)}, got {name!r}")
     return name
 
 
-def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, backend: str = "local", stored: bool = False, missing_ok: bool = False, perception: str = "oracle") -> dict | None:
+def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, backend: str = "local", stored: bool = False, missing_ok: bool = False, perception: str | None = None) -> dict | None:
     """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
     ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
     error, or with ``missing_ok`` None)."""
     from rotipbot._atomic import write_atomic, write_json
     from rotipbot.experiments import system
 
+    perception = _check_perception(perception)
     jobs = getattr(system, f"{name}_jobs")(quick, seed, perception)
     n_jobs = len(jobs)
     if stored:
@@ -385,7 +388,7 @@ def _system_bench(name: str, out: Path, quick: bool, workers: int, seed: int, ba
 def _system_bench_command(name: str, doc: str) -> None:
     """One ``bench <name>`` command per system bench; the name is bound here, not exposed as an option."""
 
-    def _cmd(out: OutDir = Path(f"results/{name}"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, stored: Stored = False, perception: PerceptionOpt = "oracle") -> None:
+    def _cmd(out: OutDir = Path(f"results/{name}"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, stored: Stored = False, perception: PerceptionOpt = None) -> None:
         _run(_system_bench, name, out, quick, workers, seed, backend, stored, perception=_check_perception(perception))
 
     _cmd.__doc__ = doc
@@ -404,7 +407,7 @@ for _name, _doc in (
 
 
 @bench.command("all")
-def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, stored: Stored = False, perception: PerceptionOpt = "oracle") -> None:
+def bench_all(out: OutDir = Path("results/all"), quick: Quick = False, workers: Workers = DEFAULT_WORKERS, backend: Backend = "local", seed: int = 0, stored: Stored = False, perception: PerceptionOpt = None) -> None:
     """Every system bench, then one Markdown report beside the paper's numbers (``--stored``:
     the report of what the benches under OUT have stored so far, running nothing)."""
     import time
@@ -431,7 +434,7 @@ def demo(
     tilt: Annotated[float, typer.Option(help="Stand tilt (deg).")] = 0.0,
     seed: int = 0,
     log: Annotated[bool, typer.Option("--log/--no-log", help="Also write every stream and command to DIR/episode.mcap (open in Foxglove; needs the log extra).")] = False,
-    perception: PerceptionOpt = "oracle",
+    perception: PerceptionOpt = None,
 ) -> None:
     """One full simulated episode: vision, tactile adjustment, counted feeding, grasp; video + report."""
     from rotipbot.experiments.demo import run_demo

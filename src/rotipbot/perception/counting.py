@@ -36,7 +36,7 @@ class EdgeCounter:
     position along it (measured from ``origin``) at which an edge counts as held; ``step``:
     how far a new edge is expected to move per frame (the tip's surface speed); each track
     then learns its own speed (a resting edge stops), so tracks follow fast feeding. Units are the caller's: image pixels, or metres on the tip
-    (``feed_coordinates``)."""
+    (``along_feed``)."""
 
     direction: tuple[float, float] = (1.0, 0.0)
     origin: tuple[float, float] = (319.5, 239.5)
