@@ -93,7 +93,7 @@ def bench_plane(
         if path is None:
             _fail(RotipbotError("no shipped segmentation model: train one (`rotipbot train segmentation`) or use --segmenter classical"))
         seg = _run(OnnxSegmenter, path)
-        seg_name = f"DeepLabV3+ / {seg.card['encoder']} @ {seg.input_size} (shipped)"
+        seg_name = f"{seg.name} (shipped)"
     result = _run(run_plane_sweep, model, PlaneSweepConfig(seed=seed), progress=_progress("plane sweep"), optics=optics, segmenter=seg, segmenter_name=seg_name)
     if by_modality:
         from rotipbot.experiments.plane import run_by_modality
@@ -206,22 +206,36 @@ def sim_tactile_strip(
 
 @train.command("segmentation")
 def train_segmentation_cmd(
-    data_dir: Annotated[Path, typer.Option("--data", help="Dataset from `rotipbot data segmentation`.")] = Path("results/data/segmentation"),
-    out: Annotated[Path, typer.Option("--out", "-o", help="ONNX file to write (its card goes beside it).")] = Path("results/models/segmentation.onnx"),
+    data_dir: Annotated[Path, typer.Option("--data", help="Dataset from `rotipbot data segmentation` or `rotipbot calibrate presses`.")] = Path("results/data/segmentation"),
+    out: Annotated[Path, typer.Option("--out", "-o", help="ONNX file to write (its card and weights go beside it).")] = Path("results/models/segmentation.onnx"),
+    arch: Annotated[str, typer.Option(help="segmentation-models-pytorch architecture (Unet, DeepLabV3Plus, ...).")] = "Unet",
     encoder: str = "mobilenet_v2",
-    input_size: int = 256,
-    epochs: int = 4,
-    batch_size: int = 8,
-    optimizer: Annotated[str, typer.Option(help="sgd-paper (default; Appendix A: SGD, lr 1e-5, momentum 0.9, wd 5e-4) or adam (lr 1e-3, cosine: what the shipped model used)")] = "sgd-paper",
+    encoder_depth: int = 4,
+    input_mode: Annotated[str, typer.Option("--input", help="relative (the frame against the sensor's no-contact frame) or rgb (the frame alone).")] = "relative",
+    input_hw: Annotated[str, typer.Option(help="Network input, HEIGHTxWIDTH.")] = "128x160",
+    epochs: int = 12,
+    batch_size: int = 16,
+    optimizer: Annotated[str, typer.Option(help="adam (lr 1e-3, cosine) or sgd-paper (Appendix A: SGD, lr 1e-5, momentum 0.9, wd 5e-4)")] = "adam",
     lr: float | None = None,
     limit: Annotated[int | None, typer.Option(help="Use only this many training images.")] = None,
-    checkpoint: Annotated[Path, typer.Option(help="Where the torch weights are kept as well.")] = Path("results/train/segmentation/last.pt"),
+    init: Annotated[str | None, typer.Option(help="Fine-tune this model (.onnx with its card and .npz weights; 'shipped': the package's) instead of training from scratch.")] = None,
     seed: int = 0,
 ) -> None:
-    """DeepLabV3+ contact segmentation, cross-entropy, exported to ONNX."""
-    from rotipbot.perception.learned import train_segmentation
+    """Contact segmentation (default: U-Net / MobileNetV2 on the relative change), cross-entropy, exported to ONNX."""
+    from rotipbot.perception.learned import DEFAULT_ARCH, shipped_model, train_segmentation
 
-    rep = _run(train_segmentation, data_dir, out, encoder, input_size, epochs, batch_size, optimizer, lr, seed, limit=limit, checkpoint=checkpoint, progress=_progress("training"))
+    try:
+        hw = tuple(int(v) for v in input_hw.lower().split("x"))
+        assert len(hw) == 2 and min(hw) > 0
+    except (ValueError, AssertionError):
+        _fail(ValueError(f"--input-hw must be HEIGHTxWIDTH, e.g. 128x160; got {input_hw!r}"))
+    start = shipped_model() if init == "shipped" else (Path(init) if init else None)
+    if init == "shipped" and start is None:
+        _fail(RotipbotError("no shipped segmentation model in this checkout to fine-tune"))
+    smp_arch = {**DEFAULT_ARCH, "arch": arch, "encoder_name": encoder, "encoder_depth": encoder_depth}
+    if arch != DEFAULT_ARCH["arch"] or encoder_depth != DEFAULT_ARCH["encoder_depth"]:
+        smp_arch.pop("decoder_channels")  # the architecture's own default
+    rep = _run(train_segmentation, data_dir, out, smp_arch, input_mode, hw, epochs, batch_size, optimizer, lr, seed, limit=limit, init=start, progress=_progress("training"))
     console.print(f"loss {rep['loss_first']:.4f} -> {rep['loss_last']:.4f} over {rep['train_images']} images x {epochs} epochs in {rep['train_seconds']:.0f} s; wrote {out}")
 
 
@@ -245,39 +259,66 @@ def train_edges_cmd(
     console.print(f"trained in {rep['train_seconds']:.0f} s; wrote {out}")
 
 
+BASELINE_RGB = Path("models/baselines/segmentation-rgb.onnx")  # the former default: the frame alone, no reference
+
+
 @bench.command("segmentation")
 def bench_segmentation(
     out: OutDir = Path("results/segmentation"),
     data_dir: Annotated[Path, typer.Option("--data", help="Dataset from `rotipbot data segmentation`.")] = Path("results/data/segmentation"),
-    model: Annotated[list[Path] | None, typer.Option(help="ONNX model(s) to compare; default: the shipped one.")] = None,
+    model: Annotated[list[Path] | None, typer.Option(help="ONNX model(s) to compare; default: the shipped one and, in a checkout, the RGB-only baseline.")] = None,
     calibration: CalibrationOpt = DEFAULT_SENSOR,
     limit: int | None = None,
+    real: Annotated[bool, typer.Option("--real", help="Real frames of two GelSight sensors (taxim's calibration packs) instead of rendered ones.")] = False,
+    cache: Annotated[Path, typer.Option(help="Where --real keeps the taxim wheel and its packs.")] = Path("results/cache/taxim"),
+    download: Annotated[bool, typer.Option(help="Let --real fetch the taxim wheel with pip when the cache lacks it.")] = True,
+    adapt: Annotated[int, typer.Option(help="--real: fine-tune the shipped model on at most this many frames per sensor (0: no adaptation row; needs the train extra).")] = 10,
+    adapt_epochs: int = 15,
+    seed: int = 0,
 ) -> None:
-    """Held-out mIoU and frames/s of each segmenter (Appendix A, Table VII)."""
-    from rotipbot.experiments.segmentation import (
-        run_segmentation_bench,
-        write_segmentation,
-    )
-    from rotipbot.perception.learned import shipped_model
-    from rotipbot.tactile import TactileRenderer, load_optics
+    """Contact segmentation: held-out mIoU and frames/s of each segmenter (Appendix A, Table VII), or with --real on real frames."""
+    from rotipbot.perception.learned import OnnxSegmenter, shipped_model
 
-    renderer = TactileRenderer(_run(load_calibration, calibration), _run(load_optics, calibration))
-    background = renderer.render(np.zeros(renderer.model.image_shape, np.float32), rng=np.random.default_rng(0)).image
-    models = model or [m for m in [shipped_model()] if m is not None]
-    result = _run(run_segmentation_bench, data_dir, background, models, limit)
+    models = model or [m for m in [shipped_model(), BASELINE_RGB] if m is not None and m.is_file()]
+    segs = [_run(OnnxSegmenter, m) for m in models]
+    if real:
+        from rotipbot._atomic import write_json
+        from rotipbot.experiments.real_frames import fetch_taxim, plot_real, run_real_bench
+        from rotipbot.perception.segmentation import ClassicalSegmenter
+
+        packs = _run(fetch_taxim, cache, download)
+        named = {**{s.name + (" (shipped)" if m == shipped_model() else ""): s for s, m in zip(segs, models)}, "classical (background difference)": ClassicalSegmenter()}
+        init = shipped_model() if adapt > 0 else None
+        result = _run(run_real_bench, packs, named, init, adapt, adapt_epochs, seed, progress=_progress("sensors"))
+        json_path, png_path = write_json(out / "segmentation_real.json", result), plot_real(result, out / "segmentation_real.png")
+        table = _table(f"Contact segmentation on real frames ({result['metric']})", "segmenter", *result["sensors"])
+        for row in dict.fromkeys(r for v in result["sensors"].values() for r in v["rows"]):
+            cells = [v["rows"].get(row, {}) for v in result["sensors"].values()]
+            table.add_row(row, *[("skipped" if "skipped" in c else f"{c['mean_iou']:.3f} (min {c['min_iou']:.2f}, {c['frames']} frames)") if c else "-" for c in cells])
+        console.print(table)
+        for v in result["sensors"].values():
+            for row, c in v["rows"].items():
+                if "skipped" in c:
+                    console.print(f"[yellow]{row}: {c['skipped']}[/]")
+        console.print(f"wrote {json_path} and {png_path}")
+        return
+    from rotipbot.experiments.segmentation import run_segmentation_bench, write_segmentation
+
+    result = _run(run_segmentation_bench, data_dir, segs, limit)
     json_path, png_path = write_segmentation(result, out)
-    table = _table(f"Contact segmentation, {result['val_images']} held-out images", "backbone", "input", "mIoU (%)", "mIoU, un-augmented (%)", "frames/s")
+    table = _table(f"Contact segmentation, {result['val_images']} held-out images", "segmenter", "mIoU (%)", "frames/s")
     for r in result["rows"]:
-        un = "-" if r["miou_unaugmented"] is None else f"{100 * r['miou_unaugmented']:.2f}"
-        table.add_row(r["backbone"], str(r["input_size"]), f"{100 * r['miou']:.2f}", un, f"{r['frames_per_second']:.0f}")
+        table.add_row(r["segmenter"], f"{100 * r['miou']:.2f}", f"{r['frames_per_second']:.0f}")
     console.print(table)
     console.print(f"paper: {result['paper']}; wrote {json_path} and {png_path}")
 
 
-def _detector(path: Path | None):
+def _detector(path: Path | None, model, optics):
+    """The detector behind the shipped segmenter, which compares with the rendered sensor's no-contact frame."""
     from rotipbot.perception.edges import load_detector
+    from rotipbot.tactile import TactileRenderer
 
-    return _run(load_detector, path)
+    return _run(load_detector, path, TactileRenderer(model, optics).reference(np.random.default_rng(0)))
 
 
 @bench.command("edges")
@@ -294,7 +335,7 @@ def bench_edges(
     from rotipbot.tactile import load_optics
 
     m, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
-    result = run_edges_bench(m, optics, _detector(model), sequences=sequences, seed=seed, progress=_progress("rendering + detecting"))
+    result = run_edges_bench(m, optics, _detector(model, m, optics), sequences=sequences, seed=seed, progress=_progress("rendering + detecting"))
     json_path, png_path = write_json(out / "edges.json", result), plot_edges(result, out / "edges.png")
     table = _table("Edge detection on held-out feeding frames (paper in brackets)", "material", "frames", "recall", "AP50", "AP50-95")
     for mat, r in result["materials"].items():
@@ -320,7 +361,7 @@ def bench_counting(
     from rotipbot.tactile import load_optics
 
     m, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
-    result = run_counting_bench(m, optics, _detector(model), sequences=sequences, seed=seed, progress=_progress("feeding + counting"))
+    result = run_counting_bench(m, optics, _detector(model, m, optics), sequences=sequences, seed=seed, progress=_progress("feeding + counting"))
     json_path, png_path = write_json(out / "counting.json", result), plot_counting(result, out / "counting.png")
     speeds = [str(int(s)) for s in result["speeds_deg_s"]]
     table = _table("Tactile counting: sequences counted exactly (per-sheet accuracy)", "material", *[f"{s} deg/s" for s in speeds], "paper (90 deg/s)")
@@ -556,6 +597,44 @@ def calibrate_synthetic_cmd(
     truth = replace(truth, intrinsics=replace(truth.intrinsics, fx=focal_px[0], fy=focal_px[1]))
     manifest = write_calibration_set(calibration_set(truth, np.random.default_rng(seed)), truth, out)
     console.print(f"wrote {out}/checkerboard/*.png, {manifest} and the ground truth {out}/truth.json")
+
+
+@calibrate.command("presses")
+def calibrate_presses_cmd(
+    manifest: Annotated[Path, typer.Argument(help="Press manifest (JSON): the free tip's frame and each press's image, normal_C and depth_m; see rotipbot.calibration.presses.")],
+    out: OutDir = Path("results/data/presses"),
+    calibration: CalibrationOpt = DEFAULT_SENSOR,
+    augmentations: int = 8,
+    seed: int = 0,
+) -> None:
+    """Label a real sensor's calibration presses with their exact contact masks (sensor model), for `train segmentation --init shipped`."""
+    from rotipbot.calibration.presses import press_masks, write_labelled_set
+
+    model = _run(load_calibration, calibration)
+    reference, frames, masks = _run(press_masks, model, manifest)
+    info = _run(write_labelled_set, out, reference, frames, masks, augmentations, seed, f"presses of {manifest}")
+    console.print(f"labelled {len(frames)} presses ({info['counts']['train']} images with augmentation) in {out}; next: rotipbot train segmentation --init shipped --data {out} --epochs 15")
+
+
+@calibrate.command("appearance")
+def calibrate_appearance_cmd(
+    manifest: Annotated[Path, typer.Argument(help="Press manifest (JSON, as for `calibrate presses`): the free tip's frame and a few presses of known geometry.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Sensor folder to write: calibration.json (copied) and the fitted optics.json.")],
+    calibration: CalibrationOpt = DEFAULT_SENSOR,
+) -> None:
+    """Fit the renderer's optics (LEDs, shading, elastomer colour, vignetting, exposure) to a real sensor's frames."""
+    from rotipbot.calibration.appearance import fit_appearance
+    from rotipbot.calibration.presses import read_press_manifest
+    from rotipbot.sensor.calibration import save_calibration
+    from rotipbot.tactile.optics import load_optics, save_optics
+
+    model, base = _run(load_calibration, calibration), _run(load_optics, calibration)
+    reference, presses = _run(read_press_manifest, model, manifest)
+    console.print(f"fitting the optics of {calibration} to {len(presses)} presses and the free frame (about half a minute)")
+    fit = _run(fit_appearance, model, base, reference, presses)
+    save_calibration(model, out / "calibration.json", notes=f"geometry of {calibration}; optics fitted to {manifest}")
+    path = save_optics(fit.optics, out, notes=f"fitted to {manifest}: rms {fit.rms_before:.1f} -> {fit.rms_after:.1f} grey levels over {fit.evaluations} renders")
+    console.print(f"rms {fit.rms_before:.1f} -> {fit.rms_after:.1f} grey levels; wrote {path}; render training data for it with: rotipbot data segmentation --calibration {out}")
 
 
 @sensor.command("info")

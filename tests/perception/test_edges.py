@@ -44,9 +44,9 @@ def test_shipped_detector_finds_corners_on_held_out_frames(model):
     from rotipbot.tactile import TactileRenderer, load_optics
     from rotipbot.tactile.datasets import edge_sequence
 
-    det = ContactEdgeDetector(OnnxEdgeDetector(), OnnxSegmenter(shipped_model()))
     rng = np.random.default_rng(77)
     renderer = TactileRenderer(model, load_optics())
+    det = ContactEdgeDetector(OnnxEdgeDetector(), OnnxSegmenter(shipped_model()), renderer.reference(rng))
     hits = total = 0
     for speed in (90.0, 180.0):
         seq = edge_sequence(model, renderer, "plastic", speed, 6, rng)

@@ -11,6 +11,7 @@ from rotipbot.perception.learned import (
     miou,
     shipped_model,
 )
+from rotipbot.exceptions import InvalidInputError
 from rotipbot.sensor.synthetic import plane_press_mask
 from rotipbot.tactile import TactileRenderer, load_optics, scenes
 
@@ -38,10 +39,12 @@ def test_shipped_model_segments_rendered_contacts(model, rng):
         a = np.radians(deg)
         n = np.array([0.0, np.sin(a), -np.cos(a)])
         f = renderer.render(scenes.press(model, n, 0.0016, scenes.flat()).depth, rng=rng)
-        scores.append(miou(seg(f.image), plane_press_mask(model, n, 0.0016)))
+        scores.append(miou(seg(f.image, renderer.reference(rng)), plane_press_mask(model, n, 0.0016)))
     assert min(scores) > 0.9
-    with pytest.raises(Exception, match="uint8"):
-        seg(np.zeros((480, 640, 3), np.float32))
+    with pytest.raises(InvalidInputError, match="uint8"):
+        seg(np.zeros((480, 640, 3), np.float32), renderer.reference(rng))
+    with pytest.raises(InvalidInputError, match="no-contact frame"):
+        seg(renderer.reference(rng), None)
 
 
 def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
@@ -50,11 +53,18 @@ def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
     from rotipbot.perception.learned import train_segmentation
     from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_set
 
-    write_segmentation_set(model, load_optics(), tmp_path / "data", SegmentationSetConfig(base_images=6, augmentations=2, empty_fraction=0.0))
+    write_segmentation_set(model, load_optics(), tmp_path / "data", SegmentationSetConfig(base_images=6, augmentations=2, scenes=(("flat", 1.0),)))
     # torch in a fresh process: it crashes in one that has already opened MuJoCo's EGL context
     with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-        rep = pool.submit(train_segmentation, tmp_path / "data", tmp_path / "m.onnx", input_size=128, epochs=4, batch_size=4, optimizer="adam", checkpoint=tmp_path / "m.pt").result()
+        rep = pool.submit(train_segmentation, tmp_path / "data", tmp_path / "m.onnx", input_hw=(96, 128), epochs=4, batch_size=4).result()
+        # fine-tuning with no steps gives back the model it started from
+        same = pool.submit(train_segmentation, tmp_path / "data", tmp_path / "ft.onnx", epochs=0, init=tmp_path / "m.onnx").result()
     assert rep["losses"][-1] < rep["losses"][0]
-    assert rep["onnx_max_abs_diff"] < 1e-3 and (tmp_path / "m.pt").is_file()
-    seg = OnnxSegmenter(tmp_path / "m.onnx")  # onnxruntime loads it and agrees with the card
-    assert seg.input_size == 128 and seg(np.zeros((480, 640, 3), np.uint8)).shape == (480, 640)
+    assert rep["onnx_max_abs_diff"] < 1e-3 and (tmp_path / "m.npz").is_file()
+    assert same["init"]["batch_norm"] == "frozen" and same["input_hw"] == [96, 128]
+    seg, ft = OnnxSegmenter(tmp_path / "m.onnx"), OnnxSegmenter(tmp_path / "ft.onnx")  # onnxruntime loads them and agrees with the cards
+    renderer = TactileRenderer(model, load_optics())
+    frame = renderer.render(scenes.press(model, [0.0, 0.0, -1.0], 0.0015, scenes.flat()).depth, rng=np.random.default_rng(0)).image
+    ref = renderer.reference(np.random.default_rng(1))
+    assert seg.input_hw == [96, 128] and seg(frame, ref).shape == (480, 640)
+    np.testing.assert_array_equal(seg(frame, ref), ft(frame, ref))

@@ -28,7 +28,8 @@ def test_segmentation_set_is_reproducible_and_split(model, tmp_path):
     assert digest(tmp_path / "a") == digest(tmp_path / "b")
     masks = sorted((tmp_path / "a" / "train" / "masks").glob("*.png"))
     images = sorted((tmp_path / "a" / "train" / "images").glob("*.png"))
-    assert [p.name for p in masks] == [p.name for p in images]
+    references = sorted((tmp_path / "a" / "train" / "references").glob("*.png"))
+    assert [p.name for p in masks] == [p.name for p in images] == [p.name for p in references]
     m = cv2.imread(str(masks[0]), cv2.IMREAD_GRAYSCALE)
     assert m.shape == (480, 640) and set(np.unique(m)) <= {0, 255}
     # validation base images are never augmented into training: no shared base index

@@ -107,13 +107,13 @@ def test_bad_inputs(renderer, tmp_path):
 
 
 def test_classical_segmenter_recovers_contacts(model, renderer, rng):
-    seg = ClassicalSegmenter(renderer.render(np.zeros((480, 640), np.float32), rng=rng).image)
+    seg, reference = ClassicalSegmenter(), renderer.reference(rng)
     for deg in (0.0, 30.0):
         n = tilted(deg, 45.0)
         f = renderer.render(scenes.press(model, n, 0.0015, scenes.flat()).depth, rng=rng)
-        assert iou(seg(f.image), plane_press_mask(model, n, 0.0015)) > 0.85
-    assert not seg(renderer.render(np.zeros((480, 640), np.float32), rng=rng).image).any()
+        assert iou(seg(f.image, reference), plane_press_mask(model, n, 0.0015)) > 0.85
+    assert not seg(renderer.reference(rng), reference).any()
     with pytest.raises(InvalidInputError, match="uint8"):
-        seg(np.zeros((480, 640, 3), np.float32))
+        seg(np.zeros((480, 640, 3), np.float32), reference)
     with pytest.raises(InvalidInputError, match="HxWx3"):
-        seg(np.zeros((480, 640), np.uint8))
+        seg(np.zeros((480, 640), np.uint8), reference)

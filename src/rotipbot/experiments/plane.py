@@ -85,7 +85,7 @@ def run_plane_sweep(
     cfg: PlaneSweepConfig = PlaneSweepConfig(),
     progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x,
     optics: Optics | None = None,
-    segmenter: Callable[[np.ndarray], np.ndarray] | None = None,
+    segmenter: Callable[[np.ndarray, np.ndarray | None], np.ndarray] | None = None,
     segmenter_name: str = "classical (background difference)",
 ) -> dict[str, Any]:
     """The sweep from degraded geometric masks, or (with ``optics``) from rendered tactile images
@@ -96,9 +96,10 @@ def run_plane_sweep(
     t0 = time.perf_counter()
     poses = sweep_poses(model, cfg, renderer)
     render_fps = len(poses) / (time.perf_counter() - t0) if renderer else None
-    segment = segmenter
-    if renderer is not None and segment is None:
-        segment = ClassicalSegmenter(renderer.render(np.zeros(model.image_shape, np.float32), rng=np.random.default_rng(cfg.seed)).image)
+    segment = None
+    if renderer is not None:
+        reference, seg = renderer.reference(np.random.default_rng(cfg.seed)), segmenter or ClassicalSegmenter()
+        segment = lambda image: seg(image, reference)  # noqa: E731
     rng = np.random.default_rng(cfg.seed + 1)
     normals = np.array([estimate_world_normal(model, mount, p, rng, segment) for p in progress(poses)])
     errors = np.degrees([angle_between(n, [0.0, 0.0, 1.0]) for n in normals])

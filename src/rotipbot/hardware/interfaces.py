@@ -162,12 +162,15 @@ class WrenchSensor(Device):
 class TactileFrame:
     """What one RoTip gives: its camera's RGB image, when it was taken, and where the camera
     was (the tip's spin angle and ``T_E_C``, the camera in the end-effector frame, which
-    follows the gripper width and the spin). Nothing else: no depth, ids or force."""
+    follows the gripper width and the spin), and the sensor's no-contact frame, which every
+    vision-based tactile pipeline compares against (captured when the device connected with
+    the tip free; the same array in every frame). Nothing else: no depth, ids or force."""
 
     image: NDArray[np.uint8]  # HxWx3, RGB
     timestamp: float  # s, on the rig's clock
     spin: float  # rad, unwrapped
     T_E_C: NDArray[np.float64]
+    reference: NDArray[np.uint8] | None = None  # HxWx3, RGB, no contact
 
     def __post_init__(self) -> None:
         im = self.image
@@ -177,6 +180,9 @@ class TactileFrame:
             raise InvalidInputError(f"tactile frame timestamp and spin must be finite, got {self.timestamp}, {self.spin}")
         if np.shape(self.T_E_C) != (4, 4) or not np.all(np.isfinite(self.T_E_C)):
             raise InvalidInputError(f"T_E_C must be a finite 4x4 transform, got shape {np.shape(self.T_E_C)}")
+        ref = self.reference
+        if ref is not None and (not isinstance(ref, np.ndarray) or ref.dtype != np.uint8 or ref.shape != im.shape):
+            raise InvalidInputError(f"the reference frame must be a uint8 array shaped like the image {im.shape}, got {getattr(ref, 'dtype', type(ref))} {getattr(ref, 'shape', '')}")
 
 
 class TactileSensor(Device):

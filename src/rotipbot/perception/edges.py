@@ -140,26 +140,27 @@ class OnnxEdgeDetector:
 
 class ContactEdgeDetector:
     """Segment the contact, then detect edges in a window around it: the pipeline a RoTip
-    runs on every frame (segmenter: anything mapping an image to a contact mask)."""
+    runs on every frame of one sensor (``reference``: its no-contact frame)."""
 
-    def __init__(self, detector: OnnxEdgeDetector, segmenter: Any) -> None:
-        self.detector, self.segmenter = detector, segmenter
+    def __init__(self, detector: OnnxEdgeDetector, segmenter: OnnxSegmenter, reference: NDArray[np.uint8] | None) -> None:
+        self.detector, self.segmenter, self.reference = detector, segmenter, reference
         self.card, self.conf = detector.card, detector.conf
 
     def __call__(self, image: NDArray[np.uint8], conf: float | None = None) -> list[Detection]:
-        return self.detector(image, contact_centre(self.segmenter(image)), conf=conf)
+        return self.detector(image, contact_centre(self.segmenter(image, self.reference)), conf=conf)
 
 
-def load_detector(path: str | os.PathLike[str] | None = None) -> OnnxEdgeDetector | ContactEdgeDetector:
+def load_detector(path: str | os.PathLike[str] | None = None, reference: NDArray[np.uint8] | None = None) -> OnnxEdgeDetector | ContactEdgeDetector:
     """The shipped (or given) detector as a RoTip runs it: behind the shipped segmenter when
-    it looks at a window around the contact."""
+    it looks at a window around the contact (``reference``: the sensor's no-contact frame,
+    which the shipped segmenter compares against)."""
     det = OnnxEdgeDetector(path)
     if not det.card.get("crop"):
         return det
     seg = shipped_model()
     if seg is None:
         raise ModelNotFoundError("the edge detector needs the contact segmenter: train one with `rotipbot train segmentation`")
-    return ContactEdgeDetector(det, OnnxSegmenter(seg))
+    return ContactEdgeDetector(det, OnnxSegmenter(seg), reference)
 
 
 def _offline_env(workdir: Path) -> None:

@@ -1,8 +1,14 @@
-"""Learned contact segmentation: DeepLabV3+ trained with PyTorch, run with onnxruntime.
+"""Learned contact segmentation: trained with PyTorch (segmentation-models-pytorch), run with onnxruntime.
 
 Training needs the optional extra ``rotipbot[train]`` (torch, segmentation-models-pytorch);
 using a trained model needs only onnxruntime. Each model is an ``.onnx`` file with a
-``.json`` card beside it (input size, normalisation, how it was trained).
+``.json`` card beside it (architecture, input, how it was trained) and, for fine-tuning,
+its trainable weights (``.npz``).
+
+Inputs: ``relative`` models see how each pixel changed against the sensor's no-contact
+frame, ``5 (I - R) / (R + 16)`` per channel, so that what does not change with contact
+(LED colours, membrane tint, vignetting, exposure, dust) cancels out; ``rgb`` models see the
+frame alone (ImageNet normalisation), as the paper's DeepLabV3+ does.
 """
 
 from __future__ import annotations
@@ -10,7 +16,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,12 +25,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rotipbot._atomic import write_atomic, write_json
-from rotipbot.exceptions import RotipbotError
+from rotipbot.exceptions import InvalidInputError, RotipbotError
 from rotipbot.perception.segmentation import check_image
 
 MEAN = np.array([0.485, 0.456, 0.406], np.float32) * 255
 STD = np.array([0.229, 0.224, 0.225], np.float32) * 255
 PAPER_SGD = {"lr": 1e-5, "momentum": 0.9, "weight_decay": 5e-4}  # Appendix A
+INPUTS = ("relative", "rgb")
+DEFAULT_ARCH: dict[str, Any] = {"arch": "Unet", "encoder_name": "mobilenet_v2", "encoder_depth": 4, "decoder_channels": [64, 32, 16, 8]}
 
 
 class ModelNotFoundError(RotipbotError):
@@ -37,17 +45,25 @@ def shipped_model() -> Path | None:
     return p if p.is_file() else None
 
 
-def _size(input_size: int) -> tuple[int, int]:
-    """(height, width) for a 4:3 sensor image whose width is ``input_size``, both multiples of 16."""
-    w = input_size
-    h = int(round(w * 0.75 / 16)) * 16
-    return h, w
+def preprocess(image: NDArray[np.uint8], reference: NDArray[np.uint8] | None, input_mode: str, hw: Sequence[int]) -> NDArray[np.float32]:
+    """The network's input (1, 3, h, w) from a frame and, for ``relative`` models, the
+    sensor's no-contact frame."""
+    size = (int(hw[1]), int(hw[0]))
+    x = cv2.resize(image, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+    if input_mode == "rgb":
+        x = (x - MEAN) / STD
+    elif input_mode == "relative":
+        if reference is None:
+            raise InvalidInputError("this segmenter compares each frame with the sensor's no-contact frame: give the reference (TactileFrame.reference)")
+        r = cv2.resize(reference, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+        x = np.clip(5.0 * (x - r) / (r + 16.0), -5.0, 5.0)
+    else:
+        raise RotipbotError(f"unknown segmenter input {input_mode!r}; expected one of {INPUTS}")
+    return x.transpose(2, 0, 1)[None]
 
 
-def preprocess(image: NDArray[np.uint8], input_size: int) -> NDArray[np.float32]:
-    h, w = _size(input_size)
-    x = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)
-    return ((x - MEAN) / STD).transpose(2, 0, 1)[None]
+def _card_input(card: dict[str, Any]) -> tuple[str, list[int]]:
+    return str(card.get("input", "rgb")), [int(v) for v in card["input_hw"]]
 
 
 class OnnxSegmenter:
@@ -68,30 +84,41 @@ class OnnxSegmenter:
         opts.add_session_config_entry("session.intra_op.allow_spinning", "0")  # idle threads must not spin: two models and the physics share the cores
         opts.inter_op_num_threads = 1
         self.session = ort.InferenceSession(str(p), opts, providers=["CPUExecutionProvider"])
-        self.input_size = int(self.card["input_size"])
+        self.input_mode, self.input_hw = _card_input(self.card)
         self.shape = tuple(self.card["image_shape"])
+        self.name = f"{self.card['architecture']} / {self.card['encoder']} @ {self.input_hw[1]}x{self.input_hw[0]} ({self.input_mode})"
 
-    def __call__(self, image: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    @property
+    def needs_reference(self) -> bool:
+        return self.input_mode == "relative"
+
+    def __call__(self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None = None) -> NDArray[np.bool_]:
         img = check_image(image, self.shape)
-        logits = self.session.run(None, {"image": preprocess(img, self.input_size)})[0][0]
+        ref = None if reference is None else check_image(reference, self.shape)
+        logits = self.session.run(None, {"image": preprocess(img, ref, self.input_mode, self.input_hw)})[0][0]
         prob = logits[1] - logits[0]
         return cv2.resize(prob, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR) > 0
 
 
-def _load_split(folder: Path, input_size: int, limit: int | None = None) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """Images at the network's input size and, per low-resolution pixel, the share of it that
+def load_split(folder: Path, input_mode: str, hw: Sequence[int], limit: int | None = None) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Network inputs of a dataset split and, per low-resolution pixel, the share of it that
     is contact: the boundary the model learns then sits where the full-resolution one does
-    (a nearest-neighbour mask moves it by up to a source pixel, and 94 % of the shipped
-    model's errors lie within 3 px of the boundary)."""
+    (a nearest-neighbour mask moves it by up to a source pixel, and most errors lie within
+    a few pixels of the boundary)."""
     images = sorted((folder / "images").glob("*.png"))[:limit]
     if not images:
-        raise RotipbotError(f"no images in {folder / 'images'}: write a dataset with `rotipbot data segmentation`")
-    h, w = _size(input_size)
+        raise RotipbotError(f"no images in {folder / 'images'}: write a dataset with `rotipbot data segmentation` or `rotipbot calibrate presses`")
+    if input_mode == "relative" and not (folder / "references").is_dir():
+        raise RotipbotError(f"{folder} has no references/ (no-contact frames), which a relative model needs; rewrite it with `rotipbot data segmentation`")
+    h, w = int(hw[0]), int(hw[1])
     xs, ys = [], []
     for p in images:
         img = cv2.imread(str(p))[:, :, ::-1]
+        ref = cv2.imread(str(folder / "references" / p.name))[:, :, ::-1] if input_mode == "relative" else None
         m = cv2.imread(str(folder / "masks" / p.name), cv2.IMREAD_GRAYSCALE)
-        xs.append(preprocess(img, input_size)[0])
+        if m is None or (input_mode == "relative" and ref is None):
+            raise RotipbotError(f"{p.name}: its mask or reference is missing in {folder}")
+        xs.append(preprocess(img, ref, input_mode, hw)[0])
         ys.append(cv2.resize((m > 127).astype(np.float32), (w, h), interpolation=cv2.INTER_AREA))
     return np.stack(xs), np.stack(ys)
 
@@ -106,53 +133,92 @@ def miou(pred: NDArray[np.bool_], truth: NDArray[np.bool_]) -> float:
     return float(np.mean(ious))
 
 
+def _used_weights(model: Any, probe: Any) -> dict[str, NDArray[np.float32]]:
+    """The state entries of the modules that the output depends on (a shallow encoder
+    computes the backbone's later stages and discards them; the ONNX graph drops them too):
+    what fine-tuning needs, without the dead weight."""
+    model.zero_grad(set_to_none=True)
+    model(probe).sum().backward()
+    used = {n.rsplit(".", 1)[0] for n, p in model.named_parameters() if p.grad is not None}
+    model.zero_grad(set_to_none=True)
+    return {k: v.detach().cpu().numpy() for k, v in model.state_dict().items() if k.rsplit(".", 1)[0] in used}
+
+
+def _build(smp_args: dict[str, Any]) -> Any:
+    import segmentation_models_pytorch as smp
+
+    return smp.create_model(**smp_args, encoder_weights=None, in_channels=3, classes=2)
+
+
 def train_segmentation(
     data: Path,
     out: Path,
-    encoder: str = "mobilenet_v2",
-    input_size: int = 256,
-    epochs: int = 4,
-    batch_size: int = 8,
-    optimizer: str = "sgd-paper",
+    arch: dict[str, Any] | None = None,
+    input_mode: str = "relative",
+    input_hw: Sequence[int] = (128, 160),
+    epochs: int = 12,
+    batch_size: int = 16,
+    optimizer: str = "adam",
     lr: float | None = None,
     seed: int = 0,
     threads: int = 2,
     limit: int | None = None,
-    checkpoint: Path | None = None,
+    init: Path | None = None,
     progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x,
 ) -> dict[str, Any]:
-    """Train DeepLabV3+ (no pretrained weights: nothing is downloaded) with cross-entropy
-    against soft (area-coverage) targets, export ONNX + card; ``checkpoint``: where to keep
-    the torch weights too."""
+    """Train a segmentation-models-pytorch network (no pretrained weights: nothing is
+    downloaded) with cross-entropy against soft (area-coverage) targets and export ONNX,
+    card and weights. ``init``: a model (``.onnx`` with its card and ``.npz``) to fine-tune
+    instead; its architecture and input are kept and its batch-norm statistics frozen (a few
+    real frames are too few to re-estimate them)."""
     try:
-        import segmentation_models_pytorch as smp
         import torch
     except ImportError as exc:
         raise RotipbotError("training needs the extra: pip install -e '.[train]'") from exc
     torch.manual_seed(seed)
     np.random.seed(seed)
     torch.set_num_threads(threads)
-    x, y = _load_split(data / "train", input_size, limit)
-    model = smp.DeepLabV3Plus(encoder_name=encoder, encoder_weights=None, classes=2)
+    base: dict[str, Any] | None = None
+    if init is not None:
+        init_card = Path(init).with_suffix(".json")
+        weights = Path(init).with_suffix(".npz")
+        if not init_card.is_file() or not weights.is_file():
+            raise ModelNotFoundError(f"cannot fine-tune {init}: it needs its card ({init_card.name}) and weights ({weights.name})")
+        base = json.loads(init_card.read_text())
+        arch, (input_mode, input_hw) = base["smp"], _card_input(base)
+    arch = dict(arch or DEFAULT_ARCH)
+    if input_mode not in INPUTS:
+        raise RotipbotError(f"input must be one of {INPUTS}, got {input_mode!r}")
+    x, y = load_split(data / "train", input_mode, input_hw, limit)
+    model = _build(arch)
+    if init is not None:
+        with np.load(Path(init).with_suffix(".npz")) as w:
+            missing = model.load_state_dict({k: torch.from_numpy(w[k]) for k in w.files}, strict=False).unexpected_keys
+        if missing:
+            raise ModelNotFoundError(f"{init}: weights {missing[:3]} do not fit {arch}")
     if optimizer == "sgd-paper":
         opt = torch.optim.SGD(model.parameters(), lr=lr or PAPER_SGD["lr"], momentum=PAPER_SGD["momentum"], weight_decay=PAPER_SGD["weight_decay"])
     elif optimizer == "adam":
-        opt = torch.optim.Adam(model.parameters(), lr=lr or 1e-3)
+        opt = torch.optim.Adam(model.parameters(), lr=lr or (3e-4 if init is not None else 1e-3))
     else:
         raise RotipbotError(f"optimizer must be 'adam' or 'sgd-paper', got {optimizer!r}")
     loss_fn = torch.nn.CrossEntropyLoss()
     rng = np.random.default_rng(seed)
     losses = []
     t0 = time.perf_counter()
-    model.train()
     steps = [(e, i) for e in range(epochs) for i in range(0, len(x), batch_size)]
     order = None
-    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=len(steps)) if optimizer == "adam" else None
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, len(steps))) if optimizer == "adam" else None
+    model.train()
+    if init is not None:
+        for m in model.modules():
+            if isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
+                m.eval()
     for _epoch, i in progress(steps):
         if i == 0:
             order = rng.permutation(len(x))
         idx = order[i : i + batch_size]
-        if len(idx) < 2:  # batch norm needs two samples
+        if len(idx) < 2 and init is None:  # batch norm needs two samples
             continue
         xb, share = torch.from_numpy(x[idx]), torch.from_numpy(y[idx])
         yb = torch.stack([1 - share, share], 1)  # class probabilities per pixel
@@ -165,27 +231,28 @@ def train_segmentation(
         losses.append(loss.item())
     train_s = time.perf_counter() - t0
     model.eval()
-    if checkpoint is not None:
-        checkpoint.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(checkpoint, lambda p: torch.save(model.state_dict(), p))
-    h, w = _size(input_size)
-    dummy = torch.zeros(1, 3, h, w)
+    h, w = int(input_hw[0]), int(input_hw[1])
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(out, lambda p: torch.onnx.export(model, dummy, str(p), input_names=["image"], output_names=["logits"], opset_version=17, dynamo=False))
-    import onnxruntime as ort
-
+    write_atomic(out, lambda p: torch.onnx.export(model, torch.zeros(1, 3, h, w), str(p), input_names=["image"], output_names=["logits"], opset_version=17, dynamo=False))
     probe = torch.from_numpy(x[:1])
     with torch.no_grad():
         ref = model(probe).numpy()
+    used = _used_weights(model, probe)
+    write_atomic(out.with_suffix(".npz"), lambda p: np.savez_compressed(p, **used))
+    import onnxruntime as ort
+
     got = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).run(None, {"image": probe.numpy()})[0]
     card = {
         "onnx_max_abs_diff": float(np.abs(ref - got).max()),  # the exported graph computes what torch does
-        "architecture": "DeepLabV3+", "encoder": encoder, "encoder_weights": None, "input_size": input_size, "input_hw": [h, w],
-        "image_shape": [480, 640], "normalisation": "ImageNet mean/std on RGB 0-255", "classes": ["background", "contact"],
-        "optimizer": optimizer, "lr": lr or (PAPER_SGD["lr"] if optimizer == "sgd-paper" else 1e-3),
+        "architecture": arch["arch"], "encoder": arch["encoder_name"], "smp": arch, "encoder_weights": None,
+        "input": input_mode, "input_hw": [h, w], "image_shape": [480, 640], "classes": ["background", "contact"],
+        "normalisation": "5 (I - R) / (R + 16), R the no-contact frame" if input_mode == "relative" else "ImageNet mean/std on RGB 0-255",
+        "optimizer": optimizer, "lr": opt.param_groups[0]["initial_lr"] if schedule is not None else opt.param_groups[0]["lr"],
         "schedule": "cosine" if schedule is not None else "constant", "epochs": epochs,
         "batch_size": batch_size, "targets": "soft (area coverage)", "seed": seed, "train_images": len(x), "train_seconds": train_s,
         "loss_first": losses[0] if losses else None, "loss_last": losses[-1] if losses else None, "data": str(data),
+        "init": None if init is None else {"model": str(init), "trained_on": base.get("data") if base else None, "batch_norm": "frozen"},
+        "weights": out.with_suffix(".npz").name,
     }
     write_json(out.with_suffix(".json"), card)
     return {**card, "losses": losses}

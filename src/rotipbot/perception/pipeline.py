@@ -1,9 +1,9 @@
 """What the strategy needs from a tactile frame, as one component it is given.
 
 A :class:`TactilePerception` turns one RoTip frame into its contact mask and the centres
-of the sheet edges it sees. The default is the shipped learned pipeline (DeepLabV3+
-contact segmentation, then YOLO11 in a window around the contact); the simulator adds an
-oracle with the same interface, as the upper bound.
+of the sheet edges it sees. The default is the shipped learned pipeline (contact
+segmentation against the sensor's no-contact frame, then YOLO11 in a window around the
+contact); the simulator adds an oracle with the same interface, as the upper bound.
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ class TactilePerception(Protocol):
 
 
 class LearnedPerception:
-    """The shipped (or given) ONNX models, run with onnxruntime on the RGB image alone."""
+    """The shipped (or given) ONNX models, run with onnxruntime on the frame (and, for a
+    reference-conditioned segmenter, the frame's no-contact reference)."""
 
     name = "learned"
     loses_edges = True
@@ -50,7 +51,7 @@ class LearnedPerception:
         self.detector = OnnxEdgeDetector(detector)
 
     def contact(self, frame: TactileFrame) -> NDArray[np.bool_]:
-        return self.segmenter(frame.image)
+        return self.segmenter(frame.image, frame.reference)
 
     def edges(self, frame: TactileFrame, contact: NDArray[np.bool_]) -> NDArray[np.float64]:
         dets = self.detector(frame.image, contact_centre(contact))

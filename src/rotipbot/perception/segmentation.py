@@ -28,19 +28,19 @@ def check_image(image: NDArray, shape: tuple[int, int]) -> NDArray[np.uint8]:
     return img
 
 
-@dataclass
+@dataclass(frozen=True)
 class ClassicalSegmenter:
-    background: NDArray[np.uint8]  # the sensor's no-contact frame
+    """Called like every segmenter: ``(frame, the sensor's no-contact frame) -> mask``."""
+
     threshold: float = 14.0  # grey levels of summed channel difference
     min_area_px: int = 60
 
-    def __post_init__(self) -> None:
-        self.background = check_image(self.background, self.background.shape[:2])
-        self._bg = cv2.GaussianBlur(self.background.astype(np.int16), (5, 5), 0)
-
-    def __call__(self, image: NDArray[np.uint8]) -> NDArray[np.bool_]:
-        img = check_image(image, self.background.shape[:2])
-        diff = np.abs(cv2.GaussianBlur(img.astype(np.int16), (5, 5), 0) - self._bg).sum(axis=2)
+    def __call__(self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None) -> NDArray[np.bool_]:
+        if reference is None:
+            raise InvalidInputError("the classical segmenter needs the sensor's no-contact frame (reference)")
+        ref = check_image(reference, np.shape(reference)[:2])
+        img = check_image(image, ref.shape[:2])
+        diff = np.abs(cv2.GaussianBlur(img.astype(np.int16), (5, 5), 0) - cv2.GaussianBlur(ref.astype(np.int16), (5, 5), 0)).sum(axis=2)
         m = (diff > self.threshold).astype(np.uint8)
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9)))
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)))

@@ -415,6 +415,7 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         self._tip_frame_pts = pts[::stride, ::stride][self._valid] - model.membrane.centre
         self.renderer = TactileRenderer(model, load_optics(model.name))
         self.rng = np.random.default_rng(seed)
+        self.reference = self.renderer.reference(self.rng)
         m = cell.model
         self._finger_body = m.body(f"finger_{finger}").id
         self._roll_q = m.jnt_qposadr[cell.roll_joint[finger]]
@@ -475,7 +476,7 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         spin_rate = float(cell.data.qvel[self._roll_v])
         image = self.renderer.render(depth, spin_rate=spin_rate, exposure=1.0 / self.RATE, rng=self.rng).image
         T_E_C = se3.inverse(cell.ee_pose()) @ T @ se3.make(p=-cell.sensor_model.membrane.centre)
-        frame = TactileFrame(image=image, timestamp=cell.time, spin=float(cell.data.qpos[self._roll_q]), T_E_C=T_E_C)
+        frame = TactileFrame(image=image, timestamp=cell.time, spin=float(cell.data.qpos[self._roll_q]), T_E_C=T_E_C, reference=self.reference)
         truth = TactileTruth(depth, ids, self.stride, cell.ee_pose()[:3, :3].T @ cell.tip_contact_force(self.finger))
         self._recent = [*self._recent[-(self.KEEP - 1):], (frame, truth)]
         for fn in self.listeners:

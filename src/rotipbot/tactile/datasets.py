@@ -1,8 +1,10 @@
 """Tactile datasets with exact ground truth, written reproducibly from a seed.
 
-Segmentation (Appendix A): contacts with smooth paper and textured fabrics at varied
-angles, augmented (flip, rotation, crop, contrast), split 70:30 by base image so that no
-augmentation of a validation image is trained on. Edges (Sec. IV-C): frames of sheet
+Segmentation (Appendix A): contacts with smooth paper, textured fabrics, balls and sheet
+stacks at varied angles, each with the sensor's no-contact frame, rendered with randomised
+optics and camera effects (``tactile.randomise``) and augmented (flip, rotation, crop,
+contrast), split 70:30 by base image so that no augmentation of a validation image is
+trained on. Edges (Sec. IV-C): frames of sheet
 edges and corners sliding over the active tip while it feeds, with YOLO labels, for
 printer, coated and plastic sheets and several rotation speeds (motion blur).
 """
@@ -27,6 +29,7 @@ from rotipbot.sensor.model import RoTipModel
 from rotipbot.materials import get_material
 from rotipbot.tactile import scenes
 from rotipbot.tactile.optics import Optics
+from rotipbot.tactile.randomise import Appearance, Randomisation, draw_optics
 from rotipbot.tactile.render import Box, TactileRenderer
 
 Progress = Callable[[Iterable[Any]], Iterable[Any]]
@@ -37,7 +40,7 @@ def _normal(rng: np.random.Generator, max_tilt_deg: float) -> NDArray[np.float64
     return rotation_about("z", rng.uniform(0, 2 * math.pi)) @ rotation_about("x", tilt) @ np.array([0.0, 0.0, -1.0])
 
 
-def _write_png(path: Path, img: NDArray) -> None:
+def write_png(path: Path, img: NDArray) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     ok = cv2.imwrite(str(path), img[:, :, ::-1] if img.ndim == 3 else img)
     if not ok:
@@ -46,54 +49,78 @@ def _write_png(path: Path, img: NDArray) -> None:
 
 @dataclass(frozen=True)
 class SegmentationSetConfig:
+    """``scenes``: shares of flat surfaces, fabrics, balls, sheet stacks and no contact."""
+
     base_images: int = 400
-    augmentations: int = 10  # images per base image, the original included
+    augmentations: int = 5  # images per base image, the original included
     val_fraction: float = 0.3
     max_tilt_deg: float = 50.0
     press_range: tuple[float, float] = (0.0008, 0.0025)
-    fabric_fraction: float = 0.4
-    empty_fraction: float = 0.05
+    scenes: tuple[tuple[str, float], ...] = (("flat", 0.3), ("fabric", 0.25), ("ball", 0.2), ("stack", 0.2), ("empty", 0.05))
+    randomisation: Randomisation | None = Randomisation()  # None: the sensor's own optics only
     seed: int = 0
 
 
-def augment(img: NDArray[np.uint8], mask: NDArray[np.uint8], rng: np.random.Generator) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
-    """Flip, rotation, crop and contrast, applied alike to image and mask."""
+def augment(images: Sequence[NDArray[np.uint8]], mask: NDArray[np.uint8], rng: np.random.Generator) -> tuple[list[NDArray[np.uint8]], NDArray[np.uint8]]:
+    """Flip, rotation, crop and contrast, applied alike to the images (a frame and its
+    reference) and the mask."""
     h, w = mask.shape
-    if rng.random() < 0.5:
-        img, mask = img[:, ::-1], mask[:, ::-1]
-    if rng.random() < 0.5:
-        img, mask = img[::-1], mask[::-1]
+    flips = [rng.random() < 0.5, rng.random() < 0.5]
     scale = rng.uniform(1.0, 1.18)  # a crop of 85-100 % of the frame, resized back
     M = cv2.getRotationMatrix2D((w / 2 + rng.uniform(-20, 20), h / 2 + rng.uniform(-15, 15)), rng.uniform(-20, 20), scale)
-    img = cv2.warpAffine(np.ascontiguousarray(img), M, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-    mask = cv2.warpAffine(np.ascontiguousarray(mask), M, (w, h), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REFLECT)
     alpha, beta = rng.uniform(0.8, 1.25), rng.uniform(-20, 20)
-    img = np.clip(img.astype(np.float32) * alpha + beta, 0, 255).astype(np.uint8)
-    return img, mask
+
+    def warp(a: NDArray[np.uint8], interpolation: int) -> NDArray[np.uint8]:
+        a = a[:, ::-1] if flips[0] else a
+        a = a[::-1] if flips[1] else a
+        return cv2.warpAffine(np.ascontiguousarray(a), M, (w, h), flags=interpolation, borderMode=cv2.BORDER_REFLECT)
+
+    out = [np.clip(warp(im, cv2.INTER_LINEAR).astype(np.float32) * alpha + beta, 0, 255).astype(np.uint8) for im in images]
+    return out, warp(mask, cv2.INTER_NEAREST)
+
+
+def _scene(model: RoTipModel, kind: str, cfg: SegmentationSetConfig, rng: np.random.Generator) -> NDArray[np.float32]:
+    if kind == "empty":
+        return np.zeros(model.image_shape, np.float32)
+    spin = rng.uniform(0, 2 * math.pi)
+    if kind == "ball":
+        return scenes.press(model, _normal(rng, cfg.max_tilt_deg), rng.uniform(0.0003, 0.0015), scenes.sphere(rng.uniform(0.002, 0.008)), spin=spin).depth
+    if kind == "stack":
+        n = int(rng.integers(1, 5))
+        edges = [(float(o), float(rng.uniform(-0.3, 0.3))) for o in np.sort(rng.uniform(-0.004, 0.004, n))]
+        field = scenes.sheet_stack(edges, get_material(str(rng.choice(["printer", "coated", "plastic"]))).thickness, corner=bool(rng.random() < 0.5))
+        return scenes.press(model, _normal(rng, 15.0), rng.uniform(*cfg.press_range), field, spin=spin).depth
+    field = scenes.woven(rng.uniform(0.6e-4, 2.5e-4), rng.uniform(0.8e-3, 2.5e-3)) if kind == "fabric" else scenes.flat()
+    return scenes.press(model, _normal(rng, cfg.max_tilt_deg), rng.uniform(*cfg.press_range), field, spin=spin).depth
 
 
 def write_segmentation_set(model: RoTipModel, optics: Optics, out: Path, cfg: SegmentationSetConfig = SegmentationSetConfig(), progress: Progress = lambda x: x) -> dict[str, Any]:
+    """``{train,val}/{images,references,masks}/NNNN_KK.png``: a frame, the same sensor's
+    no-contact frame (rendered with the same drawn optics, its own noise) and the contact."""
     rng = np.random.default_rng(cfg.seed)
-    renderer = TactileRenderer(model, optics)
+    kinds, shares = zip(*cfg.scenes)
+    p = np.asarray(shares, float) / sum(shares)
     n_val = int(round(cfg.base_images * cfg.val_fraction))
     counts = {"train": 0, "val": 0}
     for i in progress(range(cfg.base_images)):
         split = "val" if i < n_val else "train"
-        kind = rng.random()
-        if kind < cfg.empty_fraction:
-            depth = np.zeros(model.image_shape, np.float32)
-        else:
-            field = scenes.woven(rng.uniform(0.6e-4, 2.5e-4), rng.uniform(0.8e-3, 2.5e-3)) if kind < cfg.empty_fraction + cfg.fabric_fraction else scenes.flat()
-            depth = scenes.press(model, _normal(rng, cfg.max_tilt_deg), rng.uniform(*cfg.press_range), field, spin=rng.uniform(0, 2 * math.pi)).depth
+        r = cfg.randomisation
+        renderer = TactileRenderer(model, optics if r is None else draw_optics(optics, rng, r))
+        depth = _scene(model, str(rng.choice(kinds, p=p)), cfg, rng)
         frame = renderer.render(depth, spin_rate=rng.choice([0.0, 0.0, math.radians(90)]), rng=rng)
+        images = [frame.image, renderer.reference(rng)]
+        if r is not None:
+            look = Appearance.draw(model.image_shape, rng, r)
+            images = [look.apply(im) for im in images]
         mask = frame.mask.astype(np.uint8) * 255
         for k in range(cfg.augmentations):
-            img, m = (frame.image, mask) if k == 0 else augment(frame.image, mask, rng)
+            ims, m = (images, mask) if k == 0 else augment(images, mask, rng)
             name = f"{i:04d}_{k:02d}.png"
-            _write_png(out / split / "images" / name, img)
-            _write_png(out / split / "masks" / name, m)
+            write_png(out / split / "images" / name, ims[0])
+            write_png(out / split / "references" / name, ims[1])
+            write_png(out / split / "masks" / name, m)
             counts[split] += 1
-    manifest = {"kind": "segmentation", "sensor": model.name, "counts": counts, "config": asdict(cfg), "masks": "PNG, 255 = contact"}
+    manifest = {"kind": "segmentation", "sensor": model.name, "counts": counts, "config": asdict(cfg), "masks": "PNG, 255 = contact", "references": "each frame's no-contact frame of the same (drawn) sensor"}
     write_json(out / "manifest.json", manifest)
     return manifest
 
@@ -222,7 +249,7 @@ def write_window(out: Path, split: str, stem: str, image: NDArray[np.uint8], box
     jittered so that the detector does not rely on exact centring) at full resolution."""
     u, v = contact_centre(mask)
     win, (x0, y0) = crop_window(image, (u + rng.uniform(-jitter_px, jitter_px), v + rng.uniform(-jitter_px, jitter_px)), CROP)
-    _write_png(out / "images" / split / f"{stem}.png", win)
+    write_png(out / "images" / split / f"{stem}.png", win)
     (out / "labels" / split).mkdir(parents=True, exist_ok=True)
     rows = [b.shifted(-x0, -y0).clipped(CROP, CROP) for b in boxes]
     (out / "labels" / split / f"{stem}.txt").write_text("".join("%d %.6f %.6f %.6f %.6f\n" % b.yolo(CROP, CROP) for b in rows if b is not None))

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 import os
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from rotipbot._atomic import write_json
 from rotipbot.exceptions import CalibrationError
 from rotipbot.sensor.calibration import _resolve
 
@@ -32,6 +34,7 @@ class Optics:
     noise_std: float  # grey levels
     smoothing_px: float  # the elastomer rounds sharp indenters over this many pixels
     contact_threshold: float  # m of indentation that counts as contact
+    exposure: float = 225.0  # grey level of the brightest background pixels (the camera's exposure)
 
 
 def load_optics(sensor: str | os.PathLike[str] = "rotip_default") -> Optics:
@@ -46,9 +49,19 @@ def load_optics(sensor: str | os.PathLike[str] = "rotip_default") -> Optics:
         leds = tuple(Led(float(l["angle_deg"]), tuple(float(c) for c in l["rgb"])) for l in doc["leds"])  # type: ignore[misc]
         keys = ("led_ring_radius", "ambient", "diffuse", "specular", "shininess", "vignetting", "noise_std", "smoothing_px", "contact_threshold")
         vals = {k: float(doc[k]) for k in keys}
+        vals["exposure"] = float(doc.get("exposure", 225.0))
         rgb = tuple(float(c) for c in doc["membrane_rgb"])
     except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
         raise CalibrationError(f"{path}: malformed optics ({exc})") from exc
     if not leds or len(rgb) != 3 or any(len(l.rgb) != 3 for l in leds):
         raise CalibrationError(f"{path}: need at least one LED and RGB triples")
+    if not all(math.isfinite(v) for v in (*vals.values(), *rgb, *(c for l in leds for c in l.rgb))) or not 0 < vals["exposure"] <= 255:
+        raise CalibrationError(f"{path}: optics values must be finite and the exposure in (0, 255]")
     return Optics(leds=leds, membrane_rgb=rgb, **vals)  # type: ignore[arg-type]
+
+
+def save_optics(optics: Optics, folder: str | os.PathLike[str], notes: str = "") -> Path:
+    """``folder/optics.json``, in the format :func:`load_optics` reads."""
+    doc = {"format": FORMAT, "version": 1, **asdict(optics), "notes": notes}
+    doc["leds"] = [{"angle_deg": l.angle_deg, "rgb": list(l.rgb)} for l in optics.leds]
+    return write_json(Path(folder) / "optics.json", doc)

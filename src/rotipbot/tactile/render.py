@@ -56,7 +56,6 @@ class RenderedFrame:
     boxes: tuple[Box, ...]
 
 
-EXPOSURE = 225.0  # grey level of the brightest background pixels
 BOX_PAD = 4  # px around an edge's pixels, so thin edges make boxes a detector can learn
 
 
@@ -95,7 +94,7 @@ class TactileRenderer:
         self.axis_px = (float(apex[0]), float(apex[1]))
         self.gain = 1.0
         raw = self._shade(self.n)
-        self.gain = float(EXPOSURE / max(np.percentile(raw[self.valid], 99.5), 1e-6))  # auto-exposure, once per sensor
+        self.gain = float(optics.exposure / max(np.percentile(raw[self.valid], 99.5), 1e-6))  # exposure set once per sensor
         self.background = raw * self.gain
 
     def _shade(self, normals: NDArray[np.float32], win: tuple[slice, slice] = (slice(None), slice(None))) -> NDArray[np.float32]:
@@ -121,15 +120,13 @@ class TactileRenderer:
             return a
         return cv2.resize(a, (w, h), interpolation=interpolation)
 
-    def render(
-        self,
-        depth: NDArray[np.floating],
-        object_id: NDArray[np.integer] | None = None,
-        spin_rate: float = 0.0,
-        exposure: float = 1.0 / 30.0,
-        rng: np.random.Generator | None = None,
-    ) -> RenderedFrame:
-        """Tactile image of an indentation map (full resolution or a coarser grid of the same aspect)."""
+    def reference(self, rng: np.random.Generator | None = None) -> NDArray[np.uint8]:
+        """The no-contact frame (with camera noise), as a sensor captures it with the tip free."""
+        return self.render(np.zeros(self.model.image_shape, np.float32), rng=rng).image
+
+    def radiance(self, depth: NDArray[np.floating]) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+        """The still, noise-free image (float grey levels) of an indentation map and its
+        contact mask: what :meth:`render` starts from, and what appearance fitting compares."""
         d = np.asarray(depth)
         if d.ndim != 2 or not np.issubdtype(d.dtype, np.floating) or not np.all(np.isfinite(d)):
             raise InvalidInputError(f"depth must be a finite 2-D float map, got shape {d.shape} dtype {d.dtype}")
@@ -138,8 +135,7 @@ class TactileRenderer:
             raise InvalidInputError(f"depth map {d.shape} does not have the sensor's {h}x{w} aspect")
         d = self._full_res(d.astype(np.float32), cv2.INTER_LINEAR)
         o = self.optics
-        s = max(o.smoothing_px, 0.1)
-        d = cv2.GaussianBlur(d, (0, 0), s)
+        d = cv2.GaussianBlur(d, (0, 0), max(o.smoothing_px, 0.1))
         mask = (d > o.contact_threshold) & self.valid
         img = self.background.copy()
         rows, cols = np.nonzero(d.max(axis=1) > 0)[0], np.nonzero(d.max(axis=0) > 0)[0]
@@ -151,6 +147,20 @@ class TactileRenderer:
             n = self.n[win] - gu[..., None] * self.tu[win] - gv[..., None] * self.tv[win]
             n /= np.linalg.norm(n, axis=2, keepdims=True) + 1e-12
             img[win] = self._shade(n, win)
+        return img, mask
+
+    def render(
+        self,
+        depth: NDArray[np.floating],
+        object_id: NDArray[np.integer] | None = None,
+        spin_rate: float = 0.0,
+        exposure: float = 1.0 / 30.0,
+        rng: np.random.Generator | None = None,
+    ) -> RenderedFrame:
+        """Tactile image of an indentation map (full resolution or a coarser grid of the same aspect)."""
+        img, mask = self.radiance(depth)
+        h, w = self.model.image_shape
+        o = self.optics
         blur = abs(spin_rate) * exposure
         if blur > math.radians(0.5):
             delta = img - self.background

@@ -54,6 +54,16 @@ def sheet_stack(edges: Sequence[tuple[float, float]], thickness: float, corner: 
     return field
 
 
+def sphere(radius: float) -> HeightField:
+    """A ball (the indenter of GelSight-style calibrations), centred on the object's axis."""
+
+    def field(a: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int16]]:
+        r2 = radius**2 - a**2 - b**2
+        return np.where(r2 > 0, np.sqrt(np.clip(r2, 0.0, None)), -1.0), np.full(a.shape, -2, np.int16)
+
+    return field
+
+
 def woven(amplitude: float = 1.5e-4, period: float = 1.2e-3) -> HeightField:
     """A plain-weave fabric: crossing sinusoidal yarns."""
 
