@@ -85,3 +85,21 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     assert "## Two-finger contact (Table II)" in report and "| contact | 2 of 16 |" in report and "## Ablation" not in report
     assert "Summarised from the stored episodes" in report and "![contact](contact/contact.png)" in report
     assert len(list((out / "episodes").glob("*.json"))) == 2 and (out / "contact.png").is_file()
+
+
+def test_errors_keep_their_brackets_and_options_are_checked(tmp_path):
+    import cv2
+    import numpy as np
+
+    cv2.imwrite(str(tmp_path / "f.png"), np.zeros((480, 640, 3), np.uint8))
+    (tmp_path / "m.json").write_text(json.dumps({"reference": "f.png", "presses": [{"image": "f.png", "normal_C": [0, 0, 0], "depth_m": 0.001}]}))
+    r = runner.invoke(app, ["calibrate", "presses", str(tmp_path / "m.json"), "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2 and "[0.0, 0.0, 0.0]" in r.output  # not eaten as console markup
+    r = runner.invoke(app, ["train", "segmentation", "--input-hw", "12", "--data", str(tmp_path)])
+    assert r.exit_code == 2 and "HEIGHTxWIDTH" in r.output
+
+
+def test_an_unwritable_output_folder_is_refused_before_any_work(tmp_path):
+    (tmp_path / "file").write_text("")
+    r = runner.invoke(app, ["bench", "plane", "--out", str(tmp_path / "file" / "sub")])
+    assert r.exit_code == 2 and "cannot write into" in r.output

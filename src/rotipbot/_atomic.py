@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from collections.abc import Callable
@@ -26,5 +27,23 @@ def write_atomic(path: str | os.PathLike[str], write: Callable[[Path], None]) ->
     return target
 
 
+def _finite(x: Any) -> Any:
+    """``x`` with every NaN or infinity as None: JSON has no NaN, and a reader must not get one."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    return x
+
+
 def write_json(path: str | os.PathLike[str], data: Any) -> Path:
-    return write_atomic(path, lambda p: p.write_text(json.dumps(data, indent=2) + "\n"))
+    return write_atomic(path, lambda p: p.write_text(json.dumps(_finite(data), indent=2, allow_nan=False, default=_numpy) + "\n"))
+
+
+def _numpy(x: Any) -> Any:
+    """numpy scalars and arrays as JSON numbers and lists (non-finite ones as None)."""
+    if hasattr(x, "tolist"):
+        return _finite(x.tolist())
+    raise TypeError(f"{type(x).__name__} is not JSON serialisable")

@@ -10,6 +10,7 @@ from typing import Annotated
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import track
 from rich.table import Table
 
@@ -37,11 +38,23 @@ app.add_typer(train, name="train")
 console = Console()
 
 CalibrationOpt = Annotated[str, typer.Option("--calibration", "-c", help="Calibration file, sensor folder, or shipped sensor name.")]
-OutDir = Annotated[Path, typer.Option("--out", "-o", help="Output directory.")]
+def _writable(path: Path) -> Path:
+    """An output folder that exists and takes files, checked before any work starts."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".rotipbot-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise typer.BadParameter(f"cannot write into {path}: {exc.strerror or exc}") from exc
+    return path
+
+
+OutDir = Annotated[Path, typer.Option("--out", "-o", help="Output directory.", callback=_writable)]
 
 
 def _fail(exc: Exception) -> None:
-    console.print(f"[bold red]error:[/] {exc}")
+    console.print(f"[bold red]error:[/] {escape(str(exc))}")  # a message's own brackets (".[train]") are text, not markup
     raise typer.Exit(code=2)
 
 
@@ -83,6 +96,8 @@ def bench_plane(
 
     if source not in ("geometry", "images"):
         _fail(ValueError(f"--source must be geometry or images, got {source!r}"))
+    if segmenter not in ("learned", "classical"):
+        _fail(ValueError(f"--segmenter must be learned or classical, got {segmenter!r}"))
     model = _run(load_calibration, calibration)
     optics = _run(load_optics, calibration) if source == "images" else None
     seg, seg_name = None, "classical (background difference)"
@@ -497,16 +512,20 @@ def demo(
 def data_segmentation(
     out: OutDir = Path("results/data/segmentation"),
     calibration: CalibrationOpt = DEFAULT_SENSOR,
-    base_images: int = 400,
-    augmentations: int = 10,
+    base_images: int = 600,
+    augmentations: int = 5,
+    randomise: Annotated[bool, typer.Option(help="Draw optics and camera effects around the sensor's (tactile.randomise.Randomisation); --no-randomise: its own optics only.")] = True,
     seed: int = 0,
 ) -> None:
-    """Contact-segmentation images + PNG masks (Appendix A), split 70:30."""
+    """Contact-segmentation frames, their no-contact frames and PNG masks (Appendix A), split 70:30."""
     from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_set
     from rotipbot.tactile.optics import load_optics
+    from rotipbot.tactile.randomise import Randomisation
 
+    if base_images < 1 or augmentations < 1:
+        _fail(ValueError(f"--base-images and --augmentations must be at least 1, got {base_images} and {augmentations}"))
     model, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
-    cfg = SegmentationSetConfig(base_images=base_images, augmentations=augmentations, seed=seed)
+    cfg = SegmentationSetConfig(base_images=base_images, augmentations=augmentations, randomisation=Randomisation() if randomise else None, seed=seed)
     manifest = _run(write_segmentation_set, model, optics, out, cfg, progress=_progress("rendering"))
     console.print(f"wrote {manifest['counts']['train']} training and {manifest['counts']['val']} validation images to {out}")
 

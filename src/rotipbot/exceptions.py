@@ -29,3 +29,8 @@ class PlaneFitError(RotipbotError):
 
 class CalibrationDataError(RotipbotError):
     """Calibration images or masks are unusable (no checkerboard found, too few views)."""
+
+
+class ImplausibleFrameError(RotipbotError):
+    """A tactile frame unlike any frame of a touching or free tip (noise, another sensor's
+    reference, a lighting failure): acting on it would be acting on noise."""

@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 
 from rotipbot.control.episode import Episode, Strategy
+from rotipbot.exceptions import ImplausibleFrameError
 from rotipbot.geometry import rotation_about, se3
 from rotipbot.hardware.interfaces import (
     Arm, ArmState, Clock, Gripper, GripperState, RGBDCamera, TactileFrame, TactileSensor, TipMotor, TipMotorState, WrenchSensor,
 )
 from rotipbot.hardware.rig import Rig, RigCalibration
+from rotipbot.perception.pipeline import plausibility
 from rotipbot.sensor.synthetic import plane_press_mask
 
 HALF = 0.0225  # m, tip axis to the gripper centre
@@ -164,7 +166,10 @@ class FakeTactile(_Dev, TactileSensor):
             image[plane_press_mask(m, R_W_C.T @ w.normal, d)] = CONTACT
         if w.fault == "dark" and w.feed_t0 is not None:
             image[:] = 0
-        self.frame = TactileFrame(image=image, timestamp=w.t, spin=w.spin[self.name], T_E_C=T_E_C)
+        if w.fault == "noise" and w.feed_t0 is not None:  # a camera that shows snow
+            image = np.random.default_rng(tick).integers(0, 256, image.shape, dtype=np.uint8)
+        reference = np.full((*m.image_shape, 3), BG, np.uint8)
+        self.frame = TactileFrame(image=image, timestamp=w.t, spin=w.spin[self.name], T_E_C=T_E_C, reference=reference)
         self.edges[id(self.frame)] = self._edge_pixels(R_W_C) if self.name == "active" else np.zeros((0, 2))
         return self.frame
 
@@ -184,7 +189,11 @@ class StubPerception:
         self.sensors = sensors
 
     def contact(self, frame: TactileFrame) -> np.ndarray:
-        return frame.image[..., 0] == CONTACT
+        mask = frame.image[..., 0] == CONTACT
+        why = plausibility(frame.image, frame.reference, mask)  # the check the learned perception makes
+        if why is not None:
+            raise ImplausibleFrameError(why)
+        return mask
 
     def edges(self, frame: TactileFrame, contact) -> np.ndarray:
         return self.sensors["active"].edges.get(id(frame), np.zeros((0, 2)))
@@ -254,7 +263,7 @@ def test_pressing_goes_on_until_the_lighter_tip_carries_the_normal_force(model):
     assert est == pytest.approx(true, abs=0.5)
 
 
-@pytest.mark.parametrize("fault, reason", [("drop", "tactile stream lost"), ("freeze", "tactile stream frozen"), ("dark", "tactile camera dark"), ("stall", "stalled tip")])
+@pytest.mark.parametrize("fault, reason", [("drop", "tactile stream lost"), ("freeze", "tactile stream frozen"), ("dark", "tactile camera dark"), ("stall", "stalled tip"), ("noise", "implausible tactile frame")])
 def test_a_failing_stream_or_motor_aborts_the_feed_with_its_reason(model, fault, reason):
     world, ep = make_episode(model, target=3, fault=fault)
     out = run_from_vision_estimate(world, ep)

@@ -5,7 +5,7 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from rotipbot.experiments.system import contact_jobs, run_jobs  # noqa: E402
+from rotipbot.experiments.system import contact_jobs, run_jobs, stored_jobs  # noqa: E402
 
 JOBS = [("contact", ("vision", 3, 5.0)), ("contact", ("vision+force+tactile", 3, 5.0))]
 
@@ -26,6 +26,13 @@ def test_resume_and_local_workers_give_identical_results(tmp_path):
     assert sum(r.get("resumed", False) for r in again) == 1
     b = run_jobs(JOBS, tmp_path / "b", workers=2)
     assert _strip(a) == _strip(b)
+    # a truncated file and another job's result are moved aside by name and run again
+    files[0].write_text(files[0].read_text()[:40])
+    files[1].write_text(json.dumps({**json.loads(files[1].read_text()), "job": "0123456789abcdef"}))
+    with pytest.warns(RuntimeWarning, match=files[0].name):
+        assert stored_jobs(JOBS, tmp_path / "a") == []
+    assert sorted(p.name for p in (tmp_path / "a" / "episodes" / "corrupt").glob("*.json")) == [f.name for f in files]
+    assert _strip(run_jobs(JOBS, tmp_path / "a", workers=1)) == _strip(a)
 
 
 def test_ray_backend_matches_local(tmp_path):

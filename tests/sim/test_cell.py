@@ -18,6 +18,10 @@ from rotipbot.sim.scenarios import PressRoll, press, roll
         ({"n_sheets": 16}, "what the stand holds"),
         ({"location": "middle"}, "unknown location"),
         ({"stand_tilt_deg": 90}, "stand_tilt_deg"),
+        ({"timestep": -0.001}, "timestep"),
+        ({"timestep": float("nan")}, "timestep"),
+        ({"segment": 0.0}, "segment"),
+        ({"stand_friction": -1.0}, "stand_friction"),
     ],
 )
 def test_impossible_requests(kw, message):

@@ -1,10 +1,13 @@
+from dataclasses import replace
+
+import cv2
 import numpy as np
 import pytest
 
 from rotipbot.exceptions import InvalidInputError
 from rotipbot.perception.learned import preprocess
 from rotipbot.tactile import TactileRenderer, load_optics, scenes
-from rotipbot.tactile.randomise import Appearance, Randomisation, draw_optics
+from rotipbot.tactile.randomise import Appearance, Randomisation, draw_optics, drift
 
 R = Randomisation()
 
@@ -57,3 +60,25 @@ def test_appearance_rejects_images_of_another_size(model):
     look = Appearance.draw(model.image_shape, np.random.default_rng(0))
     with pytest.raises(InvalidInputError, match="does not match"):
         look.apply(np.zeros((10, 10, 3), np.uint8))
+
+
+def test_drape_shades_beyond_the_contact_without_touching(model):
+    base = load_optics()
+    depth = scenes.press(model, [0.0, 0.0, -1.0], 0.0008, scenes.sphere(0.004)).depth
+    plain, draped = TactileRenderer(model, base), TactileRenderer(model, replace(base, drape=0.6, drape_px=10.0))
+    a, b = plain.radiance(depth), draped.radiance(depth)
+    np.testing.assert_array_equal(a[1], b[1])  # the same contact
+    ring = cv2.dilate(a[1].astype(np.uint8), np.ones((25, 25), np.uint8)).astype(bool) & ~a[1]
+    change = lambda img: np.abs(img - plain.background)[ring].mean()  # noqa: E731
+    assert change(b[0]) > 2 * change(a[0]) + 1.0
+
+
+def test_drift_changes_the_reference_within_its_ranges(model):
+    ref = TactileRenderer(model, load_optics()).reference(np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        d = drift(ref, rng, Randomisation(drift_field=(0.0, 0.0), drift_shift_px=0.0))
+        lit = ref > 40
+        ratio = d[lit].astype(float).sum() / ref[lit].astype(float).sum()
+        assert R.drift_gain[0] - 0.01 <= ratio <= R.drift_gain[1] + 0.01
+    assert drift(ref, rng).shape == ref.shape

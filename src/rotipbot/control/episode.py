@@ -22,7 +22,7 @@ from rotipbot.control.adjustment import (
     align_reference_to_contact,
     continuous_adjustment,
 )
-from rotipbot.exceptions import InvalidInputError, PlaneFitError, RotipbotError
+from rotipbot.exceptions import ImplausibleFrameError, InvalidInputError, PlaneFitError, RotipbotError
 from rotipbot.geometry import rotation_about, se3
 from rotipbot.hardware.interfaces import ProtectiveStopError, TactileFrame
 from rotipbot.hardware.rig import Rig
@@ -175,6 +175,10 @@ class Episode:
             raise Abort(phase, f"tactile stream frozen ({name} tip: newest frame {self.t - f.timestamp:.1f} s old)")
         if int(f.image[::4, ::4].max()) < DARK_LEVEL:
             raise Abort(phase, f"tactile camera dark ({name} tip: no LED light in the frame)")
+        try:
+            self.contact_mask(f)  # once per frame: later uses are cached
+        except ImplausibleFrameError as exc:
+            raise Abort(phase, f"implausible tactile frame ({name} tip): {exc}") from exc
         return f
 
     def readings(self, phase: str = "adjust") -> dict[str, TactileFrame]:

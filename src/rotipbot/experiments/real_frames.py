@@ -23,7 +23,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -156,16 +155,3 @@ def plot_real(result: dict[str, Any], path: Path) -> Path:
     ax.set(ylabel="mean contact IoU", ylim=(0, 1), title="Segmentation on real GelSight frames (taxim packs)")
     ax.legend(fontsize=7, loc="upper left")
     return save_figure(fig, path, dpi=110)
-
-
-def overlay(pack: RealPack, i: int, masks: dict[str, NDArray[np.bool_]]) -> NDArray[np.uint8]:
-    """A frame with the labelled circle (white) and each named mask's outline, side by side."""
-    tiles = []
-    for _name, m in masks.items():
-        im = pack.images[i].copy()
-        cs, _ = cv2.findContours(pack.masks[i].astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        cv2.drawContours(im, cs, -1, (255, 255, 255), 2)
-        cs, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        cv2.drawContours(im, cs, -1, (255, 0, 0), 2)
-        tiles.append(im)
-    return np.hstack(tiles)

@@ -14,6 +14,7 @@ import json
 import os
 import re
 import time
+import warnings
 from collections import Counter
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -65,6 +66,7 @@ def _run_one(job: tuple[str, Any]) -> dict[str, Any]:
     res = run_sim_episode(cfg) if kind == "episode" else run_contact_trial(*cfg)
     res.setdefault("wall_s", time.perf_counter() - t0)  # episodes time themselves; trials are timed here
     res["environment"] = environment()
+    res["job"] = _key(*job)  # which job this result answers: a foreign or renamed file is caught
     return res
 
 
@@ -73,9 +75,27 @@ def _result_path(out: Path, job: tuple[str, Any]) -> Path:
     return out / "episodes" / f"{_key(*job)}.json"
 
 
+def read_stored(path: Path, key: str) -> dict[str, Any] | None:
+    """A stored result, or None when there is none; a corrupt, truncated or foreign file is
+    moved aside to ``episodes/corrupt/`` with a warning naming it, so its job runs again."""
+    if not path.is_file():
+        return None
+    try:
+        res = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(res, dict) or res.get("job", key) != key:
+            raise ValueError("not this job's result")
+        return res
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        aside = path.parent / "corrupt" / path.name
+        aside.parent.mkdir(exist_ok=True)
+        os.replace(path, aside)
+        warnings.warn(f"{path}: unreadable stored result ({exc}); moved to {aside}, its episode runs again", RuntimeWarning, stacklevel=2)
+        return None
+
+
 def stored_jobs(jobs: list[tuple[str, Any]], out: Path) -> list[tuple[str, Any]]:
-    """The jobs whose results ``run_jobs`` has already written to ``out/episodes``."""
-    return [j for j in jobs if _result_path(out, j).is_file()]
+    """The jobs whose results ``run_jobs`` has already written to ``out/episodes`` (readable ones)."""
+    return [j for j in jobs if read_stored(_result_path(out, j), _key(*j)) is not None]
 
 
 def run_jobs(jobs: list[tuple[str, Any]], out: Path, workers: int = 1, progress: Progress = lambda x: x, backend: str = "local") -> list[dict[str, Any]]:
@@ -84,10 +104,16 @@ def run_jobs(jobs: list[tuple[str, Any]], out: Path, workers: int = 1, progress:
     ``RAY_ADDRESS`` names (a local one when unset). Each result is written as it arrives."""
     (out / "episodes").mkdir(parents=True, exist_ok=True)
     paths = [_result_path(out, j) for j in jobs]
-    todo = [i for i, p in enumerate(paths) if not p.is_file()]
+    results: list[dict[str, Any] | None] = [read_stored(p, _key(*j)) for p, j in zip(paths, jobs)]
+    todo = [i for i, r in enumerate(results) if r is None]
+
+    def keep(i: int, res: dict[str, Any]) -> None:
+        write_json(paths[i], res)
+        results[i] = res
+
     if backend == "ray":
         for i, res in zip(todo, progress(_ray_map([jobs[i] for i in todo]))):
-            write_json(paths[i], res)
+            keep(i, res)
     elif backend != "local":
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
     elif workers > 1 and len(todo) > 1:
@@ -97,11 +123,11 @@ def run_jobs(jobs: list[tuple[str, Any]], out: Path, workers: int = 1, progress:
             done = as_completed(futures)
             for _ in progress(range(len(futures))):
                 fut = next(done)
-                write_json(paths[futures[fut]], fut.result())
+                keep(futures[fut], fut.result())
     else:
         for i in progress(todo):
-            write_json(paths[i], _run_one(jobs[i]))
-    return [json.loads(p.read_text()) for p in paths]
+            keep(i, _run_one(jobs[i]))
+    return [r for r in results if r is not None]
 
 
 def _ray_map(jobs: list[tuple[str, Any]]) -> Iterable[dict[str, Any]]:

@@ -14,6 +14,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from rotipbot.exceptions import ImplausibleFrameError
 from rotipbot.hardware.interfaces import TactileFrame
 from rotipbot.perception.edges import OnnxEdgeDetector, contact_centre
 from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, shipped_model
@@ -28,12 +29,30 @@ class TactilePerception(Protocol):
     loses_edges: bool
 
     def contact(self, frame: TactileFrame) -> NDArray[np.bool_]:
-        """Contact mask at the image's resolution."""
+        """Contact mask at the image's resolution; raises ImplausibleFrameError for a frame
+        that no touching or free tip gives."""
         ...
 
     def edges(self, frame: TactileFrame, contact: NDArray[np.bool_]) -> NDArray[np.float64]:
         """N x 2 pixel centres (u, v) of the sheet edges and corners in the contact."""
         ...
+
+
+MAX_CONTACT_SHARE = 0.5  # of the image: a RoTip's contact patch is far smaller
+MAX_MEDIAN_CHANGE = 0.25  # median relative change against the reference: most of the membrane does not touch
+
+
+def plausibility(image: NDArray[np.uint8], reference: NDArray[np.uint8] | None, contact: NDArray[np.bool_]) -> str | None:
+    """Why a frame and its segmented contact are unlike a tactile frame, or None."""
+    share = float(contact.mean())
+    if share > MAX_CONTACT_SHARE:
+        return f"contact segmented over {share:.0%} of the image (at most {MAX_CONTACT_SHARE:.0%} is plausible)"
+    if reference is not None:
+        a, r = image[::8, ::8].astype(np.float32), reference[::8, ::8].astype(np.float32)
+        change = float(np.median(np.abs(a - r) / (r + 16.0)))
+        if change > MAX_MEDIAN_CHANGE:
+            return f"the frame differs from the sensor's no-contact frame almost everywhere (median change {change:.0%}): lighting, exposure or the reference is wrong"
+    return None
 
 
 class LearnedPerception:
@@ -51,7 +70,12 @@ class LearnedPerception:
         self.detector = OnnxEdgeDetector(detector)
 
     def contact(self, frame: TactileFrame) -> NDArray[np.bool_]:
-        return self.segmenter(frame.image, frame.reference)
+        """The segmented contact; :class:`ImplausibleFrameError` for a frame unlike a tactile one."""
+        mask = self.segmenter(frame.image, frame.reference)
+        why = plausibility(frame.image, frame.reference, mask)
+        if why is not None:
+            raise ImplausibleFrameError(why)
+        return mask
 
     def edges(self, frame: TactileFrame, contact: NDArray[np.bool_]) -> NDArray[np.float64]:
         dets = self.detector(frame.image, contact_centre(contact))

@@ -122,6 +122,12 @@ class CellConfig:
             raise InvalidInputError(f"unknown location '{self.location}' (known: {', '.join(LOCATIONS)})")
         if self.deformable is not None and self.deformable < 1:
             raise InvalidInputError("deformable must be >= 1 or None")
+        for name, lo, hi in (("timestep", 1e-5, 0.01), ("segment", 1e-3, 0.05), ("strip_length", 0.02, 0.5), ("bending_halfwidth", 0.005, 0.3), ("mass_scale", 1.0, 1e6), ("placement_noise", 0.0, 0.02)):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and lo <= v <= hi):
+                raise InvalidInputError(f"{name} must be in [{lo}, {hi}], got {v}")
+        if self.stand_friction is not None and not (np.isfinite(self.stand_friction) and 0.0 <= self.stand_friction <= 5.0):
+            raise InvalidInputError(f"stand_friction must be in [0, 5] or None, got {self.stand_friction}")
 
 
 def strip_start(location: str, length: float) -> float:

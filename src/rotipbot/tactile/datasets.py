@@ -29,7 +29,7 @@ from rotipbot.sensor.model import RoTipModel
 from rotipbot.materials import get_material
 from rotipbot.tactile import scenes
 from rotipbot.tactile.optics import Optics
-from rotipbot.tactile.randomise import Appearance, Randomisation, draw_optics
+from rotipbot.tactile.randomise import Appearance, Randomisation, draw_optics, drift
 from rotipbot.tactile.render import Box, TactileRenderer
 
 Progress = Callable[[Iterable[Any]], Iterable[Any]]
@@ -111,7 +111,7 @@ def write_segmentation_set(model: RoTipModel, optics: Optics, out: Path, cfg: Se
         images = [frame.image, renderer.reference(rng)]
         if r is not None:
             look = Appearance.draw(model.image_shape, rng, r)
-            images = [look.apply(im) for im in images]
+            images = [look.apply(images[0]), look.apply(drift(images[1], rng, r))]
         mask = frame.mask.astype(np.uint8) * 255
         for k in range(cfg.augmentations):
             ims, m = (images, mask) if k == 0 else augment(images, mask, rng)

@@ -35,6 +35,8 @@ class Optics:
     smoothing_px: float  # the elastomer rounds sharp indenters over this many pixels
     contact_threshold: float  # m of indentation that counts as contact
     exposure: float = 225.0  # grey level of the brightest background pixels (the camera's exposure)
+    drape_px: float = 0.0  # the elastomer's elastic spread: shading changes this far beyond the contact...
+    drape: float = 0.0  # ...with this share of the indentation (0: none)
 
 
 def load_optics(sensor: str | os.PathLike[str] = "rotip_default") -> Optics:
@@ -49,7 +51,7 @@ def load_optics(sensor: str | os.PathLike[str] = "rotip_default") -> Optics:
         leds = tuple(Led(float(l["angle_deg"]), tuple(float(c) for c in l["rgb"])) for l in doc["leds"])  # type: ignore[misc]
         keys = ("led_ring_radius", "ambient", "diffuse", "specular", "shininess", "vignetting", "noise_std", "smoothing_px", "contact_threshold")
         vals = {k: float(doc[k]) for k in keys}
-        vals["exposure"] = float(doc.get("exposure", 225.0))
+        vals.update({k: float(doc.get(k, d)) for k, d in (("exposure", 225.0), ("drape_px", 0.0), ("drape", 0.0))})
         rgb = tuple(float(c) for c in doc["membrane_rgb"])
     except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
         raise CalibrationError(f"{path}: malformed optics ({exc})") from exc

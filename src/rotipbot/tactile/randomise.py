@@ -6,7 +6,8 @@ shading terms, the elastomer's colour, vignetting, noise and smoothing.
 :class:`Appearance` then changes the finished images as a camera and a used membrane do:
 exposure and white balance, gel texture and dust (shared by a frame and its no-contact
 reference: they belong to the same sensor), and per image sensor noise, defocus and JPEG
-compression. Every range is a field of :class:`Randomisation`, recorded in each dataset's
+compression; :func:`drift` makes the reference differ from the frame as it does on a rig
+(the light changes a little, the reference is misregistered by a pixel). Every range is a field of :class:`Randomisation`, recorded in each dataset's
 manifest.
 """
 
@@ -39,6 +40,8 @@ class Randomisation:
     vignetting: tuple[float, float] = (0.0, 0.7)  # absolute
     noise_std: tuple[float, float] = (0.5, 5.0)  # grey levels, absolute
     smoothing_px: tuple[float, float] = (1.0, 4.0)  # absolute
+    drape_px: tuple[float, float] = (0.0, 14.0)  # absolute
+    drape: tuple[float, float] = (0.0, 0.9)  # absolute
     exposure: tuple[float, float] = (0.6, 1.4)
     white_balance: tuple[float, float] = (0.8, 1.2)  # per channel
     texture: tuple[float, float] = (0.0, 0.08)  # amplitude of low-frequency multiplicative gel texture
@@ -46,6 +49,9 @@ class Randomisation:
     blur_sigma_px: tuple[float, float] = (0.0, 1.5)  # defocus
     jpeg: float = 0.5  # probability of JPEG compression
     jpeg_quality: tuple[int, int] = (40, 95)
+    drift_gain: tuple[float, float] = (0.94, 1.06)  # per channel: the light changed since the reference was taken
+    drift_field: tuple[float, float] = (0.0, 0.05)  # amplitude of a smooth illumination change since then
+    drift_shift_px: float = 1.5  # the reference misregistered by up to this much
 
 
 def _u(rng: np.random.Generator, lo_hi: tuple[float, float]) -> float:
@@ -79,7 +85,25 @@ def draw_optics(base: Optics, rng: np.random.Generator, r: Randomisation = Rando
         vignetting=_u(rng, r.vignetting),
         noise_std=_u(rng, r.noise_std),
         smoothing_px=_u(rng, r.smoothing_px),
+        drape_px=_u(rng, r.drape_px),
+        drape=_u(rng, r.drape),
     )
+
+
+def drift(reference: NDArray[np.uint8], rng: np.random.Generator, r: Randomisation = Randomisation()) -> NDArray[np.uint8]:
+    """The reference as it differs from a later frame of the same sensor on a real rig: a
+    little brighter or darker per channel, smoothly re-lit, shifted by a pixel or so."""
+    h, w = reference.shape[:2]
+    field = np.ones((h, w), np.float32)
+    amp = _u(rng, r.drift_field)
+    if amp > 0:
+        field += amp * cv2.resize(rng.normal(0.0, 1.0, (3, 4)).astype(np.float32), (w, h), interpolation=cv2.INTER_CUBIC)
+    gain = np.array([_u(rng, r.drift_gain) for _ in range(3)], np.float32)
+    x = reference.astype(np.float32) * gain * field[..., None]
+    if r.drift_shift_px > 0:
+        M = np.float32([[1, 0, rng.uniform(-r.drift_shift_px, r.drift_shift_px)], [0, 1, rng.uniform(-r.drift_shift_px, r.drift_shift_px)]])
+        x = cv2.warpAffine(x, M, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    return np.clip(x, 0, 255).astype(np.uint8)
 
 
 @dataclass(frozen=True)

@@ -135,8 +135,12 @@ class TactileRenderer:
             raise InvalidInputError(f"depth map {d.shape} does not have the sensor's {h}x{w} aspect")
         d = self._full_res(d.astype(np.float32), cv2.INTER_LINEAR)
         o = self.optics
+        if o.drape > 0 and o.drape_px > 0:  # the membrane around a contact bends too: it shades, but does not touch
+            draped = np.maximum(d, o.drape * cv2.GaussianBlur(d, (0, 0), o.drape_px))
         d = cv2.GaussianBlur(d, (0, 0), max(o.smoothing_px, 0.1))
         mask = (d > o.contact_threshold) & self.valid
+        if o.drape > 0 and o.drape_px > 0:
+            d = np.maximum(d, draped)
         img = self.background.copy()
         rows, cols = np.nonzero(d.max(axis=1) > 0)[0], np.nonzero(d.max(axis=0) > 0)[0]
         if rows.size:  # only the indented part of the membrane changes its shading
