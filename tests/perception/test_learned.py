@@ -28,6 +28,10 @@ def test_miou_against_hand_values():
 def test_missing_model_names_the_command(tmp_path):
     with pytest.raises(ModelNotFoundError, match="rotipbot train segmentation"):
         OnnxSegmenter(tmp_path / "none.onnx")
+    (tmp_path / "m.onnx").write_bytes(b"\x00")
+    (tmp_path / "m.json").write_bytes(b"\xff\xfe{")
+    with pytest.raises(ModelNotFoundError, match="m.json"):
+        OnnxSegmenter(tmp_path / "m.onnx")
 
 
 @pytest.mark.skipif(shipped_model() is None, reason="no shipped segmentation model in this checkout")

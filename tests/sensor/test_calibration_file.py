@@ -30,6 +30,11 @@ def test_round_trip(tmp_path, offset_model):
         (lambda d: d["membrane"].update(offset=[0.0, 0.0]), "3 numbers"),
         (lambda d: d["membrane"].update(offset=[0.02, 0.0, 0.02]), "inside the membrane"),
         (lambda d: d["image"].update(width=True), "'width' must be int"),
+        (lambda d: d["intrinsics"].update(fx=1e-300), "fx = 1e-300 is implausible"),
+        (lambda d: d["intrinsics"].update(distortion=[1e6, 0, 0, 0, 0]), "distortion"),
+        (lambda d: d["intrinsics"].update(distortion=[-3.0, 0, 0, 0, 0]), "do not project back|see the membrane"),
+        (lambda d: d["membrane"].update(radius=1e6), "radius = 1e\\+06 is implausible"),
+        (lambda d: d["intrinsics"].update(cx=5000.0), "cx = 5000 is implausible"),
     ],
 )
 def test_malformed_files_name_the_problem(tmp_path, model, mutate, message):
@@ -39,6 +44,12 @@ def test_malformed_files_name_the_problem(tmp_path, model, mutate, message):
     path.write_text(json.dumps(doc))
     with pytest.raises(CalibrationError, match=message):
         load_calibration(path)
+
+
+def test_binary_files_are_named(tmp_path):
+    (tmp_path / "bin.json").write_bytes(bytes(range(256)))
+    with pytest.raises(CalibrationError, match="bin.json"):
+        load_calibration(tmp_path / "bin.json")
 
 
 def test_not_json_and_missing(tmp_path):

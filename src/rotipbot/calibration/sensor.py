@@ -166,7 +166,7 @@ def load_offset_data(manifest: str | os.PathLike[str]) -> tuple[list[NDArray[np.
     path = Path(manifest)
     try:
         doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # ValueError: bad JSON or not UTF-8
         raise CalibrationDataError(f"cannot read offsets manifest '{path}': {exc}") from exc
     if not isinstance(doc, dict) or not isinstance(doc.get("vertical"), list) or not isinstance(doc.get("tilted"), list):
         raise CalibrationDataError(f"{path}: manifest needs lists 'vertical' and 'tilted'")

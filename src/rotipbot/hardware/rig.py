@@ -118,8 +118,8 @@ def load_rig_calibration(path: str | os.PathLike[str]) -> RigCalibration:
     if not p.is_file():
         raise CalibrationError(f"rig calibration {p} does not exist")
     try:
-        doc = json.loads(p.read_text())
-    except json.JSONDecodeError as exc:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except ValueError as exc:  # bad JSON or not UTF-8
         raise CalibrationError(f"{p}: not valid JSON ({exc})") from exc
     if not isinstance(doc, dict):
         raise CalibrationError(f"{p}: expected a JSON object")

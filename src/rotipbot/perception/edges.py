@@ -8,7 +8,6 @@ onnxruntime; each model is an ``.onnx`` file with a ``.json`` card beside it.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import time
@@ -22,7 +21,7 @@ from numpy.typing import NDArray
 
 from rotipbot._atomic import write_atomic, write_json
 from rotipbot.exceptions import RotipbotError
-from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, shipped_model
+from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, read_card, shipped_model
 from rotipbot.perception.segmentation import check_image
 
 CLASSES = ("edge", "corner")
@@ -111,7 +110,7 @@ class OnnxEdgeDetector:
             raise ModelNotFoundError(f"no edge detector at {p} (with its .json card); create one with `rotipbot train edges`")
         import onnxruntime as ort
 
-        self.card = json.loads(p.with_suffix(".json").read_text())
+        self.card = read_card(p.with_suffix(".json"))
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.add_session_config_entry("session.intra_op.allow_spinning", "0")  # idle threads must not spin: two models and the physics share the cores

@@ -39,6 +39,17 @@ class ModelNotFoundError(RotipbotError):
     pass
 
 
+def read_card(path: Path) -> dict[str, Any]:
+    """A model's JSON card, or an error naming the file."""
+    try:
+        card = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ModelNotFoundError(f"unreadable model card {path}: {exc}") from exc
+    if not isinstance(card, dict):
+        raise ModelNotFoundError(f"model card {path} must be a JSON object")
+    return card
+
+
 def shipped_model() -> Path | None:
     """The segmentation model shipped with the package, if this checkout has one."""
     p = Path(__file__).parent / "models" / "segmentation.onnx"
@@ -78,7 +89,7 @@ class OnnxSegmenter:
             import onnxruntime as ort
         except ImportError as exc:  # pragma: no cover
             raise ModelNotFoundError("onnxruntime is needed to run learned models: pip install onnxruntime") from exc
-        self.card = json.loads(card.read_text())
+        self.card = read_card(card)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.add_session_config_entry("session.intra_op.allow_spinning", "0")  # idle threads must not spin: two models and the physics share the cores
@@ -184,7 +195,7 @@ def train_segmentation(
         weights = Path(init).with_suffix(".npz")
         if not init_card.is_file() or not weights.is_file():
             raise ModelNotFoundError(f"cannot fine-tune {init}: it needs its card ({init_card.name}) and weights ({weights.name})")
-        base = json.loads(init_card.read_text())
+        base = read_card(init_card)
         arch, (input_mode, input_hw) = base["smp"], _card_input(base)
     arch = dict(arch or DEFAULT_ARCH)
     if input_mode not in INPUTS:

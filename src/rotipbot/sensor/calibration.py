@@ -26,6 +26,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from rotipbot._atomic import write_json
 from rotipbot.exceptions import CalibrationError
 from rotipbot.sensor.model import Intrinsics, Membrane, RoTipModel
@@ -98,7 +100,33 @@ def from_dict(doc: Any, where: str = "calibration") -> RoTipModel:
         cylinder_length=float(_get(mem, "cylinder_length", num, f"{where}.membrane")),
         offset=_numbers(mem, "offset", f"{where}.membrane", 3),  # type: ignore[arg-type]
     )
-    return RoTipModel(intrinsics=intrinsics, membrane=membrane, name=str(doc.get("name", "rotip")))
+    model = RoTipModel(intrinsics=intrinsics, membrane=membrane, name=str(doc.get("name", "rotip")))
+    check_plausible(model, where)
+    return model
+
+
+def check_plausible(model: RoTipModel, where: str = "calibration") -> None:
+    """Values a real RoTip can have, and a back-projection that projects back onto its
+    pixels: a file can be well-formed and still describe no sensor."""
+    i, m = model.intrinsics, model.membrane
+    for key, v, lo, hi in (("intrinsics.fx", i.fx, 0.05 * i.width, 20 * i.width), ("intrinsics.fy", i.fy, 0.05 * i.height, 20 * i.height),
+                           ("intrinsics.cx", i.cx, 0.0, i.width), ("intrinsics.cy", i.cy, 0.0, i.height),
+                           ("membrane.radius", m.radius, 0.001, 0.1), ("membrane.cylinder_length", m.cylinder_length, 0.0, 0.2),
+                           ("membrane.offset[2]", m.offset[2], 0.0, 0.2), ("image.width", i.width, 16, 8192), ("image.height", i.height, 16, 8192)):
+        if not lo <= v <= hi:
+            raise CalibrationError(f"{where}: {key} = {v:.6g} is implausible (expected {lo:.6g}..{hi:.6g})")
+    if any(abs(d) > 50.0 for d in i.distortion):
+        raise CalibrationError(f"{where}: intrinsics.distortion {list(i.distortion)} is implausible (|coefficient| <= 50)")
+    u, v = np.meshgrid(np.linspace(0, i.width - 1, 17), np.linspace(0, i.height - 1, 13))
+    px = np.column_stack([u.ravel(), v.ravel()])
+    bp = model.backproject(px)
+    if bp.valid.mean() < 0.1:
+        raise CalibrationError(f"{where}: only {bp.valid.mean():.0%} of the pixels see the membrane; the intrinsics or membrane are wrong")
+    with np.errstate(all="ignore"):
+        back = model.project(bp.points[bp.valid])
+    err = np.linalg.norm(back - px[bp.valid], axis=1)
+    if not np.all(np.isfinite(err)) or err.max() > 0.5:
+        raise CalibrationError(f"{where}: back-projected pixels do not project back (worst {np.nanmax(err):.3g} px); the distortion is not invertible here")
 
 
 def to_dict(model: RoTipModel, notes: str = "") -> dict[str, Any]:
@@ -120,8 +148,8 @@ def load_calibration(source: str | os.PathLike[str] = DEFAULT_SENSOR) -> RoTipMo
     """Load a calibration from a file, a sensor folder, or the name of a shipped sensor."""
     path = _resolve(source)
     try:
-        doc = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise CalibrationError(f"{path}: not valid JSON ({exc})") from exc
     return from_dict(doc, where=str(path))
 

@@ -45,7 +45,7 @@ def load_optics(sensor: str | os.PathLike[str] = "rotip_default") -> Optics:
     if not path.is_file():
         raise CalibrationError(f"no optics.json beside the calibration of '{sensor}' ({path})")
     try:
-        doc = json.loads(path.read_text())
+        doc = json.loads(path.read_text(encoding="utf-8"))
         if doc.get("format") != FORMAT or doc.get("version") != 1:
             raise CalibrationError(f"{path}: expected format '{FORMAT}' version 1")
         leds = tuple(Led(float(l["angle_deg"]), tuple(float(c) for c in l["rgb"])) for l in doc["leds"])  # type: ignore[misc]
@@ -53,7 +53,7 @@ def load_optics(sensor: str | os.PathLike[str] = "rotip_default") -> Optics:
         vals = {k: float(doc[k]) for k in keys}
         vals.update({k: float(doc.get(k, d)) for k, d in (("exposure", 225.0), ("drape_px", 0.0), ("drape", 0.0))})
         rgb = tuple(float(c) for c in doc["membrane_rgb"])
-    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
+    except (KeyError, TypeError, ValueError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise CalibrationError(f"{path}: malformed optics ({exc})") from exc
     if not leds or len(rgb) != 3 or any(len(l.rgb) != 3 for l in leds):
         raise CalibrationError(f"{path}: need at least one LED and RGB triples")
