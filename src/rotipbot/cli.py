@@ -29,12 +29,14 @@ sensor = typer.Typer(help="Inspect sensor calibrations.", no_args_is_help=True)
 sim = typer.Typer(help="The simulated cell (MuJoCo).", no_args_is_help=True)
 data = typer.Typer(help="Write tactile datasets with exact ground truth.", no_args_is_help=True)
 train = typer.Typer(help="Train the learned perception (needs the extra: pip install -e '.[train]').", no_args_is_help=True)
+robot = typer.Typer(help="A real cell (drivers need the extra: pip install -e '.[hardware]').", no_args_is_help=True)
 app.add_typer(bench, name="bench")
 app.add_typer(calibrate, name="calibrate")
 app.add_typer(sensor, name="sensor")
 app.add_typer(sim, name="sim")
 app.add_typer(data, name="data")
 app.add_typer(train, name="train")
+app.add_typer(robot, name="robot")
 console = Console()
 
 CalibrationOpt = Annotated[str, typer.Option("--calibration", "-c", help="Calibration file, sensor folder, or shipped sensor name.")]
@@ -654,6 +656,21 @@ def calibrate_appearance_cmd(
     save_calibration(model, out / "calibration.json", notes=f"geometry of {calibration}; optics fitted to {manifest}")
     path = save_optics(fit.optics, out, notes=f"fitted to {manifest}: rms {fit.rms_before:.1f} -> {fit.rms_after:.1f} grey levels over {fit.evaluations} renders")
     console.print(f"rms {fit.rms_before:.1f} -> {fit.rms_after:.1f} grey levels; wrote {path}; render training data for it with: rotipbot data segmentation --calibration {out}")
+
+
+@robot.command("check")
+def robot_check(cell: Annotated[Path, typer.Option("--cell", help="Cell file (JSON): each device's driver and settings; see rotipbot.hardware.cell.")]) -> None:
+    """Connect to each device of a cell, read it once, release it, and say what works."""
+    from rotipbot.hardware.cell import check_cell, load_cell
+
+    rows = _run(check_cell, _run(load_cell, cell))
+    table = _table(f"Cell {cell}", "device", "status", "detail")
+    for r in rows:
+        colour = {"ok": "green", "missing": "yellow"}.get(r["status"], "red")
+        table.add_row(r["device"], f"[{colour}]{r['status']}[/]", escape(r["detail"]))
+    console.print(table)
+    if any(r["status"] != "ok" for r in rows):
+        raise typer.Exit(code=1)
 
 
 @sensor.command("info")
