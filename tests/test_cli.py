@@ -9,12 +9,32 @@ runner = CliRunner()
 
 
 def test_calibration_workflow_end_to_end(tmp_path):
-    r = runner.invoke(app, ["calibrate", "synthetic", "--out", str(tmp_path / "set"), "--offset-mm", "0.5", "-0.2", "22.4"])
-    assert r.exit_code == 0, r.output
-    r = runner.invoke(app, ["calibrate", "intrinsics", str(tmp_path / "set" / "checkerboard"), "--out", str(tmp_path / "intr.json")])
+    r = runner.invoke(
+        app, ["calibrate", "synthetic", "--out", str(tmp_path / "set"), "--offset-mm", "0.5", "-0.2", "22.4"]
+    )
     assert r.exit_code == 0, r.output
     r = runner.invoke(
-        app, ["calibrate", "offsets", str(tmp_path / "set" / "offsets" / "manifest.json"), "--base", str(tmp_path / "intr.json"), "--out", str(tmp_path / "cal.json")]
+        app,
+        [
+            "calibrate",
+            "intrinsics",
+            str(tmp_path / "set" / "checkerboard"),
+            "--out",
+            str(tmp_path / "intr.json"),
+        ],
+    )
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(
+        app,
+        [
+            "calibrate",
+            "offsets",
+            str(tmp_path / "set" / "offsets" / "manifest.json"),
+            "--base",
+            str(tmp_path / "intr.json"),
+            "--out",
+            str(tmp_path / "cal.json"),
+        ],
     )
     assert r.exit_code == 0, r.output
     cal = load_calibration(tmp_path / "cal.json")
@@ -82,7 +102,11 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     r = runner.invoke(app, ["bench", "all", "--quick", "--stored", "--out", str(tmp_path)])
     assert r.exit_code == 0, r.output
     report = (tmp_path / "report.md").read_text()
-    assert "## Two-finger contact (Table II)" in report and "| contact | 2 of 16 |" in report and "## Ablation" not in report
+    assert (
+        "## Two-finger contact (Table II)" in report
+        and "| contact | 2 of 16 |" in report
+        and "## Ablation" not in report
+    )
     assert "Summarised from the stored episodes" in report and "![contact](contact/contact.png)" in report
     assert len(list((out / "episodes").glob("*.json"))) == 2 and (out / "contact.png").is_file()
 
@@ -92,7 +116,11 @@ def test_errors_keep_their_brackets_and_options_are_checked(tmp_path):
     import numpy as np
 
     cv2.imwrite(str(tmp_path / "f.png"), np.zeros((480, 640, 3), np.uint8))
-    (tmp_path / "m.json").write_text(json.dumps({"reference": "f.png", "presses": [{"image": "f.png", "normal_C": [0, 0, 0], "depth_m": 0.001}]}))
+    (tmp_path / "m.json").write_text(
+        json.dumps(
+            {"reference": "f.png", "presses": [{"image": "f.png", "normal_C": [0, 0, 0], "depth_m": 0.001}]}
+        )
+    )
     r = runner.invoke(app, ["calibrate", "presses", str(tmp_path / "m.json"), "--out", str(tmp_path / "out")])
     assert r.exit_code == 2 and "[0.0, 0.0, 0.0]" in r.output  # not eaten as console markup
     r = runner.invoke(app, ["train", "segmentation", "--input-hw", "12", "--data", str(tmp_path)])

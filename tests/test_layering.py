@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parents[1] / "src" / "rotipbot"
 # what each package may use besides itself; the strategy must run on a real robot
 ALLOWED = {
     "control": {"hardware", "perception", "vision", "geometry", "sensor", "exceptions", "_atomic"},
-    "hardware": {"exceptions", "_atomic"},
+    "hardware": {"geometry", "sensor", "exceptions", "_atomic"},  # drivers: a camera pose needs the mount and the sensor model
     "perception": {"hardware", "geometry", "sensor", "exceptions", "_atomic"},
     "geometry": {"exceptions"},
     "vision": {"geometry", "perception", "exceptions"},
@@ -24,7 +24,13 @@ def package_imports() -> dict[str, set[str]]:
         pkg = rel[0].removesuffix(".py")
         deps = graph.setdefault(pkg, set())
         for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else []
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom) and node.level == 0
+                else []
+            )
             for n in names:
                 parts = n.split(".")
                 if parts[0] == "rotipbot" and len(parts) > 1 and parts[1] != pkg:

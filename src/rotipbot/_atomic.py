@@ -39,7 +39,10 @@ def _finite(x: Any) -> Any:
 
 
 def write_json(path: str | os.PathLike[str], data: Any) -> Path:
-    return write_atomic(path, lambda p: p.write_text(json.dumps(_finite(data), indent=2, allow_nan=False, default=_numpy) + "\n"))
+    return write_atomic(
+        path,
+        lambda p: p.write_text(json.dumps(_finite(data), indent=2, allow_nan=False, default=_numpy) + "\n"),
+    )
 
 
 def _numpy(x: Any) -> Any:

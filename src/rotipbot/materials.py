@@ -51,8 +51,12 @@ class Material:
 FABRIC_TIP_FRICTION = 1.0  # silicone tip on a textile
 
 
-def _fabric(name: str, h: float, D: float, gsm: float, mu_ss: float, texture: str, colour: tuple[float, float, float]) -> Material:
-    return Material(name, h, gsm / 1000.0, 12.0 * D / h**3, 0.3, FABRIC_TIP_FRICTION, mu_ss, 0.3, texture, colour)
+def _fabric(
+    name: str, h: float, D: float, gsm: float, mu_ss: float, texture: str, colour: tuple[float, float, float]
+) -> Material:
+    return Material(
+        name, h, gsm / 1000.0, 12.0 * D / h**3, 0.3, FABRIC_TIP_FRICTION, mu_ss, 0.3, texture, colour
+    )
 
 
 _PRINTER = Material("printer", 1.0e-4, 0.080, 828e6, 0.3, 0.5, 0.3, 0.1, "smooth", (0.97, 0.97, 0.95))

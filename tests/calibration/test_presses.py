@@ -37,7 +37,10 @@ def test_presses_get_the_sensor_models_masks(model, tmp_path, rng):
         assert iou(m, renderer.render(scenes.press(model, n, d, scenes.flat()).depth).mask) > 0.9
     info = write_labelled_set(tmp_path / "set", reference, frames, masks, augmentations=3)
     assert info["counts"]["train"] == 9
-    names = [sorted(p.name for p in (tmp_path / "set" / "train" / sub).glob("*.png")) for sub in ("images", "references", "masks")]
+    names = [
+        sorted(p.name for p in (tmp_path / "set" / "train" / sub).glob("*.png"))
+        for sub in ("images", "references", "masks")
+    ]
     assert names[0] == names[1] == names[2] and len(names[0]) == 9
     m0 = cv2.imread(str(tmp_path / "set" / "train" / "masks" / "0000_00.png"), cv2.IMREAD_GRAYSCALE) > 127
     np.testing.assert_array_equal(m0, masks[0])

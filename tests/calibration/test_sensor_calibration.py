@@ -3,12 +3,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from rotipbot.exceptions import CalibrationDataError
 from rotipbot.calibration.sensor import (
     calibrate_intrinsics,
     calibrate_offsets,
     load_offset_data,
 )
+from rotipbot.exceptions import CalibrationDataError
 from rotipbot.sensor.synthetic import calibration_set, write_calibration_set
 
 

@@ -23,7 +23,7 @@ def test_zero_layers_is_identity():
 
 def test_adjustment_keeps_passive_tip_and_lifts_active_by_stack():
     """Geometric meaning: rotating about the passive tip by beta raises the active tip by n h."""
-    l, h, n = 0.04, 1e-4, 12
+    l, h, n = 0.04, 1e-4, 12  # noqa: E741 - the paper's symbols
     a = continuous_adjustment(n, h, l)
     T0 = se3.make(rotation_about("z", 0.7), [0.3, -0.1, 0.2])  # any world pose of the local frame
     T1 = a.apply(T0)
@@ -33,7 +33,9 @@ def test_adjustment_keeps_passive_tip_and_lifts_active_by_stack():
     active_before, active_after = (T0 @ [l / 2, 0, 0, 1])[:3], (T1 @ [l / 2, 0, 0, 1])[:3]
     # the adjustment pivots about the point l/2 along x: the active tip moves by (-l(1-cos), -l sin) in total
     local_shift = se3.inverse(T0) @ np.append(active_after, 1.0)
-    assert np.hypot(local_shift[0] - l / 2, local_shift[2]) == pytest.approx(np.hypot(l * (1 - np.cos(a.beta)), l * np.sin(a.beta)), rel=1e-9)
+    assert np.hypot(local_shift[0] - l / 2, local_shift[2]) == pytest.approx(
+        np.hypot(l * (1 - np.cos(a.beta)), l * np.sin(a.beta)), rel=1e-9
+    )
     assert abs(local_shift[2]) == pytest.approx(n * h, rel=1e-9)
     np.testing.assert_allclose(passive_after, passive_path, atol=1e-12)
     assert np.linalg.norm(active_after - active_before) > 0

@@ -36,7 +36,7 @@ def test_continuous_adjustment_keeps_both_tips_in_contact_as_sheets_accumulate()
     assert r["aborted"] is None, r["aborted"]
     adj = [e for e in r["events"] if e["what"] == "adjusted"]
     assert [e["layers"] for e in adj] == list(range(1, len(adj) + 1)) and len(adj) == 5
-    h, l = 8.0e-5, 0.045
+    h, l = 8.0e-5, 0.045  # noqa: E741 - the paper's symbols
     assert adj[-1]["beta_deg"] == pytest.approx(math.degrees(math.asin(5 * h / l)), abs=1e-3)
 
 
@@ -54,7 +54,9 @@ def test_a_fabric_layer_separates_only_if_the_tip_grips_it_harder_than_the_layer
 
     m = get_material(material)
     assert (m.mu_finger > m.mu_sheet) == feeds
-    r = run_sim_episode(EpisodeConfig(material=material, n_sheets=3, target=1, strategy=Strategy(feed_timeout_s=6.0)))
+    r = run_sim_episode(
+        EpisodeConfig(material=material, n_sheets=3, target=1, strategy=Strategy(feed_timeout_s=6.0))
+    )
     if feeds:
         assert r["aborted"] is None and r["counted"] == 1 and r["grasped"] == 1
     else:
@@ -64,13 +66,22 @@ def test_a_fabric_layer_separates_only_if_the_tip_grips_it_harder_than_the_layer
 def test_wrinkled_paper_does_not_buckle_into_the_gap():
     """The paper's second failure case: wrinkles along the feed direction make the page 55x
     stiffer in bending; the tip slips on it and nothing is fed."""
-    r = run_sim_episode(EpisodeConfig(material="printer-wrinkled", n_sheets=3, target=1, strategy=Strategy(feed_timeout_s=6.0)))
+    r = run_sim_episode(
+        EpisodeConfig(
+            material="printer-wrinkled", n_sheets=3, target=1, strategy=Strategy(feed_timeout_s=6.0)
+        )
+    )
     assert r["aborted"]["phase"] == "feed" and r["counted"] == 0 and r["fed_at_s"] == []
 
 
-@pytest.mark.parametrize("fault, value, phase", [("occlude_marker", True, "vision"), ("stall_tip", True, "feed"), ("drop_tactile", 1.0, "feed")])
+@pytest.mark.parametrize(
+    "fault, value, phase",
+    [("occlude_marker", True, "vision"), ("stall_tip", True, "feed"), ("drop_tactile", 1.0, "feed")],
+)
 def test_faults_end_in_a_clean_abort_with_the_reason(fault, value, phase):
-    r = run_sim_episode(EpisodeConfig(n_sheets=2, target=2, strategy=Strategy(feed_timeout_s=5.0), **{fault: value}))
+    r = run_sim_episode(
+        EpisodeConfig(n_sheets=2, target=2, strategy=Strategy(feed_timeout_s=5.0), **{fault: value})
+    )
     assert r["aborted"] is not None and r["aborted"]["phase"] == phase
     assert r["aborted"]["reason"]
     if fault == "stall_tip":

@@ -15,7 +15,17 @@ from rotipbot.control.episode import Episode, Strategy
 from rotipbot.exceptions import ImplausibleFrameError
 from rotipbot.geometry import rotation_about, se3
 from rotipbot.hardware.interfaces import (
-    Arm, ArmState, Clock, Gripper, GripperState, RGBDCamera, TactileFrame, TactileSensor, TipMotor, TipMotorState, WrenchSensor,
+    Arm,
+    ArmState,
+    Clock,
+    Gripper,
+    GripperState,
+    RGBDCamera,
+    TactileFrame,
+    TactileSensor,
+    TipMotor,
+    TipMotorState,
+    WrenchSensor,
 )
 from rotipbot.hardware.rig import Rig, RigCalibration
 from rotipbot.perception.pipeline import plausibility
@@ -29,7 +39,9 @@ BG, CONTACT = 150, 60  # grey levels of the free membrane and of a contact
 class World:
     def __init__(self, model, feed_every: float = 0.8, fault: str | None = None, slope: float = 0.0) -> None:
         self.model, self.t, self.fault = model, 0.0, fault
-        self.normal = np.array([-slope, 0.0, 1.0]) / np.hypot(slope, 1.0)  # the stack's surface through (0.45, 0, 0)
+        self.normal = np.array([-slope, 0.0, 1.0]) / np.hypot(
+            slope, 1.0
+        )  # the stack's surface through (0.45, 0, 0)
         self.T = se3.make(rotation_about("x", math.pi), [0.45, 0.0, 0.03])  # E's z points down
         self.twist = np.zeros(6)
         self.spin = {"active": 0.0, "passive": 0.0}
@@ -64,7 +76,10 @@ class World:
             return []
         speed = abs(self.omega["active"]) * self.model.membrane.radius
         elapsed = self.t - self.feed_t0
-        return [speed * (elapsed - k * self.feed_every) - 0.003 for k in range(int(elapsed // self.feed_every) + 1)]
+        return [
+            speed * (elapsed - k * self.feed_every) - 0.003
+            for k in range(int(elapsed // self.feed_every) + 1)
+        ]
 
 
 def _rotvec(v):
@@ -138,7 +153,9 @@ class FakeMotor(_Dev, TipMotor):
 
 class FakeWrench(_Dev, WrenchSensor):
     def read(self):
-        f_W = self.world.normal * K_TIP * (self.world.penetration("active") + self.world.penetration("passive"))
+        f_W = (
+            self.world.normal * K_TIP * (self.world.penetration("active") + self.world.penetration("passive"))
+        )
         return np.concatenate([self.world.T[:3, :3].T @ f_W + 0.3, np.zeros(3)])  # with an unzeroed bias
 
 
@@ -169,7 +186,9 @@ class FakeTactile(_Dev, TactileSensor):
         if w.fault == "noise" and w.feed_t0 is not None:  # a camera that shows snow
             image = np.random.default_rng(tick).integers(0, 256, image.shape, dtype=np.uint8)
         reference = np.full((*m.image_shape, 3), BG, np.uint8)
-        self.frame = TactileFrame(image=image, timestamp=w.t, spin=w.spin[self.name], T_E_C=T_E_C, reference=reference)
+        self.frame = TactileFrame(
+            image=image, timestamp=w.t, spin=w.spin[self.name], T_E_C=T_E_C, reference=reference
+        )
         self.edges[id(self.frame)] = self._edge_pixels(R_W_C) if self.name == "active" else np.zeros((0, 2))
         return self.frame
 
@@ -178,7 +197,9 @@ class FakeTactile(_Dev, TactileSensor):
         feed_W = np.array([1.0, 0.0, 0.0])  # from the active (x = -HALF) to the passive tip
         down_C = R_W_C.T @ [0.0, 0.0, -1.0]
         contact_C = m.membrane.centre + m.membrane.radius * down_C
-        pts = [contact_C + s * (R_W_C.T @ feed_W) for s in w.fed() if -0.004 < s < 0.004]  # inside the contact patch
+        pts = [
+            contact_C + s * (R_W_C.T @ feed_W) for s in w.fed() if -0.004 < s < 0.004
+        ]  # inside the contact patch
         return m.project(np.array(pts)) if pts else np.zeros((0, 2))
 
 
@@ -199,13 +220,28 @@ class StubPerception:
         return self.sensors["active"].edges.get(id(frame), np.zeros((0, 2)))
 
 
-def make_episode(model, target: int = 3, fault: str | None = None, strategy: Strategy = Strategy(), slope: float = 0.0):
+def make_episode(
+    model, target: int = 3, fault: str | None = None, strategy: Strategy = Strategy(), slope: float = 0.0
+):
     world = World(model, fault=fault, slope=slope)
     tactile = {n: FakeTactile(world, n) for n in ("active", "passive")}
-    cal = RigCalibration(T_E_camera=se3.make(p=[0, 0.07, -0.1]), finger_spacing=2 * HALF, T_E_finger={n: world.T_E_tip(n) for n in ("active", "passive")},
-                         marker_length=0.0225, T_M_T=np.eye(4))
-    rig = Rig(clock=FakeClock(world), arm=FakeArm(world), gripper=FakeGripper(world), motors={n: FakeMotor(world, n) for n in ("active", "passive")},
-              tactile=tactile, camera=_NoCamera(world), wrench=FakeWrench(world), calibration=cal)
+    cal = RigCalibration(
+        T_E_camera=se3.make(p=[0, 0.07, -0.1]),
+        finger_spacing=2 * HALF,
+        T_E_finger={n: world.T_E_tip(n) for n in ("active", "passive")},
+        marker_length=0.0225,
+        T_M_T=np.eye(4),
+    )
+    rig = Rig(
+        clock=FakeClock(world),
+        arm=FakeArm(world),
+        gripper=FakeGripper(world),
+        motors={n: FakeMotor(world, n) for n in ("active", "passive")},
+        tactile=tactile,
+        camera=_NoCamera(world),
+        wrench=FakeWrench(world),
+        calibration=cal,
+    )
     return world, Episode(rig, StubPerception(tactile), strategy, target=target, model=model)
 
 
@@ -243,8 +279,13 @@ def test_the_episode_runs_on_fake_devices_and_stops_at_the_count(model):
     pressed = event["wrist_force"]
     assert 8.0 <= pressed < 8.0 + 2 * K_TIP * 2e-4
     # the split from the tactile images: the tips are pressed equally deep, so they share it equally
-    assert event["tip_forces"] == pytest.approx([pressed / 2, pressed / 2], rel=0.05) and min(event["tip_forces"]) >= 4.0
-    assert min(world.penetration("active"), world.penetration("passive")) > 1e-3  # both tips still pressed after CA
+    assert (
+        event["tip_forces"] == pytest.approx([pressed / 2, pressed / 2], rel=0.05)
+        and min(event["tip_forces"]) >= 4.0
+    )
+    assert (
+        min(world.penetration("active"), world.penetration("passive")) > 1e-3
+    )  # both tips still pressed after CA
     # counted when each scripted edge had rolled past the axis by HELD_PAST_AXIS: (3 mm + 1.5 mm) / surface speed after it appeared
     speed = math.radians(90) * model.membrane.radius
     assert ep.log.count_at[0] == pytest.approx(0.0045 / speed, abs=2 / 30)
@@ -258,12 +299,23 @@ def test_pressing_goes_on_until_the_lighter_tip_carries_the_normal_force(model):
     T_W_T = se3.make(world.T[:3, :3], [0.45, 0.0, model.membrane.radius + 0.002])
     ep.tilt_and_press(ep.tactile_adjustment(T_W_T))
     true = {n: K_TIP * world.penetration(n) for n in ("active", "passive")}
-    est = dict(zip(("active", "passive"), next(e for e in ep.log.events if e["what"] == "pressed")["tip_forces"]))
+    est = dict(
+        zip(("active", "passive"), next(e for e in ep.log.events if e["what"] == "pressed")["tip_forces"])
+    )
     assert min(true.values()) >= 4.0 - 0.5 and max(true.values()) > min(true.values()) + 0.5
     assert est == pytest.approx(true, abs=0.5)
 
 
-@pytest.mark.parametrize("fault, reason", [("drop", "tactile stream lost"), ("freeze", "tactile stream frozen"), ("dark", "tactile camera dark"), ("stall", "stalled tip"), ("noise", "implausible tactile frame")])
+@pytest.mark.parametrize(
+    "fault, reason",
+    [
+        ("drop", "tactile stream lost"),
+        ("freeze", "tactile stream frozen"),
+        ("dark", "tactile camera dark"),
+        ("stall", "stalled tip"),
+        ("noise", "implausible tactile frame"),
+    ],
+)
 def test_a_failing_stream_or_motor_aborts_the_feed_with_its_reason(model, fault, reason):
     world, ep = make_episode(model, target=3, fault=fault)
     out = run_from_vision_estimate(world, ep)

@@ -17,4 +17,7 @@ def test_demo_writes_what_it_lists(tmp_path):
 
     cal = load_rig_calibration(res["files"]["rig_calibration"])
     assert cal.T_E_camera[:3, 3].tolist() == CAMERA_OFFSET.tolist() and cal.tactile_sensor == "rotip_default"
-    assert res["environment"]["versions"]["mujoco"] and "perception: oracle" in (tmp_path / "report.md").read_text()
+    assert (
+        res["environment"]["versions"]["mujoco"]
+        and "perception: oracle" in (tmp_path / "report.md").read_text()
+    )

@@ -27,13 +27,17 @@ def test_average_precision_of_perfect_and_of_useless_ranking():
 
 def _frames(shift):
     truth = (Box(100, 100, 140, 120, "edge"), Box(300, 200, 340, 240, "corner"))
-    dets = [Detection((b.x0 + shift, b.y0, b.x1 + shift, b.y1), 0.9, 0 if b.label == "edge" else 1) for b in truth]
+    dets = [
+        Detection((b.x0 + shift, b.y0, b.x1 + shift, b.y1), 0.9, 0 if b.label == "edge" else 1) for b in truth
+    ]
     return [(dets, truth)] * 3
 
 
 def test_detection_scores_against_exact_and_shifted_boxes():
     exact = detection_scores(_frames(0), conf=0.25)
-    assert {k: exact[k] for k in ("recall", "ap50", "ap50_95")} == pytest.approx({"recall": 1.0, "ap50": 1.0, "ap50_95": 1.0})
+    assert {k: exact[k] for k in ("recall", "ap50", "ap50_95")} == pytest.approx(
+        {"recall": 1.0, "ap50": 1.0, "ap50_95": 1.0}
+    )
     assert set(exact["classes"]) == {"edge (3)", "corner (3)"}
     shifted = detection_scores(_frames(8), conf=0.25)  # IoU 32/48 = 0.67 for the edge, 0.67 for the corner
     assert shifted["ap50"] == pytest.approx(1.0) and shifted["recall"] == pytest.approx(1.0)

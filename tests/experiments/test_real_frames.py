@@ -4,7 +4,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rotipbot.experiments.real_frames import RealFramesNotFoundError, contact_iou, fetch_taxim, load_pack, run_real_bench, split
+from rotipbot.experiments.real_frames import (
+    RealFramesNotFoundError,
+    contact_iou,
+    fetch_taxim,
+    load_pack,
+    run_real_bench,
+    split,
+)
 from rotipbot.perception.segmentation import ClassicalSegmenter
 
 CACHE = Path("results/cache/taxim")
@@ -17,7 +24,12 @@ def fake_wheel(folder: Path, n: int = 6) -> Path:
     centres = rng.uniform(90, 150, (n, 2))
     radii = rng.integers(30, 45, n)
     yy, xx = np.mgrid[0:240, 0:320]
-    imgs = np.stack([np.where((((xx - cx) ** 2 + (yy - cy) ** 2) <= r**2)[..., None], np.uint8(190), f0) for (cx, cy), r in zip(centres, radii)])
+    imgs = np.stack(
+        [
+            np.where((((xx - cx) ** 2 + (yy - cy) ** 2) <= r**2)[..., None], np.uint8(190), f0)
+            for (cx, cy), r in zip(centres, radii)
+        ]
+    )
     npz = folder / "dataPack.npz"
     np.savez(npz, f0=f0, imgs=imgs, touch_center=centres, touch_radius=radii, img_size=np.array(f0.shape))
     wheel = folder / "taxim-0.0-py3-none-any.whl"
@@ -31,11 +43,26 @@ def test_packs_unpack_and_score_against_their_circles(tmp_path):
     fake_wheel(tmp_path)
     (pack_path,) = fetch_taxim(tmp_path, download=False)
     pack = load_pack(pack_path)
-    assert pack.name == "fake_sensor" and pack.images.shape == (6, 240, 320, 3) and pack.masks.shape == (6, 240, 320)
-    res = run_real_bench([pack_path], {"classical": ClassicalSegmenter(min_area_px=10), "nothing": lambda im, ref: np.zeros(im.shape[:2], bool)}, init=None, adapt=2)
+    assert (
+        pack.name == "fake_sensor"
+        and pack.images.shape == (6, 240, 320, 3)
+        and pack.masks.shape == (6, 240, 320)
+    )
+    res = run_real_bench(
+        [pack_path],
+        {
+            "classical": ClassicalSegmenter(min_area_px=10),
+            "nothing": lambda im, ref: np.zeros(im.shape[:2], bool),
+        },
+        init=None,
+        adapt=2,
+    )
     rows = res["sensors"]["fake_sensor"]["rows"]
     assert rows["classical"]["mean_iou"] > 0.85 and rows["nothing"]["mean_iou"] == 0.0
-    assert res["sensors"]["fake_sensor"]["test_frames"] == 4 and len(res["sensors"]["fake_sensor"]["adaptation_frames"]) == 2
+    assert (
+        res["sensors"]["fake_sensor"]["test_frames"] == 4
+        and len(res["sensors"]["fake_sensor"]["adaptation_frames"]) == 2
+    )
 
 
 def test_adaptation_and_test_frames_never_overlap():
@@ -55,10 +82,15 @@ def test_no_wheel_and_no_download_says_how_to_get_it(tmp_path):
         fetch_taxim(tmp_path, download=False)
 
 
-@pytest.mark.skipif(not any(CACHE.glob("taxim-*.whl")), reason=f"no taxim wheel in {CACHE}: `rotipbot bench segmentation --real` fetches it")
+@pytest.mark.skipif(
+    not any(CACHE.glob("taxim-*.whl")),
+    reason=f"no taxim wheel in {CACHE}: `rotipbot bench segmentation --real` fetches it",
+)
 def test_real_gelsight_frames_on_a_subset():
     packs = fetch_taxim(CACHE, download=False)
     pack = load_pack(packs[0])
     assert pack.images.dtype == np.uint8 and pack.masks[0].sum() > 1000  # a real contact circle, not a dot
-    ious = [contact_iou(ClassicalSegmenter()(pack.images[i], pack.reference), pack.masks[i]) for i in range(3)]
+    ious = [
+        contact_iou(ClassicalSegmenter()(pack.images[i], pack.reference), pack.masks[i]) for i in range(3)
+    ]
     assert 0.1 < np.mean(ious) < 1.0  # the baseline sees the press, imperfectly

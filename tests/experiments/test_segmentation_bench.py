@@ -5,10 +5,17 @@ from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_
 
 def test_bench_rows_and_files(model, tmp_path):
     scenes = (("flat", 1.0),)
-    write_segmentation_set(model, load_optics(), tmp_path / "data", SegmentationSetConfig(base_images=6, augmentations=2, scenes=scenes, randomisation=None, seed=1))
+    write_segmentation_set(
+        model,
+        load_optics(),
+        tmp_path / "data",
+        SegmentationSetConfig(base_images=6, augmentations=2, scenes=scenes, randomisation=None, seed=1),
+    )
     res = run_segmentation_bench(tmp_path / "data", models=[])
     (row,) = res["rows"]
     assert set(row) >= {"segmenter", "miou", "frames_per_second"} and res["val_images"] == 4
-    assert row["miou"] > 0.85  # each image with its own sensor's reference, augmented alike: the baseline works
+    assert (
+        row["miou"] > 0.85
+    )  # each image with its own sensor's reference, augmented alike: the baseline works
     js, png = write_segmentation(res, tmp_path / "out")
     assert js.exists() and png.read_bytes()[:4] == b"\x89PNG"

@@ -8,7 +8,14 @@ from rotipbot.experiments.sim_speed import (
 
 
 def test_sim_speed_small_run_writes_results(tmp_path):
-    cfg = SimSpeedConfig(stack_sizes=(1, 3), roll_time=0.3, episode_sheets=2, episode_roll_time=0.3, fidelity_roll_time=0.3, fidelity_seeds=2)
+    cfg = SimSpeedConfig(
+        stack_sizes=(1, 3),
+        roll_time=0.3,
+        episode_sheets=2,
+        episode_roll_time=0.3,
+        fidelity_roll_time=0.3,
+        fidelity_seeds=2,
+    )
     res = run_sim_speed(cfg)
     assert set(res["real_time_factor"]) == {"1", "3"} and all(v > 0 for v in res["real_time_factor"].values())
     fid = res["fidelity"]

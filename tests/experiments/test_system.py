@@ -11,7 +11,9 @@ JOBS = [("contact", ("vision", 3, 5.0)), ("contact", ("vision+force+tactile", 3,
 
 
 def _strip(rs):
-    return [{k: v for k, v in r.items() if k not in ("wall_s", "environment")} for r in rs]  # how long and where it ran may differ
+    return [
+        {k: v for k, v in r.items() if k not in ("wall_s", "environment")} for r in rs
+    ]  # how long and where it ran may differ
 
 
 def test_resume_and_local_workers_give_identical_results(tmp_path):
@@ -31,7 +33,9 @@ def test_resume_and_local_workers_give_identical_results(tmp_path):
     files[1].write_text(json.dumps({**json.loads(files[1].read_text()), "job": "0123456789abcdef"}))
     with pytest.warns(RuntimeWarning, match=files[0].name):
         assert stored_jobs(JOBS, tmp_path / "a") == []
-    assert sorted(p.name for p in (tmp_path / "a" / "episodes" / "corrupt").glob("*.json")) == [f.name for f in files]
+    assert sorted(p.name for p in (tmp_path / "a" / "episodes" / "corrupt").glob("*.json")) == [
+        f.name for f in files
+    ]
     assert _strip(run_jobs(JOBS, tmp_path / "a", workers=1)) == _strip(a)
 
 
@@ -56,33 +60,90 @@ def test_perception_bench_pairs_the_same_episodes_and_scores_them():
     from rotipbot.sim.episode import PERCEPTIONS
 
     jobs = perception_jobs(quick=True)
-    cells = [sorted((c.material, c.seed, c.n_sheets, c.target) for _, c in jobs if c.perception == p) for p in PERCEPTIONS]
+    cells = [
+        sorted((c.material, c.seed, c.n_sheets, c.target) for _, c in jobs if c.perception == p)
+        for p in PERCEPTIONS
+    ]
     assert all(c == cells[0] for c in cells) and len(cells[0]) == 3, "every perception sees the same episodes"
     target = jobs[0][1].target
     grasped = [target, target + 1, target, target, target, target - 1, target, target, target]
-    results = [{"success_rate": 1 - abs(g - target) / target, "grasped": g, "counted": target, "ppm": 10.0, "aborted": None, "fed_at_s": [0.0] * g, "wall_s": 2.0, "robot_time_s": 1.0} for g in grasped]
+    results = [
+        {
+            "success_rate": 1 - abs(g - target) / target,
+            "grasped": g,
+            "counted": target,
+            "ppm": 10.0,
+            "aborted": None,
+            "fed_at_s": [0.0] * g,
+            "wall_s": 2.0,
+            "robot_time_s": 1.0,
+        }
+        for g in grasped
+    ]
     s = summarise_perception(jobs, results)["perception"]
     by = {(c.perception, c.material): g for (_, c), g in zip(jobs, grasped)}
     for (p, m), g in by.items():
-        assert s[p][m]["exact"] == float(g == target) and s[p][m]["fed"] == [g] and s[p][m]["wall_per_robot_s"] == 2.0
+        assert (
+            s[p][m]["exact"] == float(g == target)
+            and s[p][m]["fed"] == [g]
+            and s[p][m]["wall_per_robot_s"] == 2.0
+        )
 
 
 def test_summaries_say_why_an_sr_is_below_one():
     """Exact grasps and counts that ran ahead of the sheets fed, from the episodes' ground truth."""
-    from rotipbot.experiments.system import ABLATIONS, ablation_jobs, grasp_jobs, summarise_ablation, summarise_grasp
+    from rotipbot.experiments.system import (
+        ABLATIONS,
+        ablation_jobs,
+        grasp_jobs,
+        summarise_ablation,
+        summarise_grasp,
+    )
 
     def result(counted, grasped, aborted=None, target=8):
-        return {"success_rate": 1 - abs(grasped - target) / target, "ppm": 10.0, "counted": counted, "grasped": grasped, "target": target, "aborted": aborted}
+        return {
+            "success_rate": 1 - abs(grasped - target) / target,
+            "ppm": 10.0,
+            "counted": counted,
+            "grasped": grasped,
+            "target": target,
+            "aborted": aborted,
+        }
 
     tip, strategy = ABLATIONS["RoTipBot"]
-    jobs = [j for j in ablation_jobs(quick=True) if (j[1].tip, j[1].strategy) == (tip, strategy)]  # two episodes of 8 sheets
+    jobs = [
+        j for j in ablation_jobs(quick=True) if (j[1].tip, j[1].strategy) == (tip, strategy)
+    ]  # two episodes of 8 sheets
     assert len(jobs) == 2
     v = summarise_ablation(jobs, [result(8, 8), result(8, 6)])["variants"]["RoTipBot"]
     assert (v["sr"], v["exact"], v["counted_ahead"], v["aborts"]) == (0.875, 0.5, 1, [])
-    v = summarise_ablation(jobs, [result(8, 7, aborted={"phase": "feed", "reason": "x"}), result(8, 8)])["variants"]["RoTipBot"]
-    assert (v["exact"], v["counted_ahead"], len(v["aborts"])) == (0.5, 0, 1)  # an aborted episode was not stopped by its count
-    v = summarise_ablation(jobs, [result(8, 9), result(3, 3, aborted={"phase": "feed", "reason": "only 3 of 8 sheets counted before the feed timeout (20.0 s)"})])["variants"]["RoTipBot"]
-    assert (v["over"], v["under"], v["abort_kinds"]) == (1, 0, {"only # of # sheets counted before the feed timeout (# s)": 1})
+    v = summarise_ablation(jobs, [result(8, 7, aborted={"phase": "feed", "reason": "x"}), result(8, 8)])[
+        "variants"
+    ]["RoTipBot"]
+    assert (v["exact"], v["counted_ahead"], len(v["aborts"])) == (
+        0.5,
+        0,
+        1,
+    )  # an aborted episode was not stopped by its count
+    v = summarise_ablation(
+        jobs,
+        [
+            result(8, 9),
+            result(
+                3,
+                3,
+                aborted={
+                    "phase": "feed",
+                    "reason": "only 3 of 8 sheets counted before the feed timeout (20.0 s)",
+                },
+            ),
+        ],
+    )["variants"]["RoTipBot"]
+    assert (v["over"], v["under"], v["abort_kinds"]) == (
+        1,
+        0,
+        {"only # of # sheets counted before the feed timeout (# s)": 1},
+    )
     jobs = grasp_jobs(quick=True)[:1]
     cell = summarise_grasp(jobs, [result(3, 2, target=3)])["methods"]["RoTipBot"][jobs[0][1].material]["0"]
     assert (cell["exact"], cell["counted_ahead"], cell["episodes"], cell["under"]) == (0.0, 1, 1, 1)
@@ -94,7 +155,14 @@ def test_benches_run_repetition_by_repetition():
     """A bench stopped early has run every cell of its table about equally often."""
     from rotipbot.experiments import system
 
-    for make in (system.grasp_jobs, system.ablation_jobs, system.feeding_jobs, system.fabrics_jobs, system.perception_jobs, system.contact_jobs):
+    for make in (
+        system.grasp_jobs,
+        system.ablation_jobs,
+        system.feeding_jobs,
+        system.fabrics_jobs,
+        system.perception_jobs,
+        system.contact_jobs,
+    ):
         jobs = make(quick=False)
         seeds = [cfg[1] if kind == "contact" else cfg.seed for kind, cfg in jobs]
         assert seeds == sorted(seeds) and len(set(seeds)) > 1, make.__name__

@@ -12,7 +12,13 @@ import time
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
-from rotipbot.hardware.robotiq.registers import COMMAND_ADDRESS, DEVICE_ID, STATUS_ADDRESS, Command, Status
+from rotipbot.hardware.robotiq.registers import (
+    COMMAND_ADDRESS,
+    DEVICE_ID,
+    STATUS_ADDRESS,
+    Command,
+    Status,
+)
 
 COUNTS_PER_MM = 227 / 85.0
 
@@ -32,7 +38,12 @@ class GripperModel:
         if now - self.last > self.silence_fault_s and self.activated_at is not None:
             self.fault = 0x09
         self.last = now
-        if not (self.cmd.activate and self.activated_at is not None and now - self.activated_at > 0.1 and self.cmd.go):
+        if not (
+            self.cmd.activate
+            and self.activated_at is not None
+            and now - self.activated_at > 0.1
+            and self.cmd.go
+        ):
             return
         speed = (20 + 130 * self.cmd.speed / 255) * COUNTS_PER_MM
         target = float(self.cmd.position)
@@ -47,8 +58,16 @@ class GripperModel:
 
     def status(self) -> Status:
         ready = self.activated_at is not None and time.monotonic() - self.activated_at > 0.1
-        return Status(self.cmd.activate, self.cmd.go, 3 if ready else (1 if self.cmd.activate else 0), self.obj, self.fault,
-                      self.cmd.position, int(round(self.position)), 120.0 if self.obj == 2 else 10.0)
+        return Status(
+            self.cmd.activate,
+            self.cmd.go,
+            3 if ready else (1 if self.cmd.activate else 0),
+            self.obj,
+            self.fault,
+            self.cmd.position,
+            int(round(self.position)),
+            120.0 if self.obj == 2 else 10.0,
+        )
 
     async def action(self, function_code, start_address, address, count, registers, set_values):
         self.step()
@@ -73,8 +92,12 @@ class FakeRobotiqServer:
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0))
             self.port = s.getsockname()[1]
-        blocks = ([SimData(0, 1, False, DataType.BITS)], [SimData(0, 1, False, DataType.BITS)],
-                  [SimData(COMMAND_ADDRESS, 3, 0, DataType.REGISTERS)], [SimData(STATUS_ADDRESS, 3, 0, DataType.REGISTERS)])
+        blocks = (
+            [SimData(0, 1, False, DataType.BITS)],
+            [SimData(0, 1, False, DataType.BITS)],
+            [SimData(COMMAND_ADDRESS, 3, 0, DataType.REGISTERS)],
+            [SimData(STATUS_ADDRESS, 3, 0, DataType.REGISTERS)],
+        )
         self.device = SimDevice(DEVICE_ID, simdata=blocks, action=model.action)
         self._loop = asyncio.new_event_loop()
         self._thread = threading.Thread(target=self._serve, daemon=True)

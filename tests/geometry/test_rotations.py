@@ -6,7 +6,11 @@ from hypothesis import strategies as st
 from rotipbot.exceptions import InvalidInputError
 from rotipbot.geometry import align, angle_between
 
-vectors = st.lists(st.floats(-1, 1), min_size=3, max_size=3).map(np.array).filter(lambda v: np.linalg.norm(v) > 1e-3)
+vectors = (
+    st.lists(st.floats(-1, 1), min_size=3, max_size=3)
+    .map(np.array)
+    .filter(lambda v: np.linalg.norm(v) > 1e-3)
+)
 
 
 def paper_rodrigues(n1, n2):

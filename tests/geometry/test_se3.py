@@ -8,9 +8,9 @@ from rotipbot.exceptions import InvalidInputError, InvalidPoseError
 from rotipbot.geometry import se3
 
 twists = st.lists(st.floats(-3.0, 3.0), min_size=6, max_size=6).map(np.array)
-small_rot_twists = st.tuples(st.lists(st.floats(-2, 2), min_size=3, max_size=3), st.lists(st.floats(-1.7, 1.7), min_size=3, max_size=3)).map(
-    lambda vw: np.array(vw[0] + vw[1])
-)
+small_rot_twists = st.tuples(
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3), st.lists(st.floats(-1.7, 1.7), min_size=3, max_size=3)
+).map(lambda vw: np.array(vw[0] + vw[1]))
 
 
 def hat(xi):
@@ -37,7 +37,9 @@ def test_log_inverts_exp(xi):
 def test_inverse_and_composition(a, b):
     A, B = se3.exp(a), se3.exp(b)
     np.testing.assert_allclose(se3.compose(A, se3.inverse(A)), np.eye(4), atol=1e-9)
-    np.testing.assert_allclose(se3.inverse(se3.compose(A, B)), se3.compose(se3.inverse(B), se3.inverse(A)), atol=1e-9)
+    np.testing.assert_allclose(
+        se3.inverse(se3.compose(A, B)), se3.compose(se3.inverse(B), se3.inverse(A)), atol=1e-9
+    )
     # exp of a scaled twist composes: exp(s xi) exp(t xi) = exp((s + t) xi)
     np.testing.assert_allclose(se3.compose(se3.exp(0.3 * a), se3.exp(0.5 * a)), se3.exp(0.8 * a), atol=1e-8)
 

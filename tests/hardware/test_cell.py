@@ -17,17 +17,28 @@ from rotipbot.hardware.rig import RigCalibration  # noqa: E402
 
 
 def write_cell(folder, gripper_port, motor_port, **extra):
-    RigCalibration(T_E_camera=np.eye(4), finger_spacing=0.04, T_E_finger={"active": np.eye(4), "passive": np.eye(4)}, marker_length=0.0225, T_M_T=np.eye(4)).save(folder / "rig.json")
+    RigCalibration(
+        T_E_camera=np.eye(4),
+        finger_spacing=0.04,
+        T_E_finger={"active": np.eye(4), "passive": np.eye(4)},
+        marker_length=0.0225,
+        T_M_T=np.eye(4),
+    ).save(folder / "rig.json")
     out = cv2.VideoWriter(str(folder / "tip.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (640, 480))
     for k in range(40):
         out.write(np.full((480, 640, 3), 90 + k % 3, np.uint8))
     out.release()
     cam = {"driver": "rotip-camera", "source": "tip.avi", "reference_frames": 3}
-    doc = {"format": "rotipbot-cell", "version": 1, "rig_calibration": "rig.json",
-           "gripper": {"driver": "robotiq-2f85", "host": "127.0.0.1", "tcp_port": gripper_port},
-           "tip_motors": {"driver": "dynamixel", "port": motor_port},
-           "tactile": {"active": cam, "passive": cam},
-           "arm": {"driver": "ur5e", "host": "127.0.0.1"}, **extra}
+    doc = {
+        "format": "rotipbot-cell",
+        "version": 1,
+        "rig_calibration": "rig.json",
+        "gripper": {"driver": "robotiq-2f85", "host": "127.0.0.1", "tcp_port": gripper_port},
+        "tip_motors": {"driver": "dynamixel", "port": motor_port},
+        "tactile": {"active": cam, "passive": cam},
+        "arm": {"driver": "ur5e", "host": "127.0.0.1"},
+        **extra,
+    }
     (folder / "cell.json").write_text(json.dumps(doc))
     return folder / "cell.json"
 
@@ -36,11 +47,18 @@ def test_robot_check_reports_each_device_of_a_cell(tmp_path):
     with FakeRobotiqServer(GripperModel()) as grip, FakeDynamixelBus() as bus:
         path = write_cell(tmp_path, grip.port, bus.path)
         rows = {r["device"]: r for r in check_cell(load_cell(path))}
-        assert {rows[d]["status"] for d in ("gripper", "motor.active", "motor.passive", "tactile.active", "tactile.passive")} == {"ok"}
-        assert "reference yes" in rows["tactile.active"]["detail"] and "width=0.085" in rows["gripper"]["detail"]
+        assert {
+            rows[d]["status"]
+            for d in ("gripper", "motor.active", "motor.passive", "tactile.active", "tactile.passive")
+        } == {"ok"}
+        assert (
+            "reference yes" in rows["tactile.active"]["detail"] and "width=0.085" in rows["gripper"]["detail"]
+        )
         assert rows["arm"]["status"] == "missing" and "not part of this release" in rows["arm"]["detail"]
         r = CliRunner().invoke(app, ["robot", "check", "--cell", str(path)])
-        assert r.exit_code == 1 and "motor.passive" in r.output  # the arm's driver is missing: not every device works
+        assert (
+            r.exit_code == 1 and "motor.passive" in r.output
+        )  # the arm's driver is missing: not every device works
     # the devices are gone: each is reported, none crashes the check
     rows = {r["device"]: r for r in check_cell(load_cell(path))}
     assert rows["gripper"]["status"] == "error" and "cannot reach" in rows["gripper"]["detail"]

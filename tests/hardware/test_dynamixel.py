@@ -8,7 +8,12 @@ pytest.importorskip("dynamixel_sdk")
 from fakes.dynamixel import FakeDynamixelBus  # noqa: E402
 
 from rotipbot.exceptions import InvalidInputError  # noqa: E402
-from rotipbot.hardware.dynamixel import DynamixelBus, DynamixelConfig, DynamixelTipMotor, MotorError  # noqa: E402
+from rotipbot.hardware.dynamixel import (  # noqa: E402
+    DynamixelBus,
+    DynamixelConfig,
+    DynamixelTipMotor,
+    MotorError,
+)
 
 
 @pytest.fixture
@@ -25,8 +30,12 @@ def motors():
 
 def test_one_bus_two_tips_velocity_then_hold(motors):
     fake, bus, tips = motors
-    assert bus.users == 2 and fake.servos[1].table[11] == 4 and fake.servos[2].table[11] == 4  # both hold at connect
-    assert fake.servos[1].get(44, 4) == round(6.0 * 60 / (2 * math.pi) / 0.229)  # the velocity limit went in (EEPROM, torque off)
+    assert (
+        bus.users == 2 and fake.servos[1].table[11] == 4 and fake.servos[2].table[11] == 4
+    )  # both hold at connect
+    assert fake.servos[1].get(44, 4) == round(
+        6.0 * 60 / (2 * math.pi) / 0.229
+    )  # the velocity limit went in (EEPROM, torque off)
     a = tips["active"]
     a.send_velocity(3.0)
     b0 = time.monotonic()

@@ -7,7 +7,14 @@ pytest.importorskip("pymodbus")
 from fakes.robotiq import FakeRobotiqServer, GripperModel  # noqa: E402
 
 from rotipbot.exceptions import InvalidInputError  # noqa: E402
-from rotipbot.hardware.robotiq import Calibration, Command, GripperError, RobotiqConfig, RobotiqGripper, Status  # noqa: E402
+from rotipbot.hardware.robotiq import (
+    Calibration,
+    Command,
+    GripperError,
+    RobotiqConfig,
+    RobotiqGripper,
+    Status,
+)  # noqa: E402
 
 
 def test_register_codec_matches_the_manuals_examples_and_round_trips():
@@ -46,7 +53,9 @@ def test_activates_closes_on_an_object_and_caps_the_force():
             s = g.status()
             assert s.object == 2 and s.position == 150  # stopped on the object, not at the request
             assert model.commands[-1].force == Calibration().force_byte(40.0)
-            assert g.read().force == pytest.approx(40.0) and g.read().width == pytest.approx(Calibration().width(150))
+            assert g.read().force == pytest.approx(40.0) and g.read().width == pytest.approx(
+                Calibration().width(150)
+            )
             assert g.polls > 5  # the poller keeps the gripper from faulting on silence
             model.fault = 0x0E
             time.sleep(0.1)
@@ -62,7 +71,9 @@ def test_activates_closes_on_an_object_and_caps_the_force():
 
 def test_a_pulled_cable_makes_the_gripper_stale():
     with FakeRobotiqServer(GripperModel()) as srv:
-        g = RobotiqGripper(RobotiqConfig(host="127.0.0.1", tcp_port=srv.port, stale_after_s=0.3, timeout_s=0.1))
+        g = RobotiqGripper(
+            RobotiqConfig(host="127.0.0.1", tcp_port=srv.port, stale_after_s=0.3, timeout_s=0.1)
+        )
         g.connect()
     try:
         time.sleep(0.6)  # the server is gone: polls fail

@@ -18,7 +18,9 @@ def recording(tmp_path_factory, model):
     path = tmp_path_factory.mktemp("cam") / "rotip.avi"
     out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (640, 480))
     assert out.isOpened()
-    press = renderer.render(scenes.press(model, [0.0, 0.2, -0.98], 0.0015, scenes.flat()).depth, rng=rng).image
+    press = renderer.render(
+        scenes.press(model, [0.0, 0.2, -0.98], 0.0015, scenes.flat()).depth, rng=rng
+    ).image
     free = renderer.reference(rng)
     for k in range(42):
         out.write((free if k < 12 else press)[:, :, ::-1].copy())
@@ -47,7 +49,11 @@ def test_camera_streams_frames_with_the_free_tip_as_reference(recording):
             time.sleep(0.005)
         assert 20 <= len(seen) <= 34  # paced at 30 Hz: the file's 34 remaining frames, not a burst
         last = seen[-1]
-        assert last.image.shape == (480, 640, 3) and last.image.dtype == np.uint8 and last.reference is cam.reference
+        assert (
+            last.image.shape == (480, 640, 3)
+            and last.image.dtype == np.uint8
+            and last.reference is cam.reference
+        )
         assert np.abs(last.image.astype(int) - press).mean() < 3.0 and last.spin == 0.25
         assert np.all(np.diff([f.timestamp for f in seen]) > 0)
         # the recording has ended: read() keeps returning the newest frame, which goes stale

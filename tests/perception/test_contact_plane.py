@@ -8,7 +8,11 @@ from rotipbot.sensor.synthetic import MaskImperfections, perturb_mask, plane_pre
 
 
 def known_normal(tilt_deg, azimuth_deg):
-    return rotation_about("z", np.radians(azimuth_deg)) @ rotation_about("x", np.radians(tilt_deg)) @ np.array([0.0, 0.0, -1.0])
+    return (
+        rotation_about("z", np.radians(azimuth_deg))
+        @ rotation_about("x", np.radians(tilt_deg))
+        @ np.array([0.0, 0.0, -1.0])
+    )
 
 
 @pytest.mark.parametrize("tilt, azimuth", [(0, 0), (20, 30), (45, 0), (45, 200), (-35, 90)])
@@ -26,7 +30,9 @@ def test_noisy_masks_stay_accurate(offset_model, rng):
     errs = []
     for _ in range(30):
         n = known_normal(rng.uniform(-45, 45), rng.uniform(0, 360))
-        mask = perturb_mask(plane_press_mask(offset_model, n, rng.uniform(0.001, 0.0025)), rng, MaskImperfections())
+        mask = perturb_mask(
+            plane_press_mask(offset_model, n, rng.uniform(0.001, 0.0025)), rng, MaskImperfections()
+        )
         errs.append(np.degrees(angle_between(estimate_contact_plane(mask, offset_model, rng).normal, n)))
     assert np.mean(errs) < 1.2 and np.max(errs) < 4.0
 

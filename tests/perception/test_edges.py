@@ -1,7 +1,16 @@
 import numpy as np
 import pytest
 
-from rotipbot.perception.edges import CROP, ContactEdgeDetector, OnnxEdgeDetector, contact_centre, crop_window, decode, letterbox, shipped_detector
+from rotipbot.perception.edges import (
+    CROP,
+    ContactEdgeDetector,
+    OnnxEdgeDetector,
+    contact_centre,
+    crop_window,
+    decode,
+    letterbox,
+    shipped_detector,
+)
 from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, shipped_model
 
 
@@ -29,7 +38,11 @@ def test_decode_maps_a_window_detection_back_to_the_image():
     raw[0, :4, 0] = [100 * r + pad[0], 60 * r + pad[1], 20 * r, 10 * r]
     raw[0, 5, 0] = 0.9  # class 1 (corner)
     (d,) = decode(raw, r, (pad[0] - 250 * r, pad[1] - 170 * r), conf=0.25, iou=0.6)
-    assert d.cls == 1 and d.centre == pytest.approx((350.0, 230.0)) and d.box[2] - d.box[0] == pytest.approx(20.0)
+    assert (
+        d.cls == 1
+        and d.centre == pytest.approx((350.0, 230.0))
+        and d.box[2] - d.box[0] == pytest.approx(20.0)
+    )
 
 
 def test_missing_detector_names_the_command(tmp_path):
@@ -37,7 +50,9 @@ def test_missing_detector_names_the_command(tmp_path):
         OnnxEdgeDetector(tmp_path / "none.onnx")
 
 
-@pytest.mark.skipif(shipped_detector() is None or shipped_model() is None, reason="no shipped models in this checkout")
+@pytest.mark.skipif(
+    shipped_detector() is None or shipped_model() is None, reason="no shipped models in this checkout"
+)
 def test_shipped_detector_finds_corners_on_held_out_frames(model):
     """Floor: it finds at least half of the corners on frames it was not trained on (seed 77)."""
     from rotipbot.experiments.edges import iou_matrix
@@ -51,7 +66,9 @@ def test_shipped_detector_finds_corners_on_held_out_frames(model):
     for speed in (90.0, 180.0):
         seq = edge_sequence(model, renderer, "plastic", speed, 6, rng)
         for img, boxes in zip(seq.images, seq.boxes):
-            truth = np.array([[b.x0, b.y0, b.x1, b.y1] for b in boxes if b.label == "corner"], float).reshape(-1, 4)
+            truth = np.array([[b.x0, b.y0, b.x1, b.y1] for b in boxes if b.label == "corner"], float).reshape(
+                -1, 4
+            )
             found = np.array([d.box for d in det(img)], float).reshape(-1, 4)
             total += len(truth)
             hits += int((iou_matrix(truth, found).max(axis=1, initial=0) >= 0.5).sum()) if len(found) else 0

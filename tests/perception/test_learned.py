@@ -5,13 +5,13 @@ from multiprocessing import get_context
 import numpy as np
 import pytest
 
+from rotipbot.exceptions import InvalidInputError
 from rotipbot.perception.learned import (
     ModelNotFoundError,
     OnnxSegmenter,
     miou,
     shipped_model,
 )
-from rotipbot.exceptions import InvalidInputError
 from rotipbot.sensor.synthetic import plane_press_mask
 from rotipbot.tactile import TactileRenderer, load_optics, scenes
 
@@ -57,18 +57,37 @@ def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
     from rotipbot.perception.learned import train_segmentation
     from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_set
 
-    write_segmentation_set(model, load_optics(), tmp_path / "data", SegmentationSetConfig(base_images=6, augmentations=2, scenes=(("flat", 1.0),)))
+    write_segmentation_set(
+        model,
+        load_optics(),
+        tmp_path / "data",
+        SegmentationSetConfig(base_images=6, augmentations=2, scenes=(("flat", 1.0),)),
+    )
     # torch in a fresh process: it crashes in one that has already opened MuJoCo's EGL context
     with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-        rep = pool.submit(train_segmentation, tmp_path / "data", tmp_path / "m.onnx", input_hw=(96, 128), epochs=4, batch_size=4).result()
+        rep = pool.submit(
+            train_segmentation,
+            tmp_path / "data",
+            tmp_path / "m.onnx",
+            input_hw=(96, 128),
+            epochs=4,
+            batch_size=4,
+        ).result()
         # fine-tuning with no steps gives back the model it started from
-        same = pool.submit(train_segmentation, tmp_path / "data", tmp_path / "ft.onnx", epochs=0, init=tmp_path / "m.onnx").result()
+        same = pool.submit(
+            train_segmentation, tmp_path / "data", tmp_path / "ft.onnx", epochs=0, init=tmp_path / "m.onnx"
+        ).result()
     assert rep["losses"][-1] < rep["losses"][0]
     assert rep["onnx_max_abs_diff"] < 1e-3 and (tmp_path / "m.npz").is_file()
     assert same["init"]["batch_norm"] == "frozen" and same["input_hw"] == [96, 128]
-    seg, ft = OnnxSegmenter(tmp_path / "m.onnx"), OnnxSegmenter(tmp_path / "ft.onnx")  # onnxruntime loads them and agrees with the cards
+    seg, ft = (
+        OnnxSegmenter(tmp_path / "m.onnx"),
+        OnnxSegmenter(tmp_path / "ft.onnx"),
+    )  # onnxruntime loads them and agrees with the cards
     renderer = TactileRenderer(model, load_optics())
-    frame = renderer.render(scenes.press(model, [0.0, 0.0, -1.0], 0.0015, scenes.flat()).depth, rng=np.random.default_rng(0)).image
+    frame = renderer.render(
+        scenes.press(model, [0.0, 0.0, -1.0], 0.0015, scenes.flat()).depth, rng=np.random.default_rng(0)
+    ).image
     ref = renderer.reference(np.random.default_rng(1))
     assert seg.input_hw == [96, 128] and seg(frame, ref).shape == (480, 640)
     np.testing.assert_array_equal(seg(frame, ref), ft(frame, ref))

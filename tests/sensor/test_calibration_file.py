@@ -32,7 +32,10 @@ def test_round_trip(tmp_path, offset_model):
         (lambda d: d["image"].update(width=True), "'width' must be int"),
         (lambda d: d["intrinsics"].update(fx=1e-300), "fx = 1e-300 is implausible"),
         (lambda d: d["intrinsics"].update(distortion=[1e6, 0, 0, 0, 0]), "distortion"),
-        (lambda d: d["intrinsics"].update(distortion=[-3.0, 0, 0, 0, 0]), "do not project back|see the membrane"),
+        (
+            lambda d: d["intrinsics"].update(distortion=[-3.0, 0, 0, 0, 0]),
+            "do not project back|see the membrane",
+        ),
         (lambda d: d["membrane"].update(radius=1e6), "radius = 1e\\+06 is implausible"),
         (lambda d: d["intrinsics"].update(cx=5000.0), "cx = 5000 is implausible"),
     ],

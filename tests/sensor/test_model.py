@@ -29,7 +29,12 @@ def test_points_on_membrane_on_ray_and_reproject(which, request, rng):
     p = bp.points[bp.valid]
     assert np.max(surface_residual(model, p)) < 1e-12
     # on the ray: the point is a positive multiple of (x_i, y_i, 1)
-    xy = np.column_stack([(px[bp.valid, 0] - model.intrinsics.cx) / model.intrinsics.fx, (px[bp.valid, 1] - model.intrinsics.cy) / model.intrinsics.fy])
+    xy = np.column_stack(
+        [
+            (px[bp.valid, 0] - model.intrinsics.cx) / model.intrinsics.fx,
+            (px[bp.valid, 1] - model.intrinsics.cy) / model.intrinsics.fy,
+        ]
+    )
     np.testing.assert_allclose(p[:, :2] / p[:, 2:3], xy, atol=1e-12)
     assert np.all(p[:, 2] > 0)
     np.testing.assert_allclose(model.project(p), px[bp.valid], atol=1e-9)
@@ -57,7 +62,9 @@ def test_normals_are_unit_outward_and_perpendicular(offset_model, rng):
     for d in ([eps * 1e3, 0.0], [0.0, eps * 1e3]):
         q = offset_model.backproject(px + d).points
         t = q - p
-        ok = np.isfinite(t).all(axis=1) & (bp.on_hemisphere[bp.valid] == offset_model.backproject(px + d).on_hemisphere)
+        ok = np.isfinite(t).all(axis=1) & (
+            bp.on_hemisphere[bp.valid] == offset_model.backproject(px + d).on_hemisphere
+        )
         cos = np.abs(np.einsum("ij,ij->i", n[ok], t[ok])) / np.linalg.norm(t[ok], axis=1)
         assert np.max(cos) < 1e-2
 

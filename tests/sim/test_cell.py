@@ -129,7 +129,9 @@ def test_protective_stop_ignores_a_contact_impulse_but_not_a_sustained_force(mak
     rig.cell.step(1)
     rig.cell.data.xfrc_applied[gripper, :3] = 0.0
     rig.cell.step(1)
-    assert np.linalg.norm(rig.cell.data.sensor("ft_force").data) < rig.arm.config.force_limit  # the impulse is over
+    assert (
+        np.linalg.norm(rig.cell.data.sensor("ft_force").data) < rig.arm.config.force_limit
+    )  # the impulse is over
     rig.cell.step(20)
     assert not rig.arm.read().protective_stop
     rig.cell.data.xfrc_applied[gripper, :3] = (0.0, 0.0, 400.0)
@@ -157,6 +159,7 @@ def test_arm_turns_along_the_geodesic_to_a_rotated_target(make_rig):
     assert rig.arm.at_target(1e-6)
     np.testing.assert_allclose(rig.arm.pose()[:3, :3], R_goal, atol=1e-6)
     np.testing.assert_allclose(rig.arm.pose()[:3, 3], T0[:3, 3] + [0.02, 0.0, 0.03], atol=1e-6)
+
 
 def test_tip_motor_speed_and_tacrot_limit(make_rig):
     rig = make_rig(n_sheets=1, tip=TipSpec(variant="tacrot"))

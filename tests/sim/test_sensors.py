@@ -79,7 +79,9 @@ def test_rgbd_sees_the_aruco_marker(make_rig):
         assert frame.rgb.shape == (480, 640, 3) and frame.rgb.dtype == np.uint8
         valid = frame.depth[frame.depth > 0]
         assert valid.size / frame.depth.size > 0.9
-        assert np.median(valid) == pytest.approx(distance, abs=0.005)  # the stack seen square-on at that range
+        assert np.median(valid) == pytest.approx(
+            distance, abs=0.005
+        )  # the stack seen square-on at that range
         _, ids, _ = det.detectMarkers(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY))
         found += ids is not None and 0 in ids.ravel()
     cam.disconnect()
@@ -99,7 +101,9 @@ def test_a_tip_feels_only_the_sheets_it_can_touch(make_rig):
     def check(r):
         s = r.tactile["active"]
         f = s.read()
-        if f.timestamp < r.cell.time - 1e-9:  # rendered earlier in this 1/30 s: against the sheets touchable then
+        if (
+            f.timestamp < r.cell.time - 1e-9
+        ):  # rendered earlier in this 1/30 s: against the sheets touchable then
             return
         truth = s.truth(f)
         ids = set(np.unique(truth.object_id[truth.depth > 0]).tolist()) - {-2}

@@ -38,7 +38,9 @@ def test_segmentation_set_is_reproducible_and_split(model, tmp_path):
 
 
 def test_edge_set_yolo_labels(model, tmp_path, rng):
-    cfg = EdgeSetConfig(materials=("printer",), sequences=2, frames_per_sequence=4, speeds_deg_s=(90.0,), val_fraction=0.5)
+    cfg = EdgeSetConfig(
+        materials=("printer",), sequences=2, frames_per_sequence=4, speeds_deg_s=(90.0,), val_fraction=0.5
+    )
     man = write_edge_set(model, load_optics(), tmp_path, cfg)
     assert man["counts"] == {"train": 4, "val": 4}
     assert "names:" in (tmp_path / "data.yaml").read_text()
@@ -58,14 +60,26 @@ def test_straight_sheet_ends_are_edges_and_corners_are_corners(model, rng):
     """Straight-ended stacks (the class corners alone leave rare) label only edges; corner
     stacks label corners wherever a whole corner lies inside the contact."""
     renderer = TactileRenderer(model, load_optics())
-    straight = [b.label for _ in range(3) for boxes in edge_sequence(model, renderer, "printer", 90.0, 6, rng, straight_fraction=1.0).boxes for b in boxes]
-    corners = [b.label for _ in range(3) for boxes in edge_sequence(model, renderer, "printer", 90.0, 6, rng, straight_fraction=0.0).boxes for b in boxes]
+    straight = [
+        b.label
+        for _ in range(3)
+        for boxes in edge_sequence(model, renderer, "printer", 90.0, 6, rng, straight_fraction=1.0).boxes
+        for b in boxes
+    ]
+    corners = [
+        b.label
+        for _ in range(3)
+        for boxes in edge_sequence(model, renderer, "printer", 90.0, 6, rng, straight_fraction=0.0).boxes
+        for b in boxes
+    ]
     assert straight and set(straight) == {"edge"}
     assert "corner" in corners
 
 
 def test_edge_manifest_merges_sources(model, tmp_path):
-    cfg = EdgeSetConfig(materials=("printer",), sequences=1, frames_per_sequence=2, speeds_deg_s=(90.0,), val_fraction=0.0)
+    cfg = EdgeSetConfig(
+        materials=("printer",), sequences=1, frames_per_sequence=2, speeds_deg_s=(90.0,), val_fraction=0.0
+    )
     write_edge_set(model, load_optics(), tmp_path, cfg)
     merged = write_edge_manifest(tmp_path, {"source": "sim", "counts": {"train": 5, "val": 1}})
     assert merged["counts"] == {"train": 7, "val": 1} and set(merged["parts"]) == {"analytic", "sim"}

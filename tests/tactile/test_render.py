@@ -22,14 +22,20 @@ def iou(a, b):
 
 
 def tilted(deg, azimuth=0.0):
-    return rotation_about("z", math.radians(azimuth)) @ rotation_about("x", math.radians(deg)) @ np.array([0.0, 0.0, -1.0])
+    return (
+        rotation_about("z", math.radians(azimuth))
+        @ rotation_about("x", math.radians(deg))
+        @ np.array([0.0, 0.0, -1.0])
+    )
 
 
 def test_empty_scene_renders_the_background(renderer, rng):
     f = renderer.render(np.zeros((480, 640), np.float32), rng=rng)
     assert f.image.shape == (480, 640, 3) and f.image.dtype == np.uint8
     assert not f.mask.any() and f.boxes == ()
-    assert np.abs(f.image.astype(float) - np.clip(renderer.background, 0, 255)).mean() < 2.5  # camera noise only
+    assert (
+        np.abs(f.image.astype(float) - np.clip(renderer.background, 0, 255)).mean() < 2.5
+    )  # camera noise only
 
 
 @pytest.mark.parametrize("deg", [0.0, 25.0, 45.0])
@@ -53,7 +59,10 @@ def test_sheet_edges_and_corners_are_labelled(model, renderer, rng):
     f = renderer.render(straight.depth, straight.object_id, rng=rng)
     assert [b.label for b in f.boxes] == ["edge"]
     b = f.boxes[0]
-    edge_px = model.project(np.array([[0.0, 0.0, model.membrane.top[2] - 0.001]]) + [[model.membrane.offset[0], model.membrane.offset[1], 0]])[0]
+    edge_px = model.project(
+        np.array([[0.0, 0.0, model.membrane.top[2] - 0.001]])
+        + [[model.membrane.offset[0], model.membrane.offset[1], 0]]
+    )[0]
     assert b.x0 <= edge_px[0] <= b.x1  # the edge runs through the tip's axis (a = 0)
     corner = scenes.press(model, [0, 0, -1.0], 0.002, scenes.sheet_stack([(0.0015, 0.0)], 1e-4, corner=True))
     assert "corner" in [b.label for b in renderer.render(corner.depth, corner.object_id, rng=rng).boxes]
@@ -61,7 +70,10 @@ def test_sheet_edges_and_corners_are_labelled(model, renderer, rng):
 
 def test_spin_turns_the_contact_about_the_axis(model, renderer, rng):
     n = tilted(35)
-    masks = [renderer.render(scenes.press(model, n, 0.002, scenes.flat(), spin=s).depth, rng=rng).mask for s in (0.0, math.pi / 2)]
+    masks = [
+        renderer.render(scenes.press(model, n, 0.002, scenes.flat(), spin=s).depth, rng=rng).mask
+        for s in (0.0, math.pi / 2)
+    ]
     cx, cy = renderer.axis_px
     angles = []
     for m in masks:

@@ -42,7 +42,17 @@ def test_the_marker_bends_with_a_limp_sheet_and_stays_readable(make_episode_setu
     pieces = [m.geom(g) for g in rig.cell.marker_geoms]
     assert len({p.bodyid[0] for p in pieces}) == len(pieces) > 1  # one piece per segment
     # a piece's width is its middle extent (thickness 10 um, height 30 mm; MuJoCo may reorder a mesh's axes)
-    extent = [np.sort(np.ptp(m.mesh_vert[m.mesh_vertadr[p.dataid[0]] : m.mesh_vertadr[p.dataid[0]] + m.mesh_vertnum[p.dataid[0]]], axis=0))[1] for p in pieces]
+    extent = [
+        np.sort(
+            np.ptp(
+                m.mesh_vert[
+                    m.mesh_vertadr[p.dataid[0]] : m.mesh_vertadr[p.dataid[0]] + m.mesh_vertnum[p.dataid[0]]
+                ],
+                axis=0,
+            )
+        )[1]
+        for p in pieces
+    ]
     assert sum(extent) == pytest.approx(MARKER_SIZE, abs=1e-6)  # float32 vertices
     truth = rig.cell.to_stand(rig.cell.data.site("marker").xpos[None])[0]
     for v in views:

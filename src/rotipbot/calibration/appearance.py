@@ -42,20 +42,39 @@ def scaled(model: RoTipModel, s: float = SCALE) -> RoTipModel:
     """The same sensor imaged at ``s`` times the resolution (pixel centres kept)."""
     i = model.intrinsics
     w, h = int(round(i.width * s)), int(round(i.height * s))
-    k = replace(i, fx=i.fx * w / i.width, fy=i.fy * h / i.height, cx=(i.cx + 0.5) * w / i.width - 0.5, cy=(i.cy + 0.5) * h / i.height - 0.5, width=w, height=h)
+    k = replace(
+        i,
+        fx=i.fx * w / i.width,
+        fy=i.fy * h / i.height,
+        cx=(i.cx + 0.5) * w / i.width - 0.5,
+        cy=(i.cy + 0.5) * h / i.height - 0.5,
+        width=w,
+        height=h,
+    )
     return replace(model, intrinsics=k)
 
 
 def _pack(o: Optics) -> NDArray[np.float64]:
-    leds = [v for l in o.leds for v in (l.angle_deg, *l.rgb)]
+    leds = [v for led in o.leds for v in (led.angle_deg, *led.rgb)]
     return np.array([*leds, o.ambient, o.specular, *o.membrane_rgb, o.vignetting, o.exposure])
 
 
 def _unpack(x: NDArray[np.float64], base: Optics) -> Optics:
     n = len(base.leds)
-    leds = tuple(Led(float(x[4 * k]), (float(x[4 * k + 1]), float(x[4 * k + 2]), float(x[4 * k + 3]))) for k in range(n))
+    leds = tuple(
+        Led(float(x[4 * k]), (float(x[4 * k + 1]), float(x[4 * k + 2]), float(x[4 * k + 3])))
+        for k in range(n)
+    )
     a = 4 * n
-    return replace(base, leds=leds, ambient=float(x[a]), specular=float(x[a + 1]), membrane_rgb=(float(x[a + 2]), float(x[a + 3]), float(x[a + 4])), vignetting=float(x[a + 5]), exposure=float(x[a + 6]))
+    return replace(
+        base,
+        leds=leds,
+        ambient=float(x[a]),
+        specular=float(x[a + 1]),
+        membrane_rgb=(float(x[a + 2]), float(x[a + 3]), float(x[a + 4])),
+        vignetting=float(x[a + 5]),
+        exposure=float(x[a + 6]),
+    )
 
 
 def _bounds(base: Optics) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -68,21 +87,33 @@ def _bounds(base: Optics) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     return np.array(lo), np.array(hi)
 
 
-def fit_appearance(model: RoTipModel, base: Optics, reference: NDArray[np.uint8], presses: Sequence[Press], max_evaluations: int = 400) -> AppearanceFit:
+def fit_appearance(
+    model: RoTipModel,
+    base: Optics,
+    reference: NDArray[np.uint8],
+    presses: Sequence[Press],
+    max_evaluations: int = 400,
+) -> AppearanceFit:
     """Optics of ``base``'s form (same LED count) that render ``reference`` and ``presses``
     as the sensor took them (compared without noise); noise and smoothing are kept from
     ``base``."""
     ref = check_image(reference, model.image_shape)
     if not presses:
-        raise CalibrationDataError("appearance calibration needs at least one press of known geometry besides the no-contact frame")
+        raise CalibrationDataError(
+            "appearance calibration needs at least one press of known geometry besides the no-contact frame"
+        )
     small = scaled(model)
     size = (small.intrinsics.width, small.intrinsics.height)
     observed = [cv2.resize(ref, size, interpolation=cv2.INTER_AREA)]
     depths = [np.zeros(small.image_shape, np.float32)]
     for k, p in enumerate(presses):
-        observed.append(cv2.resize(check_image(p.image, model.image_shape), size, interpolation=cv2.INTER_AREA))
+        observed.append(
+            cv2.resize(check_image(p.image, model.image_shape), size, interpolation=cv2.INTER_AREA)
+        )
         if not 0.0 < p.depth_m < model.membrane.radius:
-            raise CalibrationDataError(f"press {k}: depth {p.depth_m} m must lie in (0, {model.membrane.radius})")
+            raise CalibrationDataError(
+                f"press {k}: depth {p.depth_m} m must lie in (0, {model.membrane.radius})"
+            )
         depths.append(scenes.press(small, p.normal_C, p.depth_m, scenes.flat()).depth)
     obs = np.stack(observed).astype(np.float64)
     small_base = replace(base, smoothing_px=base.smoothing_px * SCALE)
@@ -91,13 +122,17 @@ def fit_appearance(model: RoTipModel, base: Optics, reference: NDArray[np.uint8]
     def residual(x: NDArray[np.float64]) -> NDArray[np.float64]:
         calls[0] += 1
         r = TactileRenderer(small, _unpack(x, small_base))
-        return (np.stack([np.clip(r.radiance(d)[0], 0, 255) for d in depths]).astype(np.float64) - obs)[:, r.valid].ravel()
+        return (np.stack([np.clip(r.radiance(d)[0], 0, 255) for d in depths]).astype(np.float64) - obs)[
+            :, r.valid
+        ].ravel()
 
     x0 = _pack(base)
     lo, hi = _bounds(base)
     x0 = np.clip(x0, lo, hi)
     before = float(np.sqrt(np.mean(residual(x0) ** 2)))
-    sol = least_squares(residual, x0, bounds=(lo, hi), diff_step=1e-3, max_nfev=max_evaluations, x_scale="jac")
+    sol = least_squares(
+        residual, x0, bounds=(lo, hi), diff_step=1e-3, max_nfev=max_evaluations, x_scale="jac"
+    )
     fitted = _unpack(sol.x, base)
-    fitted = replace(fitted, leds=tuple(replace(l, angle_deg=l.angle_deg % 360.0) for l in fitted.leds))
+    fitted = replace(fitted, leds=tuple(replace(led, angle_deg=led.angle_deg % 360.0) for led in fitted.leds))
     return AppearanceFit(fitted, before, float(np.sqrt(np.mean(sol.fun**2))), calls[0])

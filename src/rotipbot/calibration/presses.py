@@ -36,11 +36,21 @@ from rotipbot.sensor.synthetic import plane_press_mask
 from rotipbot.tactile.datasets import augment, write_png
 
 
-def write_labelled_set(out: Path, reference: NDArray[np.uint8], frames: Sequence[NDArray[np.uint8]], masks: Sequence[NDArray[np.bool_]], augmentations: int = 8, seed: int = 0, source: str = "") -> dict[str, Any]:
+def write_labelled_set(
+    out: Path,
+    reference: NDArray[np.uint8],
+    frames: Sequence[NDArray[np.uint8]],
+    masks: Sequence[NDArray[np.bool_]],
+    augmentations: int = 8,
+    seed: int = 0,
+    source: str = "",
+) -> dict[str, Any]:
     """``out/train/{images,references,masks}``: each frame with the sensor's reference and
     its mask, plus ``augmentations - 1`` flipped/rotated/cropped copies of the three."""
     if len(frames) != len(masks) or not frames:
-        raise CalibrationError(f"need as many masks as frames (at least one), got {len(frames)} frames and {len(masks)} masks")
+        raise CalibrationError(
+            f"need as many masks as frames (at least one), got {len(frames)} frames and {len(masks)} masks"
+        )
     ref = check_image(reference, np.shape(reference)[:2])
     rng = np.random.default_rng(seed)
     n = 0
@@ -57,7 +67,14 @@ def write_labelled_set(out: Path, reference: NDArray[np.uint8], frames: Sequence
             write_png(out / "train" / "references" / name, ims[1])
             write_png(out / "train" / "masks" / name, mk)
             n += 1
-    manifest = {"kind": "segmentation", "source": source, "counts": {"train": n, "val": 0}, "frames": len(frames), "augmentations": augmentations, "seed": seed}
+    manifest = {
+        "kind": "segmentation",
+        "source": source,
+        "counts": {"train": n, "val": 0},
+        "frames": len(frames),
+        "augmentations": augmentations,
+        "seed": seed,
+    }
     write_json(out / "manifest.json", manifest)
     return manifest
 
@@ -78,7 +95,9 @@ class Press:
     depth_m: float
 
 
-def read_press_manifest(model: RoTipModel, manifest: str | os.PathLike[str]) -> tuple[NDArray[np.uint8], list[Press]]:
+def read_press_manifest(
+    model: RoTipModel, manifest: str | os.PathLike[str]
+) -> tuple[NDArray[np.uint8], list[Press]]:
     """The free tip's frame and the presses of a press manifest, checked against the sensor."""
     path = Path(manifest)
     try:
@@ -86,21 +105,39 @@ def read_press_manifest(model: RoTipModel, manifest: str | os.PathLike[str]) -> 
         ref_name, presses = doc["reference"], doc["presses"]
         items = [(p["image"], np.asarray(p["normal_C"], float), float(p["depth_m"])) for p in presses]
     except (OSError, KeyError, TypeError, ValueError) as exc:
-        raise CalibrationError(f"{path}: not a press manifest ({exc}); see rotipbot.calibration.presses for the format") from exc
+        raise CalibrationError(
+            f"{path}: not a press manifest ({exc}); see rotipbot.calibration.presses for the format"
+        ) from exc
     if not items:
         raise CalibrationError(f"{path}: no presses listed")
     reference = check_image(_read_rgb(path.parent / ref_name), model.image_shape)
     out = []
     for name, normal, depth in items:
         if normal.shape != (3,) or not np.all(np.isfinite(normal)) or np.linalg.norm(normal) < 1e-9:
-            raise CalibrationError(f"{path}: press {name}: normal_C must be a finite non-zero 3-vector, got {normal.tolist()}")
+            raise CalibrationError(
+                f"{path}: press {name}: normal_C must be a finite non-zero 3-vector, got {normal.tolist()}"
+            )
         if not (0.0 < depth < model.membrane.radius):
-            raise CalibrationError(f"{path}: press {name}: depth_m {depth} must lie in (0, {model.membrane.radius}) m")
-        out.append(Press(check_image(_read_rgb(path.parent / name), model.image_shape), tuple(float(v) for v in normal / np.linalg.norm(normal)), depth))  # type: ignore[arg-type]
+            raise CalibrationError(
+                f"{path}: press {name}: depth_m {depth} must lie in (0, {model.membrane.radius}) m"
+            )
+        out.append(
+            Press(
+                check_image(_read_rgb(path.parent / name), model.image_shape),
+                tuple(float(v) for v in normal / np.linalg.norm(normal)),
+                depth,
+            )
+        )  # type: ignore[arg-type]
     return reference, out
 
 
-def press_masks(model: RoTipModel, manifest: str | os.PathLike[str]) -> tuple[NDArray[np.uint8], list[NDArray[np.uint8]], list[NDArray[np.bool_]]]:
+def press_masks(
+    model: RoTipModel, manifest: str | os.PathLike[str]
+) -> tuple[NDArray[np.uint8], list[NDArray[np.uint8]], list[NDArray[np.bool_]]]:
     """The reference, the press frames and their exact contact masks from a press manifest."""
     reference, presses = read_press_manifest(model, manifest)
-    return reference, [p.image for p in presses], [plane_press_mask(model, p.normal_C, p.depth_m) for p in presses]
+    return (
+        reference,
+        [p.image for p in presses],
+        [plane_press_mask(model, p.normal_C, p.depth_m) for p in presses],
+    )

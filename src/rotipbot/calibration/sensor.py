@@ -59,8 +59,12 @@ def calibrate_intrinsics(
     for i, img in enumerate(images):
         gray = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
         if (gray.shape[1], gray.shape[0]) != size:
-            raise CalibrationDataError(f"image {i} is {gray.shape[1]}x{gray.shape[0]}, expected {size[0]}x{size[1]}")
-        found, corners = cv2.findChessboardCorners(gray, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE)
+            raise CalibrationDataError(
+                f"image {i} is {gray.shape[1]}x{gray.shape[0]}, expected {size[0]}x{size[1]}"
+            )
+        found, corners = cv2.findChessboardCorners(
+            gray, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
+        )
         if not found:
             continue
         obj_pts.append(objp)
@@ -71,8 +75,13 @@ def calibrate_intrinsics(
         )
     rms, K, dist, _, _ = cv2.calibrateCamera(obj_pts, img_pts, size, None, None)
     intr = Intrinsics(
-        fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
-        width=size[0], height=size[1], distortion=tuple(float(d) for d in dist.ravel()[:5]),
+        fx=float(K[0, 0]),
+        fy=float(K[1, 1]),
+        cx=float(K[0, 2]),
+        cy=float(K[1, 2]),
+        width=size[0],
+        height=size[1],
+        distortion=tuple(float(d) for d in dist.ravel()[:5]),
     )
     return IntrinsicsResult(intr, float(rms), len(obj_pts), len(images) - len(obj_pts))
 
@@ -101,7 +110,11 @@ def _oriented_normal(model: RoTipModel, px: NDArray[np.float64]) -> NDArray[np.f
     return n if n @ (model.membrane.centre - c) > 0 else -n
 
 
-def _errors(model: RoTipModel, vertical: list[NDArray[np.float64]], tilted: list[tuple[NDArray[np.float64], NDArray[np.float64]]]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _errors(
+    model: RoTipModel,
+    vertical: list[NDArray[np.float64]],
+    tilted: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Residuals: contact centre vs tip axis (m, xy), fitted vs known normal (unit-vector difference)."""
     o = model.membrane.centre
     centre = [(_contact_centre(model, c) - o)[:2] for c in vertical]
@@ -122,8 +135,12 @@ def calibrate_offsets(
     if not vertical_masks:
         raise CalibrationDataError("offset calibration needs at least one vertical contact mask (for ox, oy)")
     if len(tilted_masks) < 2:
-        raise CalibrationDataError("offset calibration needs at least two tilted contact masks (for oz), e.g. +45 and -45 deg")
-    vertical = [boundary_pixels(check_mask(m, model), max_points=10**9) for m in vertical_masks]  # in contour order
+        raise CalibrationDataError(
+            "offset calibration needs at least two tilted contact masks (for oz), e.g. +45 and -45 deg"
+        )
+    vertical = [
+        boundary_pixels(check_mask(m, model), max_points=10**9) for m in vertical_masks
+    ]  # in contour order
     tilted = []
     for mask, normal in tilted_masks:
         cp = estimate_contact_plane(mask, model)
@@ -137,7 +154,9 @@ def calibrate_offsets(
     r = model.membrane.radius
     lower = [-0.5 * r, -0.5 * r, 0.25 * o0[2]]
     upper = [0.5 * r, 0.5 * r, 4.0 * o0[2]]
-    sol = least_squares(residuals, np.clip(o0, lower, upper), bounds=(lower, upper), x_scale=1e-3, diff_step=1e-4)
+    sol = least_squares(
+        residuals, np.clip(o0, lower, upper), bounds=(lower, upper), x_scale=1e-3, diff_step=1e-4
+    )
     calibrated = model.with_offset(sol.x)
 
     def report(m: RoTipModel) -> tuple[list[float], list[float]]:
@@ -157,7 +176,9 @@ def read_mask(path: Path) -> NDArray[np.bool_]:
     return img > 127
 
 
-def load_offset_data(manifest: str | os.PathLike[str]) -> tuple[list[NDArray[np.bool_]], list[tuple[NDArray[np.bool_], NDArray[np.float64]]]]:
+def load_offset_data(
+    manifest: str | os.PathLike[str],
+) -> tuple[list[NDArray[np.bool_]], list[tuple[NDArray[np.bool_], NDArray[np.float64]]]]:
     """Read an offsets manifest: ``{"vertical": [png, ...], "tilted": [{"mask": png, "normal": [x, y, z]}, ...]}``.
 
     Paths are relative to the manifest; normals are the known surface normals in the camera
@@ -168,14 +189,28 @@ def load_offset_data(manifest: str | os.PathLike[str]) -> tuple[list[NDArray[np.
         doc = json.loads(path.read_text())
     except (OSError, ValueError) as exc:  # ValueError: bad JSON or not UTF-8
         raise CalibrationDataError(f"cannot read offsets manifest '{path}': {exc}") from exc
-    if not isinstance(doc, dict) or not isinstance(doc.get("vertical"), list) or not isinstance(doc.get("tilted"), list):
+    if (
+        not isinstance(doc, dict)
+        or not isinstance(doc.get("vertical"), list)
+        or not isinstance(doc.get("tilted"), list)
+    ):
         raise CalibrationDataError(f"{path}: manifest needs lists 'vertical' and 'tilted'")
     try:
         vertical = [read_mask(path.parent / v) for v in doc["vertical"]]
-        tilted = [(read_mask(path.parent / t["mask"]), unit_vector(t["normal"], f"normal of {t['mask']}")) for t in doc["tilted"]]
+        tilted = [
+            (read_mask(path.parent / t["mask"]), unit_vector(t["normal"], f"normal of {t['mask']}"))
+            for t in doc["tilted"]
+        ]
     except (KeyError, TypeError) as exc:
         raise CalibrationDataError(f"{path}: each tilted entry needs 'mask' and 'normal' ({exc})") from exc
     return vertical, tilted
 
 
-__all__ = ["IntrinsicsResult", "OffsetsResult", "calibrate_intrinsics", "calibrate_offsets", "load_offset_data", "read_mask"]
+__all__ = [
+    "IntrinsicsResult",
+    "OffsetsResult",
+    "calibrate_intrinsics",
+    "calibrate_offsets",
+    "load_offset_data",
+    "read_mask",
+]

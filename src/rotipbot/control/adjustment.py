@@ -52,11 +52,13 @@ def continuous_adjustment(n_layers: int, thickness: float, spacing: float) -> Co
     if isinstance(n_layers, bool) or not isinstance(n_layers, (int, np.integer)) or n_layers < 0:
         raise InvalidInputError(f"n_layers must be a non-negative integer, got {n_layers!r}")
     h = float(finite_array(thickness, "thickness"))
-    l = float(finite_array(spacing, "spacing"))
+    l = float(finite_array(spacing, "spacing"))  # noqa: E741 - the paper's symbol
     if h < 0 or l <= 0:
         raise InvalidInputError(f"thickness must be >= 0 and spacing > 0, got h={h}, l={l}")
     ratio = n_layers * h / l
     if ratio > 1:
-        raise InvalidInputError(f"{n_layers} layers of {h} m exceed the tip spacing {l} m: asin(n h / l) undefined")
+        raise InvalidInputError(
+            f"{n_layers} layers of {h} m exceed the tip spacing {l} m: asin(n h / l) undefined"
+        )
     beta = float(np.arcsin(ratio))
     return ContinuousAdjustment(beta=beta, dx=-l / 2 * (1 - np.cos(beta)), dz=-l / 2 * np.sin(beta))

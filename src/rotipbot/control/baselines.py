@@ -43,7 +43,9 @@ def force_contact(ep: Episode, speed: float = 0.01, max_steps: int = 400) -> NDA
 def contact_trial(ep: Episode, method: str, views: Sequence[NDArray[np.float64]]) -> dict[str, Any]:
     """Table II: after the vision estimate, does one finger / do both touch?"""
     if method not in CONTACT_METHODS:
-        raise InvalidInputError(f"unknown contact method {method!r}: choose from {', '.join(CONTACT_METHODS)}")
+        raise InvalidInputError(
+            f"unknown contact method {method!r}: choose from {', '.join(CONTACT_METHODS)}"
+        )
     out: dict[str, Any] = {"method": method, "aborted": None}
     try:
         T_W_T = ep.vision(views)

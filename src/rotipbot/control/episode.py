@@ -22,7 +22,12 @@ from rotipbot.control.adjustment import (
     align_reference_to_contact,
     continuous_adjustment,
 )
-from rotipbot.exceptions import ImplausibleFrameError, InvalidInputError, PlaneFitError, RotipbotError
+from rotipbot.exceptions import (
+    ImplausibleFrameError,
+    InvalidInputError,
+    PlaneFitError,
+    RotipbotError,
+)
 from rotipbot.geometry import rotation_about, se3
 from rotipbot.hardware.interfaces import ProtectiveStopError, TactileFrame
 from rotipbot.hardware.rig import Rig
@@ -35,7 +40,9 @@ from rotipbot.vision.aruco import MarkerNotFoundError, detect_marker
 from rotipbot.vision.target import target_pose
 
 CONTACT_AREA_PX = 400  # segmented contact area (full-resolution pixels) that counts as touching
-GRIP_FORCE = 20.0  # N, the 2F-85's least: thin sheets need little, and more presses the stack into its support
+GRIP_FORCE = (
+    20.0  # N, the 2F-85's least: thin sheets need little, and more presses the stack into its support
+)
 STALL_WINDOW_S = 1.0  # s over which the active tip must turn at least 20 % of its commanded angle
 EPSILON = 0.02  # Algorithm 1: ||e_T[0:3]|| below which PD hands over to feed-forward
 FRAME_RATE = 30.0  # Hz of the RoTip cameras
@@ -75,7 +82,15 @@ class Strategy:
     l_c: float = 0.015  # m from the active tip to the corner: the fixed-time feed length per sheet
 
     def __post_init__(self) -> None:
-        for name in ("normal_force", "roll_speed_deg_s", "force_limit", "phase_timeout_s", "feed_timeout_s", "l_c", "feed_forward_speed"):
+        for name in (
+            "normal_force",
+            "roll_speed_deg_s",
+            "force_limit",
+            "phase_timeout_s",
+            "feed_timeout_s",
+            "l_c",
+            "feed_forward_speed",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InvalidInputError(f"Strategy.{name} must be a positive number, got {v!r}")
@@ -91,7 +106,9 @@ class EpisodeLog:
 
     events: list[dict[str, Any]] = field(default_factory=list)
     count_at: list[float] = field(default_factory=list)
-    tactile_frames: list[NDArray[np.uint8]] = field(default_factory=list)  # active tip while feeding, half resolution
+    tactile_frames: list[NDArray[np.uint8]] = field(
+        default_factory=list
+    )  # active tip while feeding, half resolution
     _every: int = 1
     _seen: int = 0
 
@@ -112,8 +129,16 @@ class Episode:
     """The strategy on a rig: only the devices' interfaces, the rig's calibration and the
     perception component it is given (the shipped learned models by default)."""
 
-    def __init__(self, rig: Rig, perception: TactilePerception, strategy: Strategy = Strategy(), target: int = 10,
-                 on_event: Callable[[dict[str, Any]], None] | None = None, seed: int = 0, model: RoTipModel | None = None) -> None:
+    def __init__(
+        self,
+        rig: Rig,
+        perception: TactilePerception,
+        strategy: Strategy = Strategy(),
+        target: int = 10,
+        on_event: Callable[[dict[str, Any]], None] | None = None,
+        seed: int = 0,
+        model: RoTipModel | None = None,
+    ) -> None:
         if not isinstance(target, int) or target < 1:
             raise InvalidInputError(f"target must be a positive number of sheets, got {target!r}")
         self.rig, self.perception, self.s, self.target = rig, perception, strategy, target
@@ -172,7 +197,9 @@ class Episode:
                 raise Abort(phase, f"tactile stream lost ({name} tip: no frame for {timeout:.0f} s)")
             self.sleep(phase, 1 / FRAME_RATE)
         if self.t - f.timestamp > STALE_FRAME_S:
-            raise Abort(phase, f"tactile stream frozen ({name} tip: newest frame {self.t - f.timestamp:.1f} s old)")
+            raise Abort(
+                phase, f"tactile stream frozen ({name} tip: newest frame {self.t - f.timestamp:.1f} s old)"
+            )
         if int(f.image[::4, ::4].max()) < DARK_LEVEL:
             raise Abort(phase, f"tactile camera dark ({name} tip: no LED light in the frame)")
         try:
@@ -217,8 +244,12 @@ class Episode:
         if self.s.vision_noise_deg or self.s.vision_noise_mm:
             axis = self.rng.normal(size=3)
             axis /= np.linalg.norm(axis)
-            dR = Rotation.from_rotvec(axis * math.radians(self.rng.normal(0, self.s.vision_noise_deg))).as_matrix()
-            T_W_T = se3.make(dR @ T_W_T[:3, :3], T_W_T[:3, 3] + self.rng.normal(0, self.s.vision_noise_mm / 1e3, 3))
+            dR = Rotation.from_rotvec(
+                axis * math.radians(self.rng.normal(0, self.s.vision_noise_deg))
+            ).as_matrix()
+            T_W_T = se3.make(
+                dR @ T_W_T[:3, :3], T_W_T[:3, 3] + self.rng.normal(0, self.s.vision_noise_mm / 1e3, 3)
+            )
         self.event("vision", "marker", p_W=np.round(T_W_T[:3, 3], 4).tolist())
         return T_W_T
 
@@ -230,14 +261,18 @@ class Episode:
         prev = None
         while True:
             if self.t > t_end:
-                raise Abort(phase, "no contact before the phase timeout (surface farther than the vision estimate?)")
+                raise Abort(
+                    phase, "no contact before the phase timeout (surface farther than the vision estimate?)"
+                )
             T = self.rig.arm.pose()
             touching = self.touching(self.readings(phase))
             if touching:
                 self.rig.arm.send_twist(np.zeros(6))
                 return touching
             R = T[:3, :3]
-            e_body = se3.pose_error(T, T_ref)  # e_T: the twist, in the end-effector frame, that takes T to T_ref
+            e_body = se3.pose_error(
+                T, T_ref
+            )  # e_T: the twist, in the end-effector frame, that takes T to T_ref
             e = np.concatenate([R @ e_body[:3], R @ e_body[3:]])  # in the world, as the arm takes it
             if np.linalg.norm(e_body[:3]) > EPSILON:
                 de = np.zeros(6) if prev is None else (e - prev) / 0.01
@@ -290,7 +325,11 @@ class Episode:
         """How far the touched surface presses into the membrane (m): the hemisphere's
         radius less its centre's distance to the contact plane the segmented mask implies."""
         plane = estimate_contact_plane(self.contact_mask(frame), self.model, rng=self.rng)
-        return max(0.0, self.model.membrane.radius - abs(float(plane.normal @ (self.model.membrane.centre - plane.point))))
+        return max(
+            0.0,
+            self.model.membrane.radius
+            - abs(float(plane.normal @ (self.model.membrane.centre - plane.point))),
+        )
 
     def tip_forces(self, wrist_N: float, frames: dict[str, TactileFrame]) -> dict[str, float]:
         """Each tip's share of the press: the wrist measures the sum, the tactile images the
@@ -325,13 +364,25 @@ class Episode:
             if min(tips.values()) >= self.s.normal_force:
                 break
             if max(tips.values()) > self.s.force_limit or pressed > 2 * self.s.force_limit:
-                raise Abort("adjust", f"tip force above the limit while pressing ({pressed:.1f} N at the wrist, tips {', '.join(f'{n} {f:.1f} N' for n, f in tips.items())})")
+                raise Abort(
+                    "adjust",
+                    f"tip force above the limit while pressing ({pressed:.1f} N at the wrist, "
+                    f"tips {', '.join(f'{n} {f:.1f} N' for n, f in tips.items())})",
+                )
             if self.t > t_end:
-                raise Abort("adjust", f"normal force not reached in time ({pressed:.1f} N at the wrist, tips touching: {touching})")
+                raise Abort(
+                    "adjust",
+                    f"normal force not reached in time ({pressed:.1f} N at the wrist, tips touching: {touching})",
+                )
             T = se3.make(p=down * 2e-4) @ T
             self.move("adjust", T)
             self.sleep("adjust", 0.02)
-        self.event("adjust", "pressed", wrist_force=round(pressed, 2), tip_forces=[round(tips[n], 2) for n in ("active", "passive")])
+        self.event(
+            "adjust",
+            "pressed",
+            wrist_force=round(pressed, 2),
+            tip_forces=[round(tips[n], 2) for n in ("active", "passive")],
+        )
         return self.rig.arm.pose()
 
     def straight_approach(self, T_W_T: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -349,7 +400,11 @@ class Episode:
         turns positively about the tip's axis, the camera's z)."""
         T_W_C = self.rig.arm.pose() @ f_active.T_E_C
         axis = T_W_C[:3, 2]
-        contact_W = T_W_C[:3, :3] @ estimate_contact_plane(self.contact_mask(f_active), self.model, rng=self.rng).point + T_W_C[:3, 3]
+        contact_W = (
+            T_W_C[:3, :3]
+            @ estimate_contact_plane(self.contact_mask(f_active), self.model, rng=self.rng).point
+            + T_W_C[:3, 3]
+        )
         surface_velocity = np.cross(axis, contact_W - self._tip_axis_W(f_active))
         speed = math.radians(self.s.roll_speed_deg_s)
         return speed if surface_velocity @ feed_dir_W > 0 else -speed
@@ -367,7 +422,9 @@ class Episode:
         spacing = rig.calibration.finger_spacing
         rig.motors["passive"].hold()
         r0 = self.readings("feed")
-        feed_dir = self._tip_axis_W(r0["passive"]) - self._tip_axis_W(r0["active"])  # sheets roll towards the passive tip
+        feed_dir = self._tip_axis_W(r0["passive"]) - self._tip_axis_W(
+            r0["active"]
+        )  # sheets roll towards the passive tip
         feed_dir /= np.linalg.norm(feed_dir)
         try:
             v = self._feed_velocity(r0["active"], feed_dir)
@@ -388,7 +445,11 @@ class Episode:
             while spun[0][0] < self.t - STALL_WINDOW_S:
                 spun.pop(0)
             if self.t - t0 > STALL_WINDOW_S and abs(spun[-1][1] - spun[0][1]) < 0.2 * abs(v) * STALL_WINDOW_S:
-                raise Abort("feed", f"stalled tip: the active tip turned {abs(spun[-1][1] - spun[0][1]):.2f} rad in {STALL_WINDOW_S:.0f} s (commanded {abs(v):.2f} rad/s)")
+                raise Abort(
+                    "feed",
+                    f"stalled tip: the active tip turned {abs(spun[-1][1] - spun[0][1]):.2f} rad in "
+                    f"{STALL_WINDOW_S:.0f} s (commanded {abs(v):.2f} rad/s)",
+                )
             frames = self.readings("feed")
             if frames["active"].timestamp > last_stamp:  # a new frame (30 Hz): perceive and count
                 last_stamp = frames["active"].timestamp
@@ -403,7 +464,14 @@ class Episode:
                     if s.continuous_adjustment:
                         ca = continuous_adjustment(min(n_done, self.target), thickness, spacing)
                         self.move("feed", ca.apply(T_press), timeout=2.0)
-                        self.event("feed", "adjusted", layers=min(n_done, self.target), beta_deg=round(math.degrees(ca.beta), 4), dx_mm=round(float(ca.dx) * 1e3, 4), dz_mm=round(float(ca.dz) * 1e3, 4))
+                        self.event(
+                            "feed",
+                            "adjusted",
+                            layers=min(n_done, self.target),
+                            beta_deg=round(math.degrees(ca.beta), 4),
+                            dx_mm=round(float(ca.dx) * 1e3, 4),
+                            dz_mm=round(float(ca.dz) * 1e3, 4),
+                        )
                 if s.counting and n_done >= self.target:
                     break
                 if not s.counting and self.t - t0 >= t_fixed:
@@ -412,7 +480,9 @@ class Episode:
                     est = min(self.target, int((self.t - t0) / (t_fixed / self.target)))
                     if est > n_done:
                         n_done = est
-                        self.move("feed", continuous_adjustment(est, thickness, spacing).apply(T_press), timeout=2.0)
+                        self.move(
+                            "feed", continuous_adjustment(est, thickness, spacing).apply(T_press), timeout=2.0
+                        )
             self.sleep("feed")
         rig.motors["active"].send_velocity(0.0)
         rig.motors["active"].hold()
@@ -456,12 +526,20 @@ class Episode:
         ``sheet_thickness``: of the handled material (m), for continuous adjustment."""
         if not (math.isfinite(sheet_thickness) and 0 < sheet_thickness < 0.005):
             raise InvalidInputError(f"sheet_thickness must be 0-5 mm (metres), got {sheet_thickness}")
-        out: dict[str, Any] = {"target": self.target, "aborted": None, "counted": 0, "lifted": False, "two_finger_contact": False}
+        out: dict[str, Any] = {
+            "target": self.target,
+            "aborted": None,
+            "counted": 0,
+            "lifted": False,
+            "two_finger_contact": False,
+        }
         t0 = self.t
         try:
             T_W_T = self.vision(views)
             t_approach = self.t
-            T_contact = self.tactile_adjustment(T_W_T) if self.s.tactile_adjustment else self.straight_approach(T_W_T)
+            T_contact = (
+                self.tactile_adjustment(T_W_T) if self.s.tactile_adjustment else self.straight_approach(T_W_T)
+            )
             out["two_finger_contact"] = len(self.touching()) == 2
             T_press = self.tilt_and_press(T_contact)
             out["approach_s"] = self.t - t_approach

@@ -17,7 +17,12 @@ from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.perception.counting import along_feed, feed_counter, feed_direction_C
 from rotipbot.perception.edges import CLASSES, Detection, OnnxEdgeDetector
 from rotipbot.sensor.model import RoTipModel
-from rotipbot.tactile.datasets import EdgeSequence, EdgeSetConfig, edge_sequence, feeding_sequence
+from rotipbot.tactile.datasets import (
+    EdgeSequence,
+    EdgeSetConfig,
+    edge_sequence,
+    feeding_sequence,
+)
 from rotipbot.tactile.optics import Optics
 from rotipbot.tactile.render import Box, TactileRenderer
 
@@ -70,7 +75,9 @@ def detection_scores(frames: list[tuple[list[Detection], tuple[Box, ...]]], conf
             scores, hits = [], []
             for dets, boxes in frames:
                 d = [x for x in dets if x.cls == c]
-                t = np.array([[b.x0, b.y0, b.x1, b.y1] for b in boxes if b.label == name], float).reshape(-1, 4)
+                t = np.array([[b.x0, b.y0, b.x1, b.y1] for b in boxes if b.label == name], float).reshape(
+                    -1, 4
+                )
                 iou = iou_matrix(np.array([x.box for x in d]).reshape(-1, 4), t)
                 taken = np.zeros(len(t), bool)
                 for i, x in enumerate(d):  # detections arrive sorted by score
@@ -100,12 +107,25 @@ def detection_scores(frames: list[tuple[list[Detection], tuple[Box, ...]]], conf
 def boundary_scores(frames: list[tuple[list[Detection], tuple[Box, ...]]], conf: float) -> dict[str, float]:
     """The scores with edges and corners as one class, "sheet boundary" (the paper's Table V
     reports one class); a box of either kind may match a true box of either kind."""
-    merged = [([replace(d, cls=0) for d in dets], tuple(replace(b, label=CLASSES[0]) for b in boxes)) for dets, boxes in frames]
+    merged = [
+        ([replace(d, cls=0) for d in dets], tuple(replace(b, label=CLASSES[0]) for b in boxes))
+        for dets, boxes in frames
+    ]
     s = detection_scores(merged, conf)
     return {k: s[k] for k in ("recall", "ap50", "ap50_95")}
 
 
-def run_edges_bench(model: RoTipModel, optics: Optics, detector: OnnxEdgeDetector, sequences: int = 8, frames: int = 12, speeds: tuple[float, ...] = (90.0, 180.0, 270.0), seed: int = 1000, straight_fraction: float = EdgeSetConfig.straight_fraction, progress: Progress = lambda x: x) -> dict[str, Any]:
+def run_edges_bench(
+    model: RoTipModel,
+    optics: Optics,
+    detector: OnnxEdgeDetector,
+    sequences: int = 8,
+    frames: int = 12,
+    speeds: tuple[float, ...] = (90.0, 180.0, 270.0),
+    seed: int = 1000,
+    straight_fraction: float = EdgeSetConfig.straight_fraction,
+    progress: Progress = lambda x: x,
+) -> dict[str, Any]:
     rng = np.random.default_rng(seed)
     renderer = TactileRenderer(model, optics)
     rows: dict[str, Any] = {}
@@ -113,14 +133,26 @@ def run_edges_bench(model: RoTipModel, optics: Optics, detector: OnnxEdgeDetecto
     collected: dict[str, list] = {m: [] for m in MATERIALS}
     for material, speed, _ in progress(jobs):
         seq = edge_sequence(model, renderer, material, speed, frames, rng, straight_fraction)
-        collected[material] += [(detector(img, conf=0.001), boxes) for img, boxes in zip(seq.images, seq.boxes)]
+        collected[material] += [
+            (detector(img, conf=0.001), boxes) for img, boxes in zip(seq.images, seq.boxes)
+        ]
     for material in MATERIALS:
         frames_m = collected[material]
         rows[material] = {
-            **detection_scores(frames_m, detector.conf), "boundary": boundary_scores(frames_m, detector.conf),
-            "frames": len(frames_m), "boxes": sum(len(b) for _, b in frames_m), "paper": PAPER_TABLE_V[material],
+            **detection_scores(frames_m, detector.conf),
+            "boundary": boundary_scores(frames_m, detector.conf),
+            "frames": len(frames_m),
+            "boxes": sum(len(b) for _, b in frames_m),
+            "paper": PAPER_TABLE_V[material],
         }
-    return {"materials": rows, "detector": detector.card, "conf": detector.conf, "speeds_deg_s": list(speeds), "seed": seed, "straight_fraction": straight_fraction}
+    return {
+        "materials": rows,
+        "detector": detector.card,
+        "conf": detector.conf,
+        "speeds_deg_s": list(speeds),
+        "seed": seed,
+        "straight_fraction": straight_fraction,
+    }
 
 
 def count_sequence(model: RoTipModel, seq: EdgeSequence, centres: list[list[tuple[float, float]]]) -> int:
@@ -136,7 +168,15 @@ def count_sequence(model: RoTipModel, seq: EdgeSequence, centres: list[list[tupl
     return counter.count
 
 
-def run_counting_bench(model: RoTipModel, optics: Optics, detect: Callable[[NDArray[np.uint8]], list[Detection]], sequences: int = 10, speeds: tuple[float, ...] = (90.0, 180.0, 270.0), seed: int = 2000, progress: Progress = lambda x: x) -> dict[str, Any]:
+def run_counting_bench(
+    model: RoTipModel,
+    optics: Optics,
+    detect: Callable[[NDArray[np.uint8]], list[Detection]],
+    sequences: int = 10,
+    speeds: tuple[float, ...] = (90.0, 180.0, 270.0),
+    seed: int = 2000,
+    progress: Progress = lambda x: x,
+) -> dict[str, Any]:
     """Complete feedings of 1-4 sheets; accuracy = share of sequences counted exactly, and
     per sheet 1 - |counted - fed| / fed as the paper's SR."""
     rng = np.random.default_rng(seed)
@@ -146,7 +186,9 @@ def run_counting_bench(model: RoTipModel, optics: Optics, detect: Callable[[NDAr
     for material, speed, _ in progress(jobs):
         n = int(rng.integers(1, 5))
         seq = feeding_sequence(model, renderer, material, speed, n, rng)
-        res[material][str(int(speed))].append((n, count_sequence(model, seq, [[d.centre for d in detect(img)] for img in seq.images])))
+        res[material][str(int(speed))].append(
+            (n, count_sequence(model, seq, [[d.centre for d in detect(img)] for img in seq.images]))
+        )
     out: dict[str, Any] = {}
     for material, by_speed in res.items():
         out[material] = {}
@@ -154,10 +196,20 @@ def run_counting_bench(model: RoTipModel, optics: Optics, detect: Callable[[NDAr
             fed = np.array([p[0] for p in pairs])
             got = np.array([p[1] for p in pairs])
             out[material][speed] = {
-                "accuracy": float(np.mean(fed == got)), "sheet_accuracy": float(np.mean(1 - np.abs(got - fed) / fed)),
-                "sequences": len(pairs), "sheets": int(fed.sum()), "over_counted": int(np.sum(got > fed)), "under_counted": int(np.sum(got < fed)),
+                "accuracy": float(np.mean(fed == got)),
+                "sheet_accuracy": float(np.mean(1 - np.abs(got - fed) / fed)),
+                "sequences": len(pairs),
+                "sheets": int(fed.sum()),
+                "over_counted": int(np.sum(got > fed)),
+                "under_counted": int(np.sum(got < fed)),
             }
-    return {"materials": out, "speeds_deg_s": list(speeds), "paper_speed_deg_s": PAPER_SPEED_DEG_S, "paper": PAPER_COUNTING, "seed": seed}
+    return {
+        "materials": out,
+        "speeds_deg_s": list(speeds),
+        "paper_speed_deg_s": PAPER_SPEED_DEG_S,
+        "paper": PAPER_COUNTING,
+        "seed": seed,
+    }
 
 
 def plot_counting(result: dict[str, Any], path: Any) -> Any:
@@ -167,10 +219,16 @@ def plot_counting(result: dict[str, Any], path: Any) -> Any:
     x = np.arange(len(speeds))
     for i, (material, by_speed) in enumerate(result["materials"].items()):
         ax.bar(x + (i - 1) * 0.27, [100 * by_speed[s]["accuracy"] for s in speeds], 0.27, label=material)
-        ax.scatter([-0.27 + 0.27 * i - 0.0], [100 * result["paper"][material]], marker="x", color="k", zorder=3)
+        ax.scatter(
+            [-0.27 + 0.27 * i - 0.0], [100 * result["paper"][material]], marker="x", color="k", zorder=3
+        )
     ax.axhline(98, color="k", ls=":", lw=1)
     ax.set_xticks(x, [f"{s} deg/s" for s in speeds])
-    ax.set(ylabel="sequences counted exactly (%)", ylim=(0, 105), title="Tactile counting (x: paper, at 90 deg/s)")
+    ax.set(
+        ylabel="sequences counted exactly (%)",
+        ylim=(0, 105),
+        title="Tactile counting (x: paper, at 90 deg/s)",
+    )
     ax.legend(fontsize=8, loc="lower left")
     return save_figure(fig, path, dpi=110)
 

@@ -25,7 +25,13 @@ def save_figure(fig: Any, path: Path, dpi: int = 120) -> Path:
     return path
 
 
-def grouped_bars(ax: Any, groups: list[str], series: dict[str, list[float]], reference: dict[str, list[float | None]] | None = None, reference_label: str = "paper") -> None:
+def grouped_bars(
+    ax: Any,
+    groups: list[str],
+    series: dict[str, list[float]],
+    reference: dict[str, list[float | None]] | None = None,
+    reference_label: str = "paper",
+) -> None:
     """One bar per group and series (NaN: no bar) and, where given, the reference value of
     that bar as a black line across it: our numbers and the paper's read off in one look."""
     import numpy as np
@@ -53,7 +59,16 @@ def grouped_bars(ax: Any, groups: list[str], series: dict[str, list[float]], ref
     ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
 
 
-def bar_figure(path: Path, groups: list[str], series: dict[str, list[float]], reference: dict[str, list[float | None]] | None = None, *, ylabel: str, title: str, width: float = 7.0) -> Path:
+def bar_figure(
+    path: Path,
+    groups: list[str],
+    series: dict[str, list[float]],
+    reference: dict[str, list[float | None]] | None = None,
+    *,
+    ylabel: str,
+    title: str,
+    width: float = 7.0,
+) -> Path:
     """A bench's rates as ``grouped_bars`` on one axis from 0 to 1, saved as a PNG."""
     fig, ax = pyplot().subplots(figsize=(width, 3.6))
     grouped_bars(ax, groups, series, reference)

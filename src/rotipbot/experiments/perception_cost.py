@@ -27,7 +27,12 @@ def perception_cost(frames: int = 60, material: str = "printer", seed: int = 0) 
         rig.motors["passive"].hold()
         rig.motors["active"].send_velocity(feed_velocity(rig.cell, math.radians(90.0)))
         counter = feed_counter(step=math.radians(90.0) * rig.cell.sensor_model.membrane.radius / 30)
-        stages: dict[str, list[float]] = {"render (simulation only)": [], "segment (both tips)": [], "detect (active tip)": [], "count": []}
+        stages: dict[str, list[float]] = {
+            "render (simulation only)": [],
+            "segment (both tips)": [],
+            "detect (active tip)": [],
+            "count": [],
+        }
         model = rig.cell.sensor_model
         for _ in range(frames):
             rig.clock.sleep(1 / 30)
@@ -48,4 +53,10 @@ def perception_cost(frames: int = 60, material: str = "printer", seed: int = 0) 
         rig.close()
     med = {k: float(np.median(v)) for k, v in stages.items()}
     learned = med["segment (both tips)"] + med["detect (active tip)"] + med["count"]
-    return {"median_ms": med, "perception_ms": learned, "with_render_ms": learned + med["render (simulation only)"], "budget_ms": FRAME_BUDGET_MS, "frames": frames}
+    return {
+        "median_ms": med,
+        "perception_ms": learned,
+        "with_render_ms": learned + med["render (simulation only)"],
+        "budget_ms": FRAME_BUDGET_MS,
+        "frames": frames,
+    }

@@ -52,7 +52,9 @@ class PlanePose:
     image: np.ndarray | None = None  # the rendered tactile frame (source "images")
 
 
-def sweep_poses(model: RoTipModel, cfg: PlaneSweepConfig, renderer: TactileRenderer | None = None) -> list[PlanePose]:
+def sweep_poses(
+    model: RoTipModel, cfg: PlaneSweepConfig, renderer: TactileRenderer | None = None
+) -> list[PlanePose]:
     """The sweep's contacts; with a renderer they are tactile images instead of degraded masks."""
     rng = np.random.default_rng(cfg.seed)
     mount = FingerMount.at(cfg.finger_position_m)
@@ -64,7 +66,14 @@ def sweep_poses(model: RoTipModel, cfg: PlaneSweepConfig, renderer: TactileRende
         n_C = (T_W_E[:3, :3] @ mount.T_E_C(model, spin)[:3, :3]).T @ up
         depth = rng.uniform(*cfg.depth_range_m)
         if renderer is None:
-            poses.append(PlanePose(ang, spin, T_W_E, perturb_mask(plane_press_mask(model, n_C, depth), rng, cfg.imperfections)))
+            poses.append(
+                PlanePose(
+                    ang,
+                    spin,
+                    T_W_E,
+                    perturb_mask(plane_press_mask(model, n_C, depth), rng, cfg.imperfections),
+                )
+            )
         else:
             frame = renderer.render(scenes.press(model, n_C, depth, scenes.flat()).depth, rng=rng)
             poses.append(PlanePose(ang, spin, T_W_E, frame.mask, frame.image))
@@ -72,7 +81,11 @@ def sweep_poses(model: RoTipModel, cfg: PlaneSweepConfig, renderer: TactileRende
 
 
 def estimate_world_normal(
-    model: RoTipModel, mount: FingerMount, pose: PlanePose, rng: np.random.Generator, segment: Callable[[np.ndarray], np.ndarray] | None = None
+    model: RoTipModel,
+    mount: FingerMount,
+    pose: PlanePose,
+    rng: np.random.Generator,
+    segment: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> np.ndarray:
     """The tactile pipeline end to end: (image -> mask ->) camera-frame plane -> end-effector -> world."""
     mask = pose.mask if segment is None else segment(pose.image)
@@ -98,7 +111,10 @@ def run_plane_sweep(
     render_fps = len(poses) / (time.perf_counter() - t0) if renderer else None
     segment = None
     if renderer is not None:
-        reference, seg = renderer.reference(np.random.default_rng(cfg.seed)), segmenter or ClassicalSegmenter()
+        reference, seg = (
+            renderer.reference(np.random.default_rng(cfg.seed)),
+            segmenter or ClassicalSegmenter(),
+        )
         segment = lambda image: seg(image, reference)  # noqa: E731
     rng = np.random.default_rng(cfg.seed + 1)
     normals = np.array([estimate_world_normal(model, mount, p, rng, segment) for p in progress(poses)])
@@ -108,7 +124,14 @@ def run_plane_sweep(
         for p in poses:
             estimate_world_normal(model, mount, p, rng, segment)
     fps = cfg.timing_repeats * len(poses) / (time.perf_counter() - t0)
-    extra = {} if renderer is None else {"segmenter": segmenter_name if segmenter is not None else "classical (background difference)", "render_frames_per_second": render_fps}
+    extra = (
+        {}
+        if renderer is None
+        else {
+            "segmenter": segmenter_name if segmenter is not None else "classical (background difference)",
+            "render_frames_per_second": render_fps,
+        }
+    )
     return {
         **extra,
         "source": "geometry" if renderer is None else "images",
@@ -136,13 +159,26 @@ def plot_plane_sweep(result: dict[str, Any], path: Path) -> Path:
     sc = a0.scatter(n[:, 0], n[:, 1], c=ang, cmap="coolwarm", s=18)
     a0.scatter([0], [0], marker="+", s=200, c="k", label="ground truth (0, 0, 1)")
     lim = max(0.05, float(np.abs(n[:, :2]).max()) * 1.2)
-    a0.set(xlim=(-lim, lim), ylim=(-lim, lim), xlabel="n_x", ylabel="n_y", aspect="equal", title="Estimated normals (world, top view)")
+    a0.set(
+        xlim=(-lim, lim),
+        ylim=(-lim, lim),
+        xlabel="n_x",
+        ylabel="n_y",
+        aspect="equal",
+        title="Estimated normals (world, top view)",
+    )
     a0.legend(loc="upper right", fontsize=8)
     fig.colorbar(sc, ax=a0, label="end-effector tilt (deg)")
     a1.bar(ang, err, width=0.8, color="tab:blue")
-    a1.axhline(result["mean_error_deg"], color="tab:blue", ls="--", label=f"mean {result['mean_error_deg']:.2f} deg")
+    a1.axhline(
+        result["mean_error_deg"], color="tab:blue", ls="--", label=f"mean {result['mean_error_deg']:.2f} deg"
+    )
     a1.axhline(PAPER_MEAN_ERROR_DEG["tactile"], color="tab:red", ls=":", label="paper, tactile: 1.51 deg")
-    a1.set(xlabel="end-effector tilt (deg)", ylabel="angle error e_n (deg)", title=f"Tactile plane error ({result['source']})")
+    a1.set(
+        xlabel="end-effector tilt (deg)",
+        ylabel="angle error e_n (deg)",
+        title=f"Tactile plane error ({result['source']})",
+    )
     a1.legend(fontsize=8)
     return save_figure(fig, path, dpi=120)
 
@@ -154,7 +190,9 @@ def write_plane_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
 PAPER_BY_MODALITY = {"tactile": 1.51, "vision": 7.82, "force": 11.14}  # mean error (deg), Sec. V-B-1
 
 
-def run_by_modality(trials: int = 12, max_tilt_deg: float = 45.0, seed: int = 0, progress=lambda x: x) -> dict[str, Any]:
+def run_by_modality(
+    trials: int = 12, max_tilt_deg: float = 45.0, seed: int = 0, progress=lambda x: x
+) -> dict[str, Any]:
     """The stack's normal from each modality in the simulated cell, over random stand tilts."""
     from rotipbot.sim.episode import plane_by_modality_trial
 
@@ -164,5 +202,10 @@ def run_by_modality(trials: int = 12, max_tilt_deg: float = 45.0, seed: int = 0,
     summary = {}
     for m in PAPER_BY_MODALITY:
         errs = [r[m] for r in rows if m in r]
-        summary[m] = {"mean_error_deg": float(np.mean(errs)) if errs else None, "max_error_deg": float(np.max(errs)) if errs else None, "trials": len(errs), "paper_mean_deg": PAPER_BY_MODALITY[m]}
+        summary[m] = {
+            "mean_error_deg": float(np.mean(errs)) if errs else None,
+            "max_error_deg": float(np.max(errs)) if errs else None,
+            "trials": len(errs),
+            "paper_mean_deg": PAPER_BY_MODALITY[m],
+        }
     return {"modalities": summary, "trials": rows}

@@ -11,7 +11,15 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-PACKAGES = ("rotipbot", "numpy", "scipy", "mujoco", "onnxruntime", "opencv-contrib-python-headless", "pytransform3d")
+PACKAGES = (
+    "rotipbot",
+    "numpy",
+    "scipy",
+    "mujoco",
+    "onnxruntime",
+    "opencv-contrib-python-headless",
+    "pytransform3d",
+)
 
 
 def _commit() -> str | None:
@@ -20,8 +28,19 @@ def _commit() -> str | None:
     if not (root / ".git").exists():
         return None
     try:
-        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=5).stdout.strip()
+        sha = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return None
     return sha + ("+dirty" if dirty else "")
@@ -36,7 +55,12 @@ def _static() -> dict[str, Any]:
             versions[p] = metadata.version(p)
         except metadata.PackageNotFoundError:
             versions[p] = None
-    return {"versions": versions, "commit": _commit(), "python": platform.python_version(), "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()}"}
+    return {
+        "versions": versions,
+        "commit": _commit(),
+        "python": platform.python_version(),
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()}",
+    }
 
 
 def environment() -> dict[str, Any]:

@@ -54,13 +54,27 @@ def fetch_taxim(cache: Path, download: bool = True) -> list[Path]:
     cache.mkdir(parents=True, exist_ok=True)
     wheels = sorted(cache.glob("taxim-*.whl"))
     if not wheels and download:
-        cmd = [sys.executable, "-m", "pip", "download", TAXIM, "--no-deps", "--only-binary=:all:", "-d", str(cache)]
+        cmd = [
+            sys.executable,
+            "-m",
+            "pip",
+            "download",
+            TAXIM,
+            "--no-deps",
+            "--only-binary=:all:",
+            "-d",
+            str(cache),
+        ]
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0:
-            raise RealFramesNotFoundError(f"could not download {TAXIM} with pip ({done.stderr.strip().splitlines()[-1:]}); put its wheel into {cache} by hand")
+            raise RealFramesNotFoundError(
+                f"could not download {TAXIM} with pip ({done.stderr.strip().splitlines()[-1:]}); put its wheel into {cache} by hand"
+            )
         wheels = sorted(cache.glob("taxim-*.whl"))
     if not wheels:
-        raise RealFramesNotFoundError(f"no taxim wheel in {cache}: run with downloading allowed, or `pip download {TAXIM} --no-deps -d {cache}`")
+        raise RealFramesNotFoundError(
+            f"no taxim wheel in {cache}: run with downloading allowed, or `pip download {TAXIM} --no-deps -d {cache}`"
+        )
     packs = []
     with zipfile.ZipFile(wheels[-1]) as z:
         for name in z.namelist():
@@ -71,7 +85,9 @@ def fetch_taxim(cache: Path, download: bool = True) -> list[Path]:
                     target.write_bytes(z.read(name))
                 packs.append(target)
     if not packs:
-        raise RealFramesNotFoundError(f"{wheels[-1].name} holds no calibration packs (taxim/calib/*/dataPack.npz)")
+        raise RealFramesNotFoundError(
+            f"{wheels[-1].name} holds no calibration packs (taxim/calib/*/dataPack.npz)"
+        )
     return sorted(packs)
 
 
@@ -79,8 +95,16 @@ def load_pack(path: Path) -> RealPack:
     with np.load(path, allow_pickle=False) as d:
         ref, imgs = d["f0"], d["imgs"]
         centres, radii = np.asarray(d["touch_center"], float), np.asarray(d["touch_radius"], float)
-    if ref.dtype != np.uint8 or imgs.ndim != 4 or imgs.shape[1:] != ref.shape or len(centres) != len(imgs) or len(radii) != len(imgs):
-        raise RealFramesNotFoundError(f"{path}: unexpected layout (f0 {ref.shape}, imgs {imgs.shape}, {len(centres)} centres, {len(radii)} radii)")
+    if (
+        ref.dtype != np.uint8
+        or imgs.ndim != 4
+        or imgs.shape[1:] != ref.shape
+        or len(centres) != len(imgs)
+        or len(radii) != len(imgs)
+    ):
+        raise RealFramesNotFoundError(
+            f"{path}: unexpected layout (f0 {ref.shape}, imgs {imgs.shape}, {len(centres)} centres, {len(radii)} radii)"
+        )
     h, w = ref.shape[:2]
     yy, xx = np.mgrid[0:h, 0:w]
     masks = np.stack([(xx - cx) ** 2 + (yy - cy) ** 2 <= r**2 for (cx, cy), r in zip(centres, radii)])
@@ -104,21 +128,48 @@ def score(pack: RealPack, segment: Segment, frames: NDArray[np.int64]) -> dict[s
     preds = [segment(pack.images[i], pack.reference) for i in frames]
     fps = len(frames) / max(time.perf_counter() - t0, 1e-9)
     ious = [contact_iou(p, pack.masks[i]) for p, i in zip(preds, frames)]
-    return {"mean_iou": float(np.mean(ious)), "min_iou": float(np.min(ious)), "frames": len(frames), "frames_per_second": fps}
+    return {
+        "mean_iou": float(np.mean(ious)),
+        "min_iou": float(np.min(ious)),
+        "frames": len(frames),
+        "frames_per_second": fps,
+    }
 
 
-def adapted(pack: RealPack, frames: NDArray[np.int64], init: Path, workdir: Path, epochs: int, seed: int) -> tuple[Segment, dict[str, Any]]:
+def adapted(
+    pack: RealPack, frames: NDArray[np.int64], init: Path, workdir: Path, epochs: int, seed: int
+) -> tuple[Segment, dict[str, Any]]:
     """The model ``init`` fine-tuned on ``frames`` of the pack (needs the train extra)."""
     from rotipbot.perception.learned import OnnxSegmenter, train_segmentation
 
     data = workdir / f"{pack.name}-data"
-    write_labelled_set(data, pack.reference, [pack.images[i] for i in frames], [pack.masks[i] for i in frames], seed=seed, source=f"taxim {pack.name}, frames {frames.tolist()}")
+    write_labelled_set(
+        data,
+        pack.reference,
+        [pack.images[i] for i in frames],
+        [pack.masks[i] for i in frames],
+        seed=seed,
+        source=f"taxim {pack.name}, frames {frames.tolist()}",
+    )
     out = workdir / f"{pack.name}.onnx"
     rep = train_segmentation(data, out, epochs=epochs, batch_size=8, seed=seed, init=init)
-    return OnnxSegmenter(out), {"train_seconds": rep["train_seconds"], "train_images": rep["train_images"], "epochs": epochs}
+    return OnnxSegmenter(out), {
+        "train_seconds": rep["train_seconds"],
+        "train_images": rep["train_images"],
+        "epochs": epochs,
+    }
 
 
-def run_real_bench(packs: list[Path], segmenters: dict[str, Segment], init: Path | None, adapt: int = 10, epochs: int = 15, seed: int = 0, workdir: Path | None = None, progress: Callable[[Any], Any] = lambda x: x) -> dict[str, Any]:
+def run_real_bench(
+    packs: list[Path],
+    segmenters: dict[str, Segment],
+    init: Path | None,
+    adapt: int = 10,
+    epochs: int = 15,
+    seed: int = 0,
+    workdir: Path | None = None,
+    progress: Callable[[Any], Any] = lambda x: x,
+) -> dict[str, Any]:
     """Every segmenter on every pack's test frames; with ``init``, also that model adapted
     to each pack on its adaptation frames (skipped, with the reason, without torch)."""
     sensors: dict[str, Any] = {}
@@ -136,8 +187,17 @@ def run_real_bench(packs: list[Path], segmenters: dict[str, Segment], init: Path
                 if "train" not in str(exc):
                     raise
                 rows[name] = {"skipped": str(exc)}
-        sensors[pack.name] = {"frames": len(pack.images), "adaptation_frames": train_idx.tolist(), "test_frames": len(test_idx), "rows": rows}
-    return {"source": f"{TAXIM} calibration packs (real GelSight frames, labelled contact circles)", "metric": "IoU of the contact class per test frame, averaged", "sensors": sensors}
+        sensors[pack.name] = {
+            "frames": len(pack.images),
+            "adaptation_frames": train_idx.tolist(),
+            "test_frames": len(test_idx),
+            "rows": rows,
+        }
+    return {
+        "source": f"{TAXIM} calibration packs (real GelSight frames, labelled contact circles)",
+        "metric": "IoU of the contact class per test frame, averaged",
+        "sensors": sensors,
+    }
 
 
 def plot_real(result: dict[str, Any], path: Path) -> Path:

@@ -24,26 +24,45 @@ def _val(data: Path, limit: int | None) -> list[tuple[np.ndarray, np.ndarray, np
     for p in sorted((data / "val" / "images").glob("*.png"))[:limit]:
         ref = data / "val" / "references" / p.name
         if not ref.is_file():
-            raise RotipbotError(f"{data} has no no-contact frame for {p.name}: rewrite it with `rotipbot data segmentation`")
+            raise RotipbotError(
+                f"{data} has no no-contact frame for {p.name}: rewrite it with `rotipbot data segmentation`"
+            )
         rgb = [cv2.imread(str(f))[:, :, ::-1].copy() for f in (p, ref)]
-        items.append((rgb[0], rgb[1], cv2.imread(str(data / "val" / "masks" / p.name), cv2.IMREAD_GRAYSCALE) > 127))
+        items.append(
+            (rgb[0], rgb[1], cv2.imread(str(data / "val" / "masks" / p.name), cv2.IMREAD_GRAYSCALE) > 127)
+        )
     if not items:
-        raise RotipbotError(f"no held-out images in {data / 'val' / 'images'}: write them with `rotipbot data segmentation`")
+        raise RotipbotError(
+            f"no held-out images in {data / 'val' / 'images'}: write them with `rotipbot data segmentation`"
+        )
     return items
 
 
-def evaluate(name: str, segment: Callable[[np.ndarray, np.ndarray], np.ndarray], items: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> dict[str, Any]:
+def evaluate(
+    name: str,
+    segment: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    items: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+) -> dict[str, Any]:
     t0 = time.perf_counter()
     preds = [segment(img, ref) for img, ref, _ in items]
     fps = len(items) / (time.perf_counter() - t0)
-    return {"segmenter": name, "miou": miou(np.stack(preds), np.stack([m for _, _, m in items])), "frames_per_second": fps}
+    return {
+        "segmenter": name,
+        "miou": miou(np.stack(preds), np.stack([m for _, _, m in items])),
+        "frames_per_second": fps,
+    }
 
 
-def run_segmentation_bench(data: Path, models: list[OnnxSegmenter], limit: int | None = None) -> dict[str, Any]:
+def run_segmentation_bench(
+    data: Path, models: list[OnnxSegmenter], limit: int | None = None
+) -> dict[str, Any]:
     """Every segmenter, and the classical baseline, on the held-out split (each image with
     its sensor's no-contact frame, augmented alike)."""
     items = _val(data, limit)
-    segmenters: list[tuple[str, Any]] = [("classical (background difference)", ClassicalSegmenter()), *[(m.name, m) for m in models]]
+    segmenters: list[tuple[str, Any]] = [
+        ("classical (background difference)", ClassicalSegmenter()),
+        *[(m.name, m) for m in models],
+    ]
     rows = [evaluate(name, seg, items) for name, seg in segmenters]
     return {"rows": rows, "val_images": len(items), "data": str(data), "paper": PAPER_TABLE_VII}
 
@@ -53,10 +72,20 @@ def plot_segmentation(result: dict[str, Any], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(6, 4))
     for r in result["rows"]:
         ax.scatter(r["frames_per_second"], 100 * r["miou"], s=60)
-        ax.annotate(r["segmenter"], (r["frames_per_second"], 100 * r["miou"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
+        ax.annotate(
+            r["segmenter"],
+            (r["frames_per_second"], 100 * r["miou"]),
+            fontsize=7,
+            xytext=(4, 4),
+            textcoords="offset points",
+        )
     ax.axhline(97.0, color="k", ls=":", lw=1)
     ax.axvline(60.0, color="k", ls=":", lw=1)
-    ax.set(xlabel="frames / s (2 CPU cores)", ylabel="held-out mIoU (%)", title="Contact segmentation (Table VII on this CPU)")
+    ax.set(
+        xlabel="frames / s (2 CPU cores)",
+        ylabel="held-out mIoU (%)",
+        title="Contact segmentation (Table VII on this CPU)",
+    )
     return save_figure(fig, path, dpi=110)
 
 

@@ -53,10 +53,19 @@ def _feed(cfg: CellConfig, roll_time: float, target: int | None = None) -> dict[
         fed_at: list[float] = []
 
         def record(r: SimRig) -> None:
-            forces.append(np.concatenate([R_S_W @ r.cell.tip_contact_force("active"), R_S_W @ r.cell.tip_contact_force("passive")]))
+            forces.append(
+                np.concatenate(
+                    [R_S_W @ r.cell.tip_contact_force("active"), R_S_W @ r.cell.tip_contact_force("passive")]
+                )
+            )
             fed_at.extend([r.cell.time - s1] * (len(r.cell.fed) - len(fed_at)))
 
-        roll(rig, PressRoll(roll_time=roll_time), on_step=record, until=None if target is None else lambda r: len(r.cell.fed) >= target)
+        roll(
+            rig,
+            PressRoll(roll_time=roll_time),
+            on_step=record,
+            until=None if target is None else lambda r: len(r.cell.fed) >= target,
+        )
         wall = time.perf_counter() - t1
         moved = np.array([cell.edge_x(i) for i in range(cfg.n_sheets)]) - edges0
         f = np.array(forces)
@@ -80,10 +89,16 @@ def _rel(a: float, b: float) -> float:
     return abs(a - b) / max(abs(b), 1e-9)
 
 
-def run_sim_speed(cfg: SimSpeedConfig = SimSpeedConfig(), progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x) -> dict[str, Any]:
+def run_sim_speed(
+    cfg: SimSpeedConfig = SimSpeedConfig(), progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x
+) -> dict[str, Any]:
     n_fid = cfg.fidelity_sheets
     seeds = [cfg.seed + k for k in range(cfg.fidelity_seeds)]
-    jobs = [("speed", n) for n in cfg.stack_sizes] + [("episode", cfg.episode_sheets)] + [(kind, k) for k in seeds for kind in ("reduced", "full")]
+    jobs = (
+        [("speed", n) for n in cfg.stack_sizes]
+        + [("episode", cfg.episode_sheets)]
+        + [(kind, k) for k in seeds for kind in ("reduced", "full")]
+    )
     out: dict[str, Any] = {"real_time_factor": {}, "runs": {}}
     for kind, n in progress(jobs):
         key = f"{kind}-{n}"
@@ -99,11 +114,21 @@ def run_sim_speed(cfg: SimSpeedConfig = SimSpeedConfig(), progress: Callable[[It
             out["episode_feed_times_s"] = np.diff([0.0, *r["fed_at_s"]]).tolist()
         else:
             deformable = 2 if kind == "reduced" else None
-            cell_cfg = CellConfig(n_sheets=n_fid, material=cfg.fidelity_material, deformable=deformable, stand_friction=cfg.fidelity_stand_friction, seed=n)
+            cell_cfg = CellConfig(
+                n_sheets=n_fid,
+                material=cfg.fidelity_material,
+                deformable=deformable,
+                stand_friction=cfg.fidelity_stand_friction,
+                seed=n,
+            )
             r = _feed(cell_cfg, cfg.fidelity_roll_time)
             key = f"{kind}-{n_fid}-seed{n}"
         out["runs"][key] = r
-    out["fidelity"] = _fidelity(cfg, [out["runs"][f"reduced-{n_fid}-seed{k}"] for k in seeds], [out["runs"][f"full-{n_fid}-seed{k}"] for k in seeds])
+    out["fidelity"] = _fidelity(
+        cfg,
+        [out["runs"][f"reduced-{n_fid}-seed{k}"] for k in seeds],
+        [out["runs"][f"full-{n_fid}-seed{k}"] for k in seeds],
+    )
     out["config"] = {k: getattr(cfg, k) for k in cfg.__dataclass_fields__}
     out["targets"] = {"episode_wall_s_max": 60.0}
     return out
@@ -119,7 +144,8 @@ def _fidelity(cfg: SimSpeedConfig, red: list[dict[str, Any]], full: list[dict[st
     feed_r, feed_f = ([r["edge_travel_mm"][cfg.fidelity_sheets - 1] for r in runs] for runs in (red, full))
     mean = lambda runs, k: float(np.mean([r[k] for r in runs]))
     fid = {
-        "scenario": f"{cfg.fidelity_sheets} {cfg.fidelity_material} sheets on a stand with friction {cfg.fidelity_stand_friction}, press 4 N, roll {cfg.fidelity_roll_time} s at 90 deg/s, {len(red)} placements",
+        "scenario": f"{cfg.fidelity_sheets} {cfg.fidelity_material} sheets on a stand with friction "
+        f"{cfg.fidelity_stand_friction}, press 4 N, roll {cfg.fidelity_roll_time} s at 90 deg/s, {len(red)} placements",
         "moved_sheets_reduced": [moved(r) for r in red],
         "moved_sheets_full": [moved(r) for r in full],
         "same_sheets_move": sum(moved(a) == moved(b) for a, b in zip(red, full)),
@@ -133,7 +159,9 @@ def _fidelity(cfg: SimSpeedConfig, red: list[dict[str, Any]], full: list[dict[st
         "forces_reduced": {k: mean(red, k) for k in FORCES},
         "forces_full": {k: mean(full, k) for k in FORCES},
     }
-    fid["within_20_percent"] = bool(fid["feed_rel_diff"] <= 0.2 and max(fid["force_rel_diff"].values()) <= 0.2)
+    fid["within_20_percent"] = bool(
+        fid["feed_rel_diff"] <= 0.2 and max(fid["force_rel_diff"].values()) <= 0.2
+    )
     return fid
 
 
@@ -143,7 +171,11 @@ def plot_sim_speed(result: dict[str, Any], path: Path) -> Path:
     ns = list(result["real_time_factor"])
     a0.bar(ns, [result["real_time_factor"][n] for n in ns], color="tab:blue")
     a0.axhline(1.0, color="k", ls=":", lw=1)
-    a0.set(xlabel="sheets in the stack", ylabel="real-time factor", title="Simulation speed while feeding (2 cores)")
+    a0.set(
+        xlabel="sheets in the stack",
+        ylabel="real-time factor",
+        title="Simulation speed while feeding (2 cores)",
+    )
     labels = ["feed (mm)", "active N (N)", "active T (N)", "passive N (N)"]
     fid = result["fidelity"]
     vals_r = [fid["feed_mm_reduced"], *fid["forces_reduced"].values()]
@@ -152,10 +184,16 @@ def plot_sim_speed(result: dict[str, Any], path: Path) -> Path:
     a1.bar(x - 0.2, vals_r, 0.4, label="reduced (2 deformable + block)")
     a1.bar(x + 0.2, vals_f, 0.4, label="every sheet deformable")
     a1.set_xticks(x, labels)
-    a1.set(title=f"Fidelity, {result['config']['fidelity_sheets']} sheets, mean of {fid['placements']} placements")
+    a1.set(
+        title=f"Fidelity, {result['config']['fidelity_sheets']} sheets, mean of {fid['placements']} placements"
+    )
     times = result.get("episode_feed_times_s", [])
     a2.bar(np.arange(1, len(times) + 1), times, color="tab:green")
-    a2.set(xlabel="sheet", ylabel="feed time (s)", title=f"{len(times)}-sheet episode: {result['episode_wall_s']:.0f} s wall")
+    a2.set(
+        xlabel="sheet",
+        ylabel="feed time (s)",
+        title=f"{len(times)}-sheet episode: {result['episode_wall_s']:.0f} s wall",
+    )
     a1.legend(fontsize=8)
     return save_figure(fig, path, dpi=110)
 

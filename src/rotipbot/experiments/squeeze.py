@@ -23,7 +23,12 @@ from rotipbot.sim.cell import HALF_SPACING, CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 
 PAPER_MAX_FORCE_N = {"centre": 1.246, "edge": 0.753, "corner_edge": 0.731, "corner": 0.419}
-LABELS = {"centre": "centre", "edge": "edge", "corner_edge": "corner, case 1 (along the edge)", "corner": "corner, case 2 (bisector)"}
+LABELS = {
+    "centre": "centre",
+    "edge": "edge",
+    "corner_edge": "corner, case 1 (along the edge)",
+    "corner": "corner, case 2 (bisector)",
+}
 
 
 @dataclass(frozen=True)
@@ -43,8 +48,14 @@ class SqueezeConfig:
 def _cell(cfg: SqueezeConfig, location: str, n_sheets: int) -> tuple[CellConfig, float]:
     length = 0.3 if location == "centre" else 0.15
     offset = length / 2 - HALF_SPACING if location == "centre" else 0.015
-    return CellConfig(material=cfg.material, n_sheets=n_sheets, location=location, strip_length=length,
-                      bending_halfwidth=cfg.sheet_halfwidth, seed=cfg.seed), offset
+    return CellConfig(
+        material=cfg.material,
+        n_sheets=n_sheets,
+        location=location,
+        strip_length=length,
+        bending_halfwidth=cfg.sheet_halfwidth,
+        seed=cfg.seed,
+    ), offset
 
 
 def squeeze_force(cfg: SqueezeConfig, location: str) -> dict[str, Any]:
@@ -56,14 +67,25 @@ def squeeze_force(cfg: SqueezeConfig, location: str) -> dict[str, Any]:
         R = rig.cell.T_S_W[:3, :3]
         t0 = rig.cell.time
         trace: list[tuple[float, float]] = []
-        roll(rig, p, on_step=lambda r: trace.append((r.cell.time - t0, float(abs((R @ r.cell.tip_contact_force("active"))[0])))))
+        roll(
+            rig,
+            p,
+            on_step=lambda r: trace.append(
+                (r.cell.time - t0, float(abs((R @ r.cell.tip_contact_force("active"))[0])))
+            ),
+        )
         t = np.array([v for v, _ in trace])
         f = np.array([v for _, v in trace])
         # the peak of the 50 ms running mean once the tip is up to speed: the start-up jerk
         # accelerates the (mass-scaled) sheet and is not the squeezing force
         smooth = np.convolve(f, np.ones(5) / 5, mode="same")
         steady = smooth[(t > cfg.spin_up) & (t < t[-1] - 0.03)]
-        return {"max_force_n": float(steady.max()), "mean_force_n": float(steady.mean()), "time_s": t.tolist(), "force_n": f.tolist()}
+        return {
+            "max_force_n": float(steady.max()),
+            "mean_force_n": float(steady.mean()),
+            "time_s": t.tolist(),
+            "force_n": f.tolist(),
+        }
     finally:
         rig.close()
 
@@ -80,15 +102,21 @@ def sheets_fed(cfg: SqueezeConfig, location: str) -> int:
         rig.close()
 
 
-def run_squeeze(cfg: SqueezeConfig = SqueezeConfig(), progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x) -> dict[str, Any]:
+def run_squeeze(
+    cfg: SqueezeConfig = SqueezeConfig(), progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x
+) -> dict[str, Any]:
     forces, fed = {}, {}
-    for kind, loc in progress([("force", loc) for loc in cfg.locations] + [("feed", loc) for loc in cfg.locations]):
+    for kind, loc in progress(
+        [("force", loc) for loc in cfg.locations] + [("feed", loc) for loc in cfg.locations]
+    ):
         if kind == "force":
             forces[loc] = squeeze_force(cfg, loc)
         else:
             fed[loc] = sheets_fed(cfg, loc)
     paper_order = sorted(cfg.locations, key=lambda loc: -PAPER_MAX_FORCE_N[loc])
-    order = {k: sorted(cfg.locations, key=lambda loc: -forces[loc][k]) for k in ("max_force_n", "mean_force_n")}
+    order = {
+        k: sorted(cfg.locations, key=lambda loc: -forces[loc][k]) for k in ("max_force_n", "mean_force_n")
+    }
     return {
         "max_force_n": {loc: forces[loc]["max_force_n"] for loc in cfg.locations},
         "mean_force_n": {loc: forces[loc]["mean_force_n"] for loc in cfg.locations},
@@ -99,7 +127,9 @@ def run_squeeze(cfg: SqueezeConfig = SqueezeConfig(), progress: Callable[[Iterab
         "ordering_reproduced": order["max_force_n"] == paper_order,
         "mean_ordering_reproduced": order["mean_force_n"] == paper_order,
         "sheets_fed": fed,
-        "traces": {loc: {"time_s": forces[loc]["time_s"], "force_n": forces[loc]["force_n"]} for loc in cfg.locations},
+        "traces": {
+            loc: {"time_s": forces[loc]["time_s"], "force_n": forces[loc]["force_n"]} for loc in cfg.locations
+        },
         "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
     }
 
@@ -110,10 +140,18 @@ def plot_squeeze(result: dict[str, Any], path: Path) -> Path:
     for loc, tr in result["traces"].items():
         smooth = np.convolve(tr["force_n"], np.ones(5) / 5, mode="same")
         a0.plot(tr["time_s"], smooth, label=f"{LABELS[loc]} (paper max {PAPER_MAX_FORCE_N[loc]} N)")
-    a0.set(xlabel="time since the squeeze began (s)", ylabel="force on the active tip (N), 50 ms mean", title="Squeezing one sheet (sim)")
+    a0.set(
+        xlabel="time since the squeeze began (s)",
+        ylabel="force on the active tip (N), 50 ms mean",
+        title="Squeezing one sheet (sim)",
+    )
     a0.legend(fontsize=7)
     locs = list(result["sheets_fed"])
-    a1.bar([LABELS[loc].split(" (")[0] for loc in locs], [result["sheets_fed"][loc] for loc in locs], color="tab:green")
+    a1.bar(
+        [LABELS[loc].split(" (")[0] for loc in locs],
+        [result["sheets_fed"][loc] for loc in locs],
+        color="tab:green",
+    )
     a1.set(ylabel="sheets fed in 5 s at 90 deg/s", title="Grasp location trial (Fig. 8)")
     return save_figure(fig, path, dpi=110)
 

@@ -21,6 +21,23 @@ from rotipbot.hardware.interfaces import (
 from rotipbot.hardware.rig import Rig, RigCalibration, load_rig_calibration
 
 __all__ = [
-    "Arm", "ArmState", "Clock", "Rig", "RigCalibration", "WallClock", "load_rig_calibration", "Device", "DeviceNotConnectedError", "Gripper", "GripperState", "ProtectiveStopError",
-    "RGBDCamera", "RGBDFrame", "TactileFrame", "TactileSensor", "TipMotor", "TipMotorState", "WrenchSensor",
+    "Arm",
+    "ArmState",
+    "Clock",
+    "Rig",
+    "RigCalibration",
+    "WallClock",
+    "load_rig_calibration",
+    "Device",
+    "DeviceNotConnectedError",
+    "Gripper",
+    "GripperState",
+    "ProtectiveStopError",
+    "RGBDCamera",
+    "RGBDFrame",
+    "TactileFrame",
+    "TactileSensor",
+    "TipMotor",
+    "TipMotorState",
+    "WrenchSensor",
 ]

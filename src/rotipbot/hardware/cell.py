@@ -66,9 +66,13 @@ def load_cell(path: str | os.PathLike[str]) -> CellFile:
     except (OSError, ValueError) as exc:
         raise CellFileError(f"cannot read cell file {p}: {exc}") from exc
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise CellFileError(f"{p}: not a cell file (format {doc.get('format') if isinstance(doc, dict) else None!r}, expected {FORMAT!r})")
+        raise CellFileError(
+            f"{p}: not a cell file (format {doc.get('format') if isinstance(doc, dict) else None!r}, expected {FORMAT!r})"
+        )
     if doc.get("version") != VERSION:
-        raise CellFileError(f"{p}: version {doc.get('version')!r} is not supported (this rotipbot reads {VERSION})")
+        raise CellFileError(
+            f"{p}: version {doc.get('version')!r} is not supported (this rotipbot reads {VERSION})"
+        )
     unknown = sorted(set(doc) - {"format", "version", "rig_calibration", *ROLES})
     if unknown:
         raise CellFileError(f"{p}: unknown entries {unknown} (known: rig_calibration, {', '.join(ROLES)})")
@@ -117,9 +121,19 @@ def build_devices(cell: CellFile) -> CellDevices:
 
             out.devices["gripper"] = RobotiqGripper(_settings(RobotiqConfig, entry, f"{cell.path}: gripper"))
         elif role == "tip_motors" and driver == "dynamixel":
-            from rotipbot.hardware.dynamixel import DynamixelBus, DynamixelConfig, DynamixelTipMotor
+            from rotipbot.hardware.dynamixel import (
+                DynamixelBus,
+                DynamixelConfig,
+                DynamixelTipMotor,
+            )
 
-            bus = DynamixelBus(_settings(DynamixelConfig, {**entry, "port": _source(cell, entry.get("port", ""))}, f"{cell.path}: tip_motors"))
+            bus = DynamixelBus(
+                _settings(
+                    DynamixelConfig,
+                    {**entry, "port": _source(cell, entry.get("port", ""))},
+                    f"{cell.path}: tip_motors",
+                )
+            )
             for finger in FINGERS:
                 out.devices[f"motor.{finger}"] = DynamixelTipMotor(bus, finger)
         else:
@@ -131,8 +145,14 @@ def build_devices(cell: CellFile) -> CellDevices:
             entry = cell.devices["tactile"][finger]
             if entry["driver"] != "rotip-camera":
                 raise CellFileError(f"{cell.path}: no driver {entry['driver']!r} for tactile.{finger}")
-            cfg = _settings(RoTipCameraConfig, {**entry, "source": _source(cell, str(entry.get("source", "")))}, f"{cell.path}: tactile.{finger}")
-            out.devices[f"tactile.{finger}"] = RoTipCamera(cfg, camera_pose(cell.rig, finger, out.devices.get(f"motor.{finger}")))
+            cfg = _settings(
+                RoTipCameraConfig,
+                {**entry, "source": _source(cell, str(entry.get("source", "")))},
+                f"{cell.path}: tactile.{finger}",
+            )
+            out.devices[f"tactile.{finger}"] = RoTipCamera(
+                cfg, camera_pose(cell.rig, finger, out.devices.get(f"motor.{finger}"))
+            )
     return out
 
 

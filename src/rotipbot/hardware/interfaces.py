@@ -175,14 +175,23 @@ class TactileFrame:
     def __post_init__(self) -> None:
         im = self.image
         if not isinstance(im, np.ndarray) or im.dtype != np.uint8 or im.ndim != 3 or im.shape[2] != 3:
-            raise InvalidInputError(f"tactile image must be a uint8 HxWx3 RGB array, got {getattr(im, 'dtype', type(im))} {getattr(im, 'shape', '')}")
+            raise InvalidInputError(
+                f"tactile image must be a uint8 HxWx3 RGB array, got {getattr(im, 'dtype', type(im))} {getattr(im, 'shape', '')}"
+            )
         if not np.isfinite(self.timestamp) or not np.isfinite(self.spin):
-            raise InvalidInputError(f"tactile frame timestamp and spin must be finite, got {self.timestamp}, {self.spin}")
+            raise InvalidInputError(
+                f"tactile frame timestamp and spin must be finite, got {self.timestamp}, {self.spin}"
+            )
         if np.shape(self.T_E_C) != (4, 4) or not np.all(np.isfinite(self.T_E_C)):
             raise InvalidInputError(f"T_E_C must be a finite 4x4 transform, got shape {np.shape(self.T_E_C)}")
         ref = self.reference
-        if ref is not None and (not isinstance(ref, np.ndarray) or ref.dtype != np.uint8 or ref.shape != im.shape):
-            raise InvalidInputError(f"the reference frame must be a uint8 array shaped like the image {im.shape}, got {getattr(ref, 'dtype', type(ref))} {getattr(ref, 'shape', '')}")
+        if ref is not None and (
+            not isinstance(ref, np.ndarray) or ref.dtype != np.uint8 or ref.shape != im.shape
+        ):
+            raise InvalidInputError(
+                f"the reference frame must be a uint8 array shaped like the image {im.shape}, got "
+                f"{getattr(ref, 'dtype', type(ref))} {getattr(ref, 'shape', '')}"
+            )
 
 
 class TactileSensor(Device):

@@ -42,10 +42,18 @@ def _rigid(T: Any, name: str) -> NDArray[np.float64]:
     if M.shape != (4, 4) or not np.all(np.isfinite(M)):
         raise CalibrationError(f"{name} must be a finite 4x4 transform, got shape {M.shape}")
     R = M[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0 or not np.allclose(M[3], [0, 0, 0, 1]):
-        raise CalibrationError(f"{name} is not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)")
+    if (
+        not np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+        or np.linalg.det(R) < 0
+        or not np.allclose(M[3], [0, 0, 0, 1])
+    ):
+        raise CalibrationError(
+            f"{name} is not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)"
+        )
     if np.linalg.norm(M[:3, 3]) > 1.0:
-        raise CalibrationError(f"{name} puts its frame {np.linalg.norm(M[:3, 3]):.2f} m away: expected metres, under 1 m on a gripper")
+        raise CalibrationError(
+            f"{name} puts its frame {np.linalg.norm(M[:3, 3]):.2f} m away: expected metres, under 1 m on a gripper"
+        )
     return M
 
 
@@ -72,8 +80,12 @@ class RigCalibration:
         object.__setattr__(self, "T_E_camera", _rigid(self.T_E_camera, "T_E_camera"))
         object.__setattr__(self, "T_M_T", _rigid(self.T_M_T, "T_M_T"))
         if set(self.T_E_finger) != set(FINGERS):
-            raise CalibrationError(f"T_E_finger must name the fingers {FINGERS}, got {sorted(self.T_E_finger)}")
-        object.__setattr__(self, "T_E_finger", {n: _rigid(self.T_E_finger[n], f"T_E_finger.{n}") for n in FINGERS})
+            raise CalibrationError(
+                f"T_E_finger must name the fingers {FINGERS}, got {sorted(self.T_E_finger)}"
+            )
+        object.__setattr__(
+            self, "T_E_finger", {n: _rigid(self.T_E_finger[n], f"T_E_finger.{n}") for n in FINGERS}
+        )
         if not 0.005 <= float(self.finger_spacing) <= 0.2:
             raise CalibrationError(f"finger_spacing must be 5-200 mm (metres), got {self.finger_spacing}")
         if not 0.003 <= float(self.marker_length) <= 0.3:
@@ -83,10 +95,14 @@ class RigCalibration:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "format": FORMAT, "version": VERSION,
-            "T_E_camera": self.T_E_camera.tolist(), "finger_spacing": float(self.finger_spacing),
+            "format": FORMAT,
+            "version": VERSION,
+            "T_E_camera": self.T_E_camera.tolist(),
+            "finger_spacing": float(self.finger_spacing),
             "T_E_finger": {n: self.T_E_finger[n].tolist() for n in FINGERS},
-            "marker_length": float(self.marker_length), "T_M_T": self.T_M_T.tolist(), "tactile_sensor": self.tactile_sensor,
+            "marker_length": float(self.marker_length),
+            "T_M_T": self.T_M_T.tolist(),
+            "tactile_sensor": self.tactile_sensor,
         }
 
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -95,17 +111,25 @@ class RigCalibration:
 
 def rig_calibration_from_dict(doc: Mapping[str, Any], source: str = "rig calibration") -> RigCalibration:
     if doc.get("format") != FORMAT:
-        raise CalibrationError(f"{source}: not a rig calibration (format {doc.get('format')!r}, expected {FORMAT!r})")
+        raise CalibrationError(
+            f"{source}: not a rig calibration (format {doc.get('format')!r}, expected {FORMAT!r})"
+        )
     if doc.get("version") != VERSION:
-        raise CalibrationError(f"{source}: version {doc.get('version')!r} is not supported (this rotipbot reads {VERSION})")
+        raise CalibrationError(
+            f"{source}: version {doc.get('version')!r} is not supported (this rotipbot reads {VERSION})"
+        )
     keys = ("T_E_camera", "finger_spacing", "T_E_finger", "marker_length", "T_M_T")
     missing = [k for k in keys if k not in doc]
     if missing:
         raise CalibrationError(f"{source}: missing {', '.join(missing)}")
     try:
         return RigCalibration(
-            T_E_camera=doc["T_E_camera"], finger_spacing=float(doc["finger_spacing"]), T_E_finger=dict(doc["T_E_finger"]),
-            marker_length=float(doc["marker_length"]), T_M_T=doc["T_M_T"], tactile_sensor=str(doc.get("tactile_sensor", "rotip_default")),
+            T_E_camera=doc["T_E_camera"],
+            finger_spacing=float(doc["finger_spacing"]),
+            T_E_finger=dict(doc["T_E_finger"]),
+            marker_length=float(doc["marker_length"]),
+            T_M_T=doc["T_M_T"],
+            tactile_sensor=str(doc.get("tactile_sensor", "rotip_default")),
         )
     except CalibrationError as exc:
         raise CalibrationError(f"{source}: {exc}") from exc

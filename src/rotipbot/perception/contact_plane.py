@@ -32,12 +32,16 @@ class ContactPlane:
     area_px: int
 
 
-def check_mask(mask: ArrayLike, model: RoTipModel, min_area_px: int = MIN_CONTACT_AREA_PX) -> NDArray[np.uint8]:
+def check_mask(
+    mask: ArrayLike, model: RoTipModel, min_area_px: int = MIN_CONTACT_AREA_PX
+) -> NDArray[np.uint8]:
     """A 0/1 uint8 copy of a binary contact mask of the sensor's size, or a MaskError saying why not."""
     m = np.asarray(mask)
     if m.shape != model.image_shape:
         h, w = model.image_shape
-        raise MaskError(f"contact mask must be {h}x{w} (rows x cols) for sensor '{model.name}', got shape {m.shape}")
+        raise MaskError(
+            f"contact mask must be {h}x{w} (rows x cols) for sensor '{model.name}', got shape {m.shape}"
+        )
     if m.dtype != np.bool_ and not np.issubdtype(m.dtype, np.integer):
         raise MaskError(f"contact mask must be bool or integer, got dtype {m.dtype}")
     out = (m != 0).astype(np.uint8)
@@ -49,7 +53,9 @@ def check_mask(mask: ArrayLike, model: RoTipModel, min_area_px: int = MIN_CONTAC
     return out
 
 
-def boundary_pixels(mask01: NDArray[np.uint8], max_points: int = MAX_BOUNDARY_POINTS, largest_only: bool = True) -> NDArray[np.float64]:
+def boundary_pixels(
+    mask01: NDArray[np.uint8], max_points: int = MAX_BOUNDARY_POINTS, largest_only: bool = True
+) -> NDArray[np.float64]:
     """Outer contour pixels of the contact, without those on the image border.
 
     A flat object makes one connected contact, so by default only the largest region is
@@ -87,4 +93,6 @@ def estimate_contact_plane(
     pts = bp.points[bp.valid]
     plane = fit_plane_ransac(pts, threshold, rng if rng is not None else np.random.default_rng(0))
     n = plane.normal if plane.normal @ (model.membrane.centre - plane.point) > 0 else -plane.normal
-    return ContactPlane(normal=n, point=plane.point, plane=plane, boundary_px=px[bp.valid], area_px=int(m.sum()))
+    return ContactPlane(
+        normal=n, point=plane.point, plane=plane, boundary_px=px[bp.valid], area_px=int(m.sum())
+    )

@@ -70,12 +70,19 @@ class EdgeCounter:
         self.frame += 1
         c = _merge_duplicates(c, self.merge_px)
         # extrapolate a few frames at most: a stale track must not drift onto another edge
-        predicted = [t.centre + t.velocity * min(self.frame - t.last_frame, COAST) * self._d for t in self.tracks]
+        predicted = [
+            t.centre + t.velocity * min(self.frame - t.last_frame, COAST) * self._d for t in self.tracks
+        ]
         free = list(range(len(c)))
         # greedy nearest matching, closest pairs first
         # fed edges move forward or rest: a detection behind a track's last position is another edge
         pairs = sorted(
-            ((np.linalg.norm(predicted[i] - c[j]), i, j) for i, t in enumerate(self.tracks) for j in free if self._reachable(t, c[j], predicted[i])),
+            (
+                (np.linalg.norm(predicted[i] - c[j]), i, j)
+                for i, t in enumerate(self.tracks)
+                for j in free
+                if self._reachable(t, c[j], predicted[i])
+            ),
             key=lambda p: p[0],
         )
         used_t, used_d = set(), set()
@@ -87,16 +94,28 @@ class EdgeCounter:
             t = self.tracks[i]
             seen = (self._progress(c[j]) - self._progress(t.centre)) / (self.frame - t.last_frame)
             # fed edges move forward or rest, and no faster than the tip's surface drives them
-            t.velocity = float(np.clip(0.5 * (t.velocity + seen), 0.0, 2 * self.step if self.step > 0 else np.inf))
+            t.velocity = float(
+                np.clip(0.5 * (t.velocity + seen), 0.0, 2 * self.step if self.step > 0 else np.inf)
+            )
             t.centre, t.last_frame = c[j], self.frame
         for j in free:
             if j not in used_d:
                 self.tracks.append(_Track(c[j], self.frame, self._progress(c[j]), self.step))
         for t in self.tracks:
-            if not t.held and t.last_frame == self.frame and t.start_progress < self.threshold <= self._progress(t.centre):
+            if (
+                not t.held
+                and t.last_frame == self.frame
+                and t.start_progress < self.threshold <= self._progress(t.centre)
+            ):
                 t.held = True
                 # a fragment of an edge held now or a few frames ago (its boxes split) is not a new sheet
-                self.count += not any(u.held and u is not t and self.frame - u.last_frame <= COAST and abs(self._progress(u.centre) - self._progress(t.centre)) < self.same_edge for u in self.tracks)
+                self.count += not any(
+                    u.held
+                    and u is not t
+                    and self.frame - u.last_frame <= COAST
+                    and abs(self._progress(u.centre) - self._progress(t.centre)) < self.same_edge
+                    for u in self.tracks
+                )
         self.tracks = [t for t in self.tracks if self.frame - t.last_frame <= self.max_missed]
         return self.count
 
@@ -113,7 +132,13 @@ class EdgeCounter:
             return True
         gap = self.frame - t.last_frame
         across = np.linalg.norm((c - t.centre) - along * self._d)
-        return self.refind and gap > 1 and self.step > 0 and across <= self.match_px and 0 <= along <= self.match_px + 2 * self.step * gap
+        return (
+            self.refind
+            and gap > 1
+            and self.step > 0
+            and across <= self.match_px
+            and 0 <= along <= self.match_px + 2 * self.step * gap
+        )
 
 
 def _merge_duplicates(c: NDArray[np.float64], radius: float) -> NDArray[np.float64]:
@@ -132,7 +157,9 @@ def _merge_duplicates(c: NDArray[np.float64], radius: float) -> NDArray[np.float
     return np.array(out).reshape(-1, 2)
 
 
-HELD_PAST_AXIS = 0.0015  # m an edge must be past the active tip's axis to count as held: a box leads the edge itself
+HELD_PAST_AXIS = (
+    0.0015  # m an edge must be past the active tip's axis to count as held: a box leads the edge itself
+)
 
 
 def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_AXIS) -> EdgeCounter:
@@ -141,7 +168,18 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     2.5 mm, sheets are fed one at a time. ``step``: metres fed per frame. ``refind=False``
     for a detector that never loses an edge inside the contact (the simulator's oracle),
     where re-finding could only join two sheets' edges."""
-    return EdgeCounter(direction=(1.0, 0.0), origin=(0.0, 0.0), threshold=threshold, match_px=0.003, merge_px=0.0025, max_missed=10, same_edge=0.0035, back_px=0.001, step=step, refind=refind)
+    return EdgeCounter(
+        direction=(1.0, 0.0),
+        origin=(0.0, 0.0),
+        threshold=threshold,
+        match_px=0.003,
+        merge_px=0.0025,
+        max_missed=10,
+        same_edge=0.0035,
+        back_px=0.001,
+        step=step,
+        refind=refind,
+    )
 
 
 def along_feed(model: RoTipModel, pixels: ArrayLike, feed_dir_C: ArrayLike) -> NDArray[np.float64]:

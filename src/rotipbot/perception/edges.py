@@ -21,7 +21,12 @@ from numpy.typing import NDArray
 
 from rotipbot._atomic import write_atomic, write_json
 from rotipbot.exceptions import RotipbotError
-from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, read_card, shipped_model
+from rotipbot.perception.learned import (
+    ModelNotFoundError,
+    OnnxSegmenter,
+    read_card,
+    shipped_model,
+)
 from rotipbot.perception.segmentation import check_image
 
 CLASSES = ("edge", "corner")
@@ -54,7 +59,9 @@ def contact_centre(mask: NDArray[np.bool_]) -> tuple[float, float]:
     return (float(u.mean()), float(v.mean()))
 
 
-def crop_window(image: NDArray[np.uint8], centre: tuple[float, float], size: int = CROP) -> tuple[NDArray[np.uint8], tuple[int, int]]:
+def crop_window(
+    image: NDArray[np.uint8], centre: tuple[float, float], size: int = CROP
+) -> tuple[NDArray[np.uint8], tuple[int, int]]:
     """``size`` x ``size`` window centred on ``centre`` (grey where it leaves the image) and its
     top-left corner: thin sheets' edges are a pixel or two wide, so the detector looks at the
     contact at full resolution instead of at a downscaled frame."""
@@ -80,7 +87,9 @@ def letterbox(image: NDArray[np.uint8], size: int) -> tuple[NDArray[np.float32],
     return (canvas.astype(np.float32) / 255.0).transpose(2, 0, 1)[None], r, (left, top)
 
 
-def decode(raw: NDArray[np.float32], scale: float, pad: tuple[int, int], conf: float, iou: float) -> list[Detection]:
+def decode(
+    raw: NDArray[np.float32], scale: float, pad: tuple[int, int], conf: float, iou: float
+) -> list[Detection]:
     """YOLO11 head output (1, 4 + classes, anchors) -> boxes after per-class NMS."""
     p = raw[0].T
     scores = p[:, 4:]
@@ -90,30 +99,47 @@ def decode(raw: NDArray[np.float32], scale: float, pad: tuple[int, int], conf: f
     p, cls, best = p[keep], cls[keep], best[keep]
     if not len(p):
         return []
-    cx, cy, bw, bh = ((p[:, 0] - pad[0]) / scale, (p[:, 1] - pad[1]) / scale, p[:, 2] / scale, p[:, 3] / scale)
+    cx, cy, bw, bh = (
+        (p[:, 0] - pad[0]) / scale,
+        (p[:, 1] - pad[1]) / scale,
+        p[:, 2] / scale,
+        p[:, 3] / scale,
+    )
     xywh = np.stack([cx - bw / 2, cy - bh / 2, bw, bh], 1)
     out = []
     for c in np.unique(cls):
         idx = np.flatnonzero(cls == c)
         for k in np.array(cv2.dnn.NMSBoxes(xywh[idx].tolist(), best[idx].tolist(), conf, iou)).reshape(-1):
             x, y, w, h = xywh[idx[k]]
-            out.append(Detection((float(x), float(y), float(x + w), float(y + h)), float(best[idx[k]]), int(c)))
+            out.append(
+                Detection((float(x), float(y), float(x + w), float(y + h)), float(best[idx[k]]), int(c))
+            )
     return sorted(out, key=lambda d: -d.score)
 
 
 class OnnxEdgeDetector:
     """Edges and corners in a tactile image; ``conf`` is the score a detection must reach."""
 
-    def __init__(self, path: str | os.PathLike[str] | None = None, conf: float = 0.25, iou: float = 0.6, threads: int = 2) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike[str] | None = None,
+        conf: float = 0.25,
+        iou: float = 0.6,
+        threads: int = 2,
+    ) -> None:
         p = Path(path) if path is not None else shipped_detector()
         if p is None or not p.is_file() or not p.with_suffix(".json").is_file():
-            raise ModelNotFoundError(f"no edge detector at {p} (with its .json card); create one with `rotipbot train edges`")
+            raise ModelNotFoundError(
+                f"no edge detector at {p} (with its .json card); create one with `rotipbot train edges`"
+            )
         import onnxruntime as ort
 
         self.card = read_card(p.with_suffix(".json"))
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
-        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")  # idle threads must not spin: two models and the physics share the cores
+        opts.add_session_config_entry(
+            "session.intra_op.allow_spinning", "0"
+        )  # idle threads must not spin: two models and the physics share the cores
         opts.inter_op_num_threads = 1
         self.session = ort.InferenceSession(str(p), opts, providers=["CPUExecutionProvider"])
         self.input_name = self.session.get_inputs()[0].name
@@ -121,7 +147,9 @@ class OnnxEdgeDetector:
         self.shape = tuple(self.card["image_shape"])
         self.conf, self.iou = conf, iou
 
-    def __call__(self, image: NDArray[np.uint8], centre: tuple[float, float] | None = None, conf: float | None = None) -> list[Detection]:
+    def __call__(
+        self, image: NDArray[np.uint8], centre: tuple[float, float] | None = None, conf: float | None = None
+    ) -> list[Detection]:
         """Detections in sensor-image pixels; ``centre``: where the contact is (e.g. the
         centroid of the segmented contact), for detectors trained on contact windows."""
         img = check_image(image, self.shape)
@@ -141,7 +169,9 @@ class ContactEdgeDetector:
     """Segment the contact, then detect edges in a window around it: the pipeline a RoTip
     runs on every frame of one sensor (``reference``: its no-contact frame)."""
 
-    def __init__(self, detector: OnnxEdgeDetector, segmenter: OnnxSegmenter, reference: NDArray[np.uint8] | None) -> None:
+    def __init__(
+        self, detector: OnnxEdgeDetector, segmenter: OnnxSegmenter, reference: NDArray[np.uint8] | None
+    ) -> None:
         self.detector, self.segmenter, self.reference = detector, segmenter, reference
         self.card, self.conf = detector.card, detector.conf
 
@@ -149,7 +179,9 @@ class ContactEdgeDetector:
         return self.detector(image, contact_centre(self.segmenter(image, self.reference)), conf=conf)
 
 
-def load_detector(path: str | os.PathLike[str] | None = None, reference: NDArray[np.uint8] | None = None) -> OnnxEdgeDetector | ContactEdgeDetector:
+def load_detector(
+    path: str | os.PathLike[str] | None = None, reference: NDArray[np.uint8] | None = None
+) -> OnnxEdgeDetector | ContactEdgeDetector:
     """The shipped (or given) detector as a RoTip runs it: behind the shipped segmenter when
     it looks at a window around the contact (``reference``: the sensor's no-contact frame,
     which the shipped segmenter compares against)."""
@@ -158,7 +190,9 @@ def load_detector(path: str | os.PathLike[str] | None = None, reference: NDArray
         return det
     seg = shipped_model()
     if seg is None:
-        raise ModelNotFoundError("the edge detector needs the contact segmenter: train one with `rotipbot train segmentation`")
+        raise ModelNotFoundError(
+            "the edge detector needs the contact segmenter: train one with `rotipbot train segmentation`"
+        )
     return ContactEdgeDetector(det, OnnxSegmenter(seg), reference)
 
 
@@ -172,7 +206,14 @@ def _offline_env(workdir: Path) -> None:
     for name in ("Arial.ttf", "Arial.Unicode.ttf"):
         if not (cfg / "Ultralytics" / name).exists():
             shutil.copy(font, cfg / "Ultralytics" / name)
-    os.environ.update({"YOLO_CONFIG_DIR": str(cfg), "YOLO_OFFLINE": "1", "YOLO_AUTOINSTALL": "False", "YOLO_VERBOSE": "True"})
+    os.environ.update(
+        {
+            "YOLO_CONFIG_DIR": str(cfg),
+            "YOLO_OFFLINE": "1",
+            "YOLO_AUTOINSTALL": "False",
+            "YOLO_VERBOSE": "True",
+        }
+    )
 
 
 def yolo_from_onnx(onnx_path: Path, out: Path, calibration_images: list[Path]) -> Path:
@@ -191,7 +232,10 @@ def yolo_from_onnx(onnx_path: Path, out: Path, calibration_images: list[Path]) -
     from ultralytics.nn.modules.conv import Conv
     from ultralytics.nn.tasks import DetectionModel
 
-    weights = {i.name: torch.from_numpy(numpy_helper.to_array(i).copy()) for i in onnx.load(str(onnx_path)).graph.initializer}
+    weights = {
+        i.name: torch.from_numpy(numpy_helper.to_array(i).copy())
+        for i in onnx.load(str(onnx_path)).graph.initializer
+    }
     model = DetectionModel("yolo11n.yaml", nc=len(CLASSES), verbose=False)
     model.names = dict(enumerate(CLASSES))
     convs = {n: m for n, m in model.named_modules() if isinstance(m, Conv)}
@@ -214,8 +258,20 @@ def yolo_from_onnx(onnx_path: Path, out: Path, calibration_images: list[Path]) -
                 raise RotipbotError(f"{onnx_path}: initializer {name} has no place in YOLO11n")
         # measure each batch norm's input on real frames, then make it normalise and restore them
         stats: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
-        hooks = [c.bn.register_forward_hook(lambda mod, inp, _o, n=n: stats.__setitem__(n, (inp[0].mean((0, 2, 3)), inp[0].var((0, 2, 3))))) for n, c in convs.items()]
-        batch = torch.cat([torch.from_numpy(letterbox(cv2.imread(str(p))[:, :, ::-1].copy(), 320)[0]) for p in calibration_images])
+        hooks = [
+            c.bn.register_forward_hook(
+                lambda mod, inp, _o, n=n: stats.__setitem__(
+                    n, (inp[0].mean((0, 2, 3)), inp[0].var((0, 2, 3)))
+                )
+            )
+            for n, c in convs.items()
+        ]
+        batch = torch.cat(
+            [
+                torch.from_numpy(letterbox(cv2.imread(str(p))[:, :, ::-1].copy(), 320)[0])
+                for p in calibration_images
+            ]
+        )
         model.eval()
         model(batch)
         for h in hooks:
@@ -233,7 +289,17 @@ def yolo_from_onnx(onnx_path: Path, out: Path, calibration_images: list[Path]) -
     return out
 
 
-def train_edges(data: Path, out: Path, epochs: int = 30, imgsz: int = 320, batch: int = 16, seed: int = 0, workdir: Path = Path("results/train/edges"), fraction: float = 1.0, init: Path | None = None) -> dict[str, Any]:
+def train_edges(
+    data: Path,
+    out: Path,
+    epochs: int = 30,
+    imgsz: int = 320,
+    batch: int = 16,
+    seed: int = 0,
+    workdir: Path = Path("results/train/edges"),
+    fraction: float = 1.0,
+    init: Path | None = None,
+) -> dict[str, Any]:
     """Train YOLO11n from ``yolo11n.yaml`` (no pretrained weights) or go on from the weights
     of an earlier run of this command (``init``: its ``.pt``, or a detector's ``.onnx``
     such as the shipped one), export ONNX + card."""
@@ -258,19 +324,50 @@ def train_edges(data: Path, out: Path, epochs: int = 30, imgsz: int = 320, batch
     else:
         model = YOLO("yolo11n.yaml")
     model.train(
-        data=str((data / "data.yaml").resolve()), epochs=epochs, imgsz=imgsz, batch=batch, seed=seed, deterministic=True,
-        device="cpu", workers=0, project=str(workdir), name="run", exist_ok=True, pretrained=init is not None, amp=False, plots=False, verbose=True,
-        fraction=fraction, fliplr=0.5, flipud=0.5, mosaic=0.5, hsv_h=0.0, degrees=0.0, val=True,
+        data=str((data / "data.yaml").resolve()),
+        epochs=epochs,
+        imgsz=imgsz,
+        batch=batch,
+        seed=seed,
+        deterministic=True,
+        device="cpu",
+        workers=0,
+        project=str(workdir),
+        name="run",
+        exist_ok=True,
+        pretrained=init is not None,
+        amp=False,
+        plots=False,
+        verbose=True,
+        fraction=fraction,
+        fliplr=0.5,
+        flipud=0.5,
+        mosaic=0.5,
+        hsv_h=0.0,
+        degrees=0.0,
+        val=True,
     )
     train_s = time.perf_counter() - t0
     best = workdir / "run" / "weights" / "best.pt"
-    exported = Path(YOLO(str(best)).export(format="onnx", imgsz=imgsz, simplify=False, dynamic=False, opset=17))
+    exported = Path(
+        YOLO(str(best)).export(format="onnx", imgsz=imgsz, simplify=False, dynamic=False, opset=17)
+    )
     out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(out, lambda p: shutil.copy(exported, p))
     card = {
-        "architecture": "YOLO11n (ultralytics, from yolo11n.yaml, no pretrained weights)", "classes": list(CLASSES), "imgsz": imgsz,
-        "image_shape": [480, 640], "crop": CROP, "input": f"RGB 0-1, a {CROP} px window around the contact centroid, grey 114 padding", "epochs": epochs, "batch": batch,
-        "seed": seed, "fraction": fraction, "train_seconds": train_s, "data": str(data), "init": None if init is None else str(init),
+        "architecture": "YOLO11n (ultralytics, from yolo11n.yaml, no pretrained weights)",
+        "classes": list(CLASSES),
+        "imgsz": imgsz,
+        "image_shape": [480, 640],
+        "crop": CROP,
+        "input": f"RGB 0-1, a {CROP} px window around the contact centroid, grey 114 padding",
+        "epochs": epochs,
+        "batch": batch,
+        "seed": seed,
+        "fraction": fraction,
+        "train_seconds": train_s,
+        "data": str(data),
+        "init": None if init is None else str(init),
     }
     write_json(out.with_suffix(".json"), card)
     return card

@@ -32,7 +32,12 @@ MEAN = np.array([0.485, 0.456, 0.406], np.float32) * 255
 STD = np.array([0.229, 0.224, 0.225], np.float32) * 255
 PAPER_SGD = {"lr": 1e-5, "momentum": 0.9, "weight_decay": 5e-4}  # Appendix A
 INPUTS = ("relative", "rgb")
-DEFAULT_ARCH: dict[str, Any] = {"arch": "Unet", "encoder_name": "mobilenet_v2", "encoder_depth": 4, "decoder_channels": [64, 32, 16, 8]}
+DEFAULT_ARCH: dict[str, Any] = {
+    "arch": "Unet",
+    "encoder_name": "mobilenet_v2",
+    "encoder_depth": 4,
+    "decoder_channels": [64, 32, 16, 8],
+}
 
 
 class ModelNotFoundError(RotipbotError):
@@ -56,7 +61,9 @@ def shipped_model() -> Path | None:
     return p if p.is_file() else None
 
 
-def preprocess(image: NDArray[np.uint8], reference: NDArray[np.uint8] | None, input_mode: str, hw: Sequence[int]) -> NDArray[np.float32]:
+def preprocess(
+    image: NDArray[np.uint8], reference: NDArray[np.uint8] | None, input_mode: str, hw: Sequence[int]
+) -> NDArray[np.float32]:
     """The network's input (1, 3, h, w) from a frame and, for ``relative`` models, the
     sensor's no-contact frame."""
     size = (int(hw[1]), int(hw[0]))
@@ -65,7 +72,9 @@ def preprocess(image: NDArray[np.uint8], reference: NDArray[np.uint8] | None, in
         x = (x - MEAN) / STD
     elif input_mode == "relative":
         if reference is None:
-            raise InvalidInputError("this segmenter compares each frame with the sensor's no-contact frame: give the reference (TactileFrame.reference)")
+            raise InvalidInputError(
+                "this segmenter compares each frame with the sensor's no-contact frame: give the reference (TactileFrame.reference)"
+            )
         r = cv2.resize(reference, size, interpolation=cv2.INTER_AREA).astype(np.float32)
         x = np.clip(5.0 * (x - r) / (r + 16.0), -5.0, 5.0)
     else:
@@ -84,15 +93,21 @@ class OnnxSegmenter:
         p = Path(path)
         card = p.with_suffix(".json")
         if not p.is_file() or not card.is_file():
-            raise ModelNotFoundError(f"no model at {p} (with its card {card.name}); create one with `rotipbot train segmentation`")
+            raise ModelNotFoundError(
+                f"no model at {p} (with its card {card.name}); create one with `rotipbot train segmentation`"
+            )
         try:
             import onnxruntime as ort
         except ImportError as exc:  # pragma: no cover
-            raise ModelNotFoundError("onnxruntime is needed to run learned models: pip install onnxruntime") from exc
+            raise ModelNotFoundError(
+                "onnxruntime is needed to run learned models: pip install onnxruntime"
+            ) from exc
         self.card = read_card(card)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
-        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")  # idle threads must not spin: two models and the physics share the cores
+        opts.add_session_config_entry(
+            "session.intra_op.allow_spinning", "0"
+        )  # idle threads must not spin: two models and the physics share the cores
         opts.inter_op_num_threads = 1
         self.session = ort.InferenceSession(str(p), opts, providers=["CPUExecutionProvider"])
         self.input_mode, self.input_hw = _card_input(self.card)
@@ -103,7 +118,9 @@ class OnnxSegmenter:
     def needs_reference(self) -> bool:
         return self.input_mode == "relative"
 
-    def __call__(self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None = None) -> NDArray[np.bool_]:
+    def __call__(
+        self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None = None
+    ) -> NDArray[np.bool_]:
         img = check_image(image, self.shape)
         ref = None if reference is None else check_image(reference, self.shape)
         logits = self.session.run(None, {"image": preprocess(img, ref, self.input_mode, self.input_hw)})[0][0]
@@ -111,21 +128,29 @@ class OnnxSegmenter:
         return cv2.resize(prob, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR) > 0
 
 
-def load_split(folder: Path, input_mode: str, hw: Sequence[int], limit: int | None = None) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+def load_split(
+    folder: Path, input_mode: str, hw: Sequence[int], limit: int | None = None
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """Network inputs of a dataset split and, per low-resolution pixel, the share of it that
     is contact: the boundary the model learns then sits where the full-resolution one does
     (a nearest-neighbour mask moves it by up to a source pixel, and most errors lie within
     a few pixels of the boundary)."""
     images = sorted((folder / "images").glob("*.png"))[:limit]
     if not images:
-        raise RotipbotError(f"no images in {folder / 'images'}: write a dataset with `rotipbot data segmentation` or `rotipbot calibrate presses`")
+        raise RotipbotError(
+            f"no images in {folder / 'images'}: write a dataset with `rotipbot data segmentation` or `rotipbot calibrate presses`"
+        )
     if input_mode == "relative" and not (folder / "references").is_dir():
-        raise RotipbotError(f"{folder} has no references/ (no-contact frames), which a relative model needs; rewrite it with `rotipbot data segmentation`")
+        raise RotipbotError(
+            f"{folder} has no references/ (no-contact frames), which a relative model needs; rewrite it with `rotipbot data segmentation`"
+        )
     h, w = int(hw[0]), int(hw[1])
     xs, ys = [], []
     for p in images:
         img = cv2.imread(str(p))[:, :, ::-1]
-        ref = cv2.imread(str(folder / "references" / p.name))[:, :, ::-1] if input_mode == "relative" else None
+        ref = (
+            cv2.imread(str(folder / "references" / p.name))[:, :, ::-1] if input_mode == "relative" else None
+        )
         m = cv2.imread(str(folder / "masks" / p.name), cv2.IMREAD_GRAYSCALE)
         if m is None or (input_mode == "relative" and ref is None):
             raise RotipbotError(f"{p.name}: its mask or reference is missing in {folder}")
@@ -194,7 +219,9 @@ def train_segmentation(
         init_card = Path(init).with_suffix(".json")
         weights = Path(init).with_suffix(".npz")
         if not init_card.is_file() or not weights.is_file():
-            raise ModelNotFoundError(f"cannot fine-tune {init}: it needs its card ({init_card.name}) and weights ({weights.name})")
+            raise ModelNotFoundError(
+                f"cannot fine-tune {init}: it needs its card ({init_card.name}) and weights ({weights.name})"
+            )
         base = read_card(init_card)
         arch, (input_mode, input_hw) = base["smp"], _card_input(base)
     arch = dict(arch or DEFAULT_ARCH)
@@ -204,11 +231,18 @@ def train_segmentation(
     model = _build(arch)
     if init is not None:
         with np.load(Path(init).with_suffix(".npz")) as w:
-            missing = model.load_state_dict({k: torch.from_numpy(w[k]) for k in w.files}, strict=False).unexpected_keys
+            missing = model.load_state_dict(
+                {k: torch.from_numpy(w[k]) for k in w.files}, strict=False
+            ).unexpected_keys
         if missing:
             raise ModelNotFoundError(f"{init}: weights {missing[:3]} do not fit {arch}")
     if optimizer == "sgd-paper":
-        opt = torch.optim.SGD(model.parameters(), lr=lr or PAPER_SGD["lr"], momentum=PAPER_SGD["momentum"], weight_decay=PAPER_SGD["weight_decay"])
+        opt = torch.optim.SGD(
+            model.parameters(),
+            lr=lr or PAPER_SGD["lr"],
+            momentum=PAPER_SGD["momentum"],
+            weight_decay=PAPER_SGD["weight_decay"],
+        )
     elif optimizer == "adam":
         opt = torch.optim.Adam(model.parameters(), lr=lr or (3e-4 if init is not None else 1e-3))
     else:
@@ -219,7 +253,11 @@ def train_segmentation(
     t0 = time.perf_counter()
     steps = [(e, i) for e in range(epochs) for i in range(0, len(x), batch_size)]
     order = None
-    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, len(steps))) if optimizer == "adam" else None
+    schedule = (
+        torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, len(steps)))
+        if optimizer == "adam"
+        else None
+    )
     model.train()
     if init is not None:
         for m in model.modules():
@@ -244,7 +282,18 @@ def train_segmentation(
     model.eval()
     h, w = int(input_hw[0]), int(input_hw[1])
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(out, lambda p: torch.onnx.export(model, torch.zeros(1, 3, h, w), str(p), input_names=["image"], output_names=["logits"], opset_version=17, dynamo=False))
+    write_atomic(
+        out,
+        lambda p: torch.onnx.export(
+            model,
+            torch.zeros(1, 3, h, w),
+            str(p),
+            input_names=["image"],
+            output_names=["logits"],
+            opset_version=17,
+            dynamo=False,
+        ),
+    )
     probe = torch.from_numpy(x[:1])
     with torch.no_grad():
         ref = model(probe).numpy()
@@ -252,17 +301,37 @@ def train_segmentation(
     write_atomic(out.with_suffix(".npz"), lambda p: np.savez_compressed(p, **used))
     import onnxruntime as ort
 
-    got = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).run(None, {"image": probe.numpy()})[0]
+    got = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).run(
+        None, {"image": probe.numpy()}
+    )[0]
     card = {
         "onnx_max_abs_diff": float(np.abs(ref - got).max()),  # the exported graph computes what torch does
-        "architecture": arch["arch"], "encoder": arch["encoder_name"], "smp": arch, "encoder_weights": None,
-        "input": input_mode, "input_hw": [h, w], "image_shape": [480, 640], "classes": ["background", "contact"],
-        "normalisation": "5 (I - R) / (R + 16), R the no-contact frame" if input_mode == "relative" else "ImageNet mean/std on RGB 0-255",
-        "optimizer": optimizer, "lr": opt.param_groups[0]["initial_lr"] if schedule is not None else opt.param_groups[0]["lr"],
-        "schedule": "cosine" if schedule is not None else "constant", "epochs": epochs,
-        "batch_size": batch_size, "targets": "soft (area coverage)", "seed": seed, "train_images": len(x), "train_seconds": train_s,
-        "loss_first": losses[0] if losses else None, "loss_last": losses[-1] if losses else None, "data": str(data),
-        "init": None if init is None else {"model": str(init), "trained_on": base.get("data") if base else None, "batch_norm": "frozen"},
+        "architecture": arch["arch"],
+        "encoder": arch["encoder_name"],
+        "smp": arch,
+        "encoder_weights": None,
+        "input": input_mode,
+        "input_hw": [h, w],
+        "image_shape": [480, 640],
+        "classes": ["background", "contact"],
+        "normalisation": "5 (I - R) / (R + 16), R the no-contact frame"
+        if input_mode == "relative"
+        else "ImageNet mean/std on RGB 0-255",
+        "optimizer": optimizer,
+        "lr": opt.param_groups[0]["initial_lr"] if schedule is not None else opt.param_groups[0]["lr"],
+        "schedule": "cosine" if schedule is not None else "constant",
+        "epochs": epochs,
+        "batch_size": batch_size,
+        "targets": "soft (area coverage)",
+        "seed": seed,
+        "train_images": len(x),
+        "train_seconds": train_s,
+        "loss_first": losses[0] if losses else None,
+        "loss_last": losses[-1] if losses else None,
+        "data": str(data),
+        "init": None
+        if init is None
+        else {"model": str(init), "trained_on": base.get("data") if base else None, "batch_norm": "frozen"},
         "weights": out.with_suffix(".npz").name,
     }
     write_json(out.with_suffix(".json"), card)

@@ -42,16 +42,23 @@ MAX_CONTACT_SHARE = 0.5  # of the image: a RoTip's contact patch is far smaller
 MAX_MEDIAN_CHANGE = 0.25  # median relative change against the reference: most of the membrane does not touch
 
 
-def plausibility(image: NDArray[np.uint8], reference: NDArray[np.uint8] | None, contact: NDArray[np.bool_]) -> str | None:
+def plausibility(
+    image: NDArray[np.uint8], reference: NDArray[np.uint8] | None, contact: NDArray[np.bool_]
+) -> str | None:
     """Why a frame and its segmented contact are unlike a tactile frame, or None."""
     share = float(contact.mean())
     if share > MAX_CONTACT_SHARE:
-        return f"contact segmented over {share:.0%} of the image (at most {MAX_CONTACT_SHARE:.0%} is plausible)"
+        return (
+            f"contact segmented over {share:.0%} of the image (at most {MAX_CONTACT_SHARE:.0%} is plausible)"
+        )
     if reference is not None:
         a, r = image[::8, ::8].astype(np.float32), reference[::8, ::8].astype(np.float32)
         change = float(np.median(np.abs(a - r) / (r + 16.0)))
         if change > MAX_MEDIAN_CHANGE:
-            return f"the frame differs from the sensor's no-contact frame almost everywhere (median change {change:.0%}): lighting, exposure or the reference is wrong"
+            return (
+                f"the frame differs from the sensor's no-contact frame almost everywhere (median change "
+                f"{change:.0%}): lighting, exposure or the reference is wrong"
+            )
     return None
 
 
@@ -62,10 +69,14 @@ class LearnedPerception:
     name = "learned"
     loses_edges = True
 
-    def __init__(self, segmenter: str | os.PathLike[str] | None = None, detector: str | os.PathLike[str] | None = None) -> None:
+    def __init__(
+        self, segmenter: str | os.PathLike[str] | None = None, detector: str | os.PathLike[str] | None = None
+    ) -> None:
         seg = segmenter if segmenter is not None else shipped_model()
         if seg is None:
-            raise ModelNotFoundError("no contact-segmentation model shipped: create one with `rotipbot train segmentation`")
+            raise ModelNotFoundError(
+                "no contact-segmentation model shipped: create one with `rotipbot train segmentation`"
+            )
         self.segmenter = OnnxSegmenter(seg)
         self.detector = OnnxEdgeDetector(detector)
 

@@ -53,7 +53,11 @@ def fit_plane_ransac(
     n = len(p)
     if n < max(3, min_inliers):
         raise PlaneFitError(f"need at least {max(3, min_inliers)} points for a robust plane, got {n}")
-    idx = np.stack([rng.choice(n, size=3, replace=False) for _ in range(iterations)]) if n < 16 else rng.integers(0, n, size=(iterations, 3))
+    idx = (
+        np.stack([rng.choice(n, size=3, replace=False) for _ in range(iterations)])
+        if n < 16
+        else rng.integers(0, n, size=(iterations, 3))
+    )
     a, b, c = p[idx[:, 0]], p[idx[:, 1]], p[idx[:, 2]]
     normals = np.cross(b - a, c - a)
     norms = np.linalg.norm(normals, axis=1)
@@ -66,7 +70,9 @@ def fit_plane_ransac(
     inliers = dist[:, int(np.argmin(cost))] < threshold
     for _ in range(2):  # refit, then re-select inliers against the refined plane
         if inliers.sum() < min_inliers:
-            raise PlaneFitError(f"only {int(inliers.sum())} of {n} points agree on a plane (need {min_inliers})")
+            raise PlaneFitError(
+                f"only {int(inliers.sum())} of {n} points agree on a plane (need {min_inliers})"
+            )
         normal, centroid = fit_plane_lstsq(p[inliers])
         inliers = np.abs((p - centroid) @ normal) < threshold
     normal, centroid = fit_plane_lstsq(p[inliers])

@@ -24,7 +24,9 @@ def check_image(image: NDArray, shape: tuple[int, int]) -> NDArray[np.uint8]:
     if img.ndim != 3 or img.shape[2] != 3:
         raise InvalidInputError(f"tactile image must be HxWx3 (RGB), got shape {img.shape}")
     if img.shape[:2] != shape:
-        raise InvalidInputError(f"tactile image must be {shape[0]}x{shape[1]}, got {img.shape[0]}x{img.shape[1]}")
+        raise InvalidInputError(
+            f"tactile image must be {shape[0]}x{shape[1]}, got {img.shape[0]}x{img.shape[1]}"
+        )
     return img
 
 
@@ -40,7 +42,10 @@ class ClassicalSegmenter:
             raise InvalidInputError("the classical segmenter needs the sensor's no-contact frame (reference)")
         ref = check_image(reference, np.shape(reference)[:2])
         img = check_image(image, ref.shape[:2])
-        diff = np.abs(cv2.GaussianBlur(img.astype(np.int16), (5, 5), 0) - cv2.GaussianBlur(ref.astype(np.int16), (5, 5), 0)).sum(axis=2)
+        diff = np.abs(
+            cv2.GaussianBlur(img.astype(np.int16), (5, 5), 0)
+            - cv2.GaussianBlur(ref.astype(np.int16), (5, 5), 0)
+        ).sum(axis=2)
         m = (diff > self.threshold).astype(np.uint8)
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9)))
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)))

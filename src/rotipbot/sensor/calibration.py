@@ -61,7 +61,9 @@ def _get(doc: dict[str, Any], key: str, kind: type | tuple[type, ...], where: st
         raise CalibrationError(f"{where}: missing key '{key}'")
     val = doc[key]
     if isinstance(val, bool) or not isinstance(val, kind):
-        raise CalibrationError(f"{where}: '{key}' must be {getattr(kind, '__name__', kind)}, got {type(val).__name__}")
+        raise CalibrationError(
+            f"{where}: '{key}' must be {getattr(kind, '__name__', kind)}, got {type(val).__name__}"
+        )
     return val
 
 
@@ -81,7 +83,9 @@ def from_dict(doc: Any, where: str = "calibration") -> RoTipModel:
     if doc.get("format") != FORMAT:
         raise CalibrationError(f"{where}: 'format' must be '{FORMAT}', got {doc.get('format')!r}")
     if doc.get("version") != VERSION:
-        raise CalibrationError(f"{where}: unsupported version {doc.get('version')!r} (this rotipbot reads {VERSION})")
+        raise CalibrationError(
+            f"{where}: unsupported version {doc.get('version')!r} (this rotipbot reads {VERSION})"
+        )
     img = _get(doc, "image", dict, where)
     intr = _get(doc, "intrinsics", dict, where)
     mem = _get(doc, "membrane", dict, where)
@@ -93,7 +97,9 @@ def from_dict(doc: Any, where: str = "calibration") -> RoTipModel:
         cy=float(_get(intr, "cy", num, f"{where}.intrinsics")),
         width=_get(img, "width", int, f"{where}.image"),
         height=_get(img, "height", int, f"{where}.image"),
-        distortion=_numbers(intr, "distortion", f"{where}.intrinsics") if "distortion" in intr else (0.0,) * 5,
+        distortion=_numbers(intr, "distortion", f"{where}.intrinsics")
+        if "distortion" in intr
+        else (0.0,) * 5,
     )
     membrane = Membrane(
         radius=float(_get(mem, "radius", num, f"{where}.membrane")),
@@ -109,24 +115,37 @@ def check_plausible(model: RoTipModel, where: str = "calibration") -> None:
     """Values a real RoTip can have, and a back-projection that projects back onto its
     pixels: a file can be well-formed and still describe no sensor."""
     i, m = model.intrinsics, model.membrane
-    for key, v, lo, hi in (("intrinsics.fx", i.fx, 0.05 * i.width, 20 * i.width), ("intrinsics.fy", i.fy, 0.05 * i.height, 20 * i.height),
-                           ("intrinsics.cx", i.cx, 0.0, i.width), ("intrinsics.cy", i.cy, 0.0, i.height),
-                           ("membrane.radius", m.radius, 0.001, 0.1), ("membrane.cylinder_length", m.cylinder_length, 0.0, 0.2),
-                           ("membrane.offset[2]", m.offset[2], 0.0, 0.2), ("image.width", i.width, 16, 8192), ("image.height", i.height, 16, 8192)):
+    for key, v, lo, hi in (
+        ("intrinsics.fx", i.fx, 0.05 * i.width, 20 * i.width),
+        ("intrinsics.fy", i.fy, 0.05 * i.height, 20 * i.height),
+        ("intrinsics.cx", i.cx, 0.0, i.width),
+        ("intrinsics.cy", i.cy, 0.0, i.height),
+        ("membrane.radius", m.radius, 0.001, 0.1),
+        ("membrane.cylinder_length", m.cylinder_length, 0.0, 0.2),
+        ("membrane.offset[2]", m.offset[2], 0.0, 0.2),
+        ("image.width", i.width, 16, 8192),
+        ("image.height", i.height, 16, 8192),
+    ):
         if not lo <= v <= hi:
             raise CalibrationError(f"{where}: {key} = {v:.6g} is implausible (expected {lo:.6g}..{hi:.6g})")
     if any(abs(d) > 50.0 for d in i.distortion):
-        raise CalibrationError(f"{where}: intrinsics.distortion {list(i.distortion)} is implausible (|coefficient| <= 50)")
+        raise CalibrationError(
+            f"{where}: intrinsics.distortion {list(i.distortion)} is implausible (|coefficient| <= 50)"
+        )
     u, v = np.meshgrid(np.linspace(0, i.width - 1, 17), np.linspace(0, i.height - 1, 13))
     px = np.column_stack([u.ravel(), v.ravel()])
     bp = model.backproject(px)
     if bp.valid.mean() < 0.1:
-        raise CalibrationError(f"{where}: only {bp.valid.mean():.0%} of the pixels see the membrane; the intrinsics or membrane are wrong")
+        raise CalibrationError(
+            f"{where}: only {bp.valid.mean():.0%} of the pixels see the membrane; the intrinsics or membrane are wrong"
+        )
     with np.errstate(all="ignore"):
         back = model.project(bp.points[bp.valid])
     err = np.linalg.norm(back - px[bp.valid], axis=1)
     if not np.all(np.isfinite(err)) or err.max() > 0.5:
-        raise CalibrationError(f"{where}: back-projected pixels do not project back (worst {np.nanmax(err):.3g} px); the distortion is not invertible here")
+        raise CalibrationError(
+            f"{where}: back-projected pixels do not project back (worst {np.nanmax(err):.3g} px); the distortion is not invertible here"
+        )
 
 
 def to_dict(model: RoTipModel, notes: str = "") -> dict[str, Any]:

@@ -39,7 +39,9 @@ class Intrinsics:
         if self.width <= 0 or self.height <= 0:
             raise CalibrationError(f"image size must be positive, got {self.width}x{self.height}")
         if len(self.distortion) not in (4, 5, 8, 12, 14):
-            raise CalibrationError(f"distortion needs 4, 5, 8, 12 or 14 coefficients, got {len(self.distortion)}")
+            raise CalibrationError(
+                f"distortion needs 4, 5, 8, 12 or 14 coefficients, got {len(self.distortion)}"
+            )
 
     @property
     def K(self) -> NDArray[np.float64]:
@@ -52,7 +54,9 @@ class Intrinsics:
     def normalise(self, pixels: NDArray[np.float64]) -> NDArray[np.float64]:
         """Pixels (N, 2) -> normalised image coordinates (x_i, y_i) (paper's K^-1 step)."""
         if self.distorted:
-            return cv2.undistortPoints(pixels.reshape(-1, 1, 2), self.K, np.array(self.distortion)).reshape(-1, 2)
+            return cv2.undistortPoints(pixels.reshape(-1, 1, 2), self.K, np.array(self.distortion)).reshape(
+                -1, 2
+            )
         return np.column_stack([(pixels[:, 0] - self.cx) / self.fx, (pixels[:, 1] - self.cy) / self.fy])
 
     def denormalise(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -80,7 +84,9 @@ class Membrane:
             raise CalibrationError("membrane radius and cylinder_length must be positive")
         ox, oy, oz = self.offset
         if ox * ox + oy * oy >= self.radius**2:
-            raise CalibrationError(f"camera must sit inside the membrane: |(ox, oy)| = {np.hypot(ox, oy):.4g} m >= r")
+            raise CalibrationError(
+                f"camera must sit inside the membrane: |(ox, oy)| = {np.hypot(ox, oy):.4g} m >= r"
+            )
         if oz <= 0:
             raise CalibrationError(f"oz must be positive (hemisphere in front of the camera), got {oz}")
 
@@ -147,7 +153,11 @@ class RoTipModel:
         valid = on_sphere | (k_cyl >= oz - self.membrane.cylinder_length)
         pts = d * k[:, None]
         o = self.membrane.centre
-        normals = np.where(on_sphere[:, None], (pts - o) / r, np.column_stack([pts[:, 0] - ox, pts[:, 1] - oy, np.zeros(len(pts))]) / r)
+        normals = np.where(
+            on_sphere[:, None],
+            (pts - o) / r,
+            np.column_stack([pts[:, 0] - ox, pts[:, 1] - oy, np.zeros(len(pts))]) / r,
+        )
         pts[~valid] = np.nan
         normals[~valid] = np.nan
         return Backprojection(points=pts, normals=normals, valid=valid, on_hemisphere=on_sphere & valid)

@@ -56,7 +56,9 @@ class MaskImperfections:
     occlusion: tuple[float, float] = (0.0, 0.2)  # fraction of the contact cut away by a straight edge
 
 
-def perturb_mask(mask: NDArray[np.bool_], rng: np.random.Generator, imp: MaskImperfections = MaskImperfections()) -> NDArray[np.bool_]:
+def perturb_mask(
+    mask: NDArray[np.bool_], rng: np.random.Generator, imp: MaskImperfections = MaskImperfections()
+) -> NDArray[np.bool_]:
     """A realistic segmentation of ``mask``: jittered boundary, spurious blobs, partial occlusion."""
     h, w = mask.shape
     out = mask.astype(np.uint8)
@@ -65,7 +67,9 @@ def perturb_mask(mask: NDArray[np.bool_], rng: np.random.Generator, imp: MaskImp
         dx = cv2.resize(coarse[0], (w, h), interpolation=cv2.INTER_CUBIC)
         dy = cv2.resize(coarse[1], (w, h), interpolation=cv2.INTER_CUBIC)
         gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-        out = cv2.remap(out, gx + dx, gy + dy, interpolation=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+        out = cv2.remap(
+            out, gx + dx, gy + dy, interpolation=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
+        )
     lo, hi = imp.occlusion
     frac = rng.uniform(lo, hi)
     ys, xs = np.nonzero(out)
@@ -99,13 +103,17 @@ def checkerboard_view(
     cols, rows = pattern[0] + 1, pattern[1] + 1
     tex = ((np.add.outer(np.arange(rows), np.arange(cols)) % 2) * 255).astype(np.uint8)
     tex = np.kron(tex, np.ones((px_per_square, px_per_square), np.uint8))
-    tex = cv2.copyMakeBorder(tex, px_per_square, px_per_square, px_per_square, px_per_square, cv2.BORDER_CONSTANT, value=255)
+    tex = cv2.copyMakeBorder(
+        tex, px_per_square, px_per_square, px_per_square, px_per_square, cv2.BORDER_CONSTANT, value=255
+    )
     s = square / px_per_square  # metres per texture pixel
     offset = 2 * px_per_square  # texture pixel of the first inner corner
     A = np.array([[s, 0, -(offset - 0.5) * s], [0, s, -(offset - 0.5) * s], [0, 0, 1]])
     H = model.intrinsics.K @ np.column_stack([T[:3, 0], T[:3, 1], T[:3, 3]]) @ A
     h, w = model.image_shape
-    img = cv2.warpPerspective(tex, H, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=128)
+    img = cv2.warpPerspective(
+        tex, H, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=128
+    )
     return img
 
 
@@ -129,17 +137,26 @@ def calibration_set(
     views = []
     centre = np.array([(CHECKER_PATTERN[0] - 1) * square / 2, (CHECKER_PATTERN[1] - 1) * square / 2, 0.0])
     for _ in range(n_views):
-        R = rotation_about("x", rng.uniform(-0.5, 0.5)) @ rotation_about("y", rng.uniform(-0.5, 0.5)) @ rotation_about("z", rng.uniform(-0.3, 0.3))
-        p = np.array([rng.uniform(-0.008, 0.008), rng.uniform(-0.006, 0.006), rng.uniform(0.024, 0.034)]) - R @ centre
+        R = (
+            rotation_about("x", rng.uniform(-0.5, 0.5))
+            @ rotation_about("y", rng.uniform(-0.5, 0.5))
+            @ rotation_about("z", rng.uniform(-0.3, 0.3))
+        )
+        p = (
+            np.array([rng.uniform(-0.008, 0.008), rng.uniform(-0.006, 0.006), rng.uniform(0.024, 0.034)])
+            - R @ centre
+        )
         views.append(checkerboard_view(truth, se3.make(R, p), CHECKER_PATTERN, square))
-    vertical = [perturb_mask(plane_press_mask(truth, [0.0, 0.0, -1.0], d), rng, imperfections) for d in (0.001, 0.0015, 0.002)]
+    vertical = [
+        perturb_mask(plane_press_mask(truth, [0.0, 0.0, -1.0], d), rng, imperfections)
+        for d in (0.001, 0.0015, 0.002)
+    ]
     tilted = []
     for axis in ("x", "y"):
         for sign in (1.0, -1.0):
             n = rotation_about(axis, sign * np.pi / 4) @ np.array([0.0, 0.0, -1.0])
             tilted.append((perturb_mask(plane_press_mask(truth, n, 0.002), rng, imperfections), n))
     return CalibrationSet(views, vertical, tilted)
-
 
 
 def write_calibration_set(cs: CalibrationSet, truth: RoTipModel, out: Path) -> Path:

@@ -37,8 +37,8 @@ from numpy.typing import NDArray
 
 from rotipbot.exceptions import InvalidInputError, RotipbotError
 from rotipbot.geometry import rotation_about, se3
-from rotipbot.sensor.calibration import load_calibration
 from rotipbot.materials import Material, get_material
+from rotipbot.sensor.calibration import load_calibration
 
 MAX_SHEETS = 15  # what the stand holds
 TIP_VARIANTS = ("rotip", "rigid", "tacrot")
@@ -49,7 +49,9 @@ STAND_ORIGIN = np.array([0.45, 0.0, 0.0])
 CAMERA_OFFSET = np.array([0.0, 0.07, -0.1])  # RGB-D optical centre in E: translation only (paper Sec. III-B)
 MARKER_SIZE = 0.030  # m, the printed square with its white margin
 MARKER_LENGTH = 0.0225  # m, its black square (what ArUco measures)
-MARKER_POS_S = np.array([0.035, 0.0, 0.0])  # ArUco centre on the top sheet, corner frame  # corner of the stack in the world (UR5e base at the origin)
+MARKER_POS_S = np.array(
+    [0.035, 0.0, 0.0]
+)  # ArUco centre on the top sheet, corner frame  # corner of the stack in the world (UR5e base at the origin)
 GRIPPER_MASS = 0.925  # kg, Robotiq 2F-85
 GRIP_FORCE_RANGE = (20.0, 235.0)  # N, Robotiq 2F-85
 GRIP_FORCE_DEFAULT = 40.0
@@ -66,6 +68,8 @@ def _q_of_width(width: float, tip_radius: float) -> float:
 def _width_of_q(q: float, tip_radius: float) -> float:
     """Inverse of ``_q_of_width``."""
     return TIP_AXIS_SPACING - 2 * q - 2 * tip_radius
+
+
 TIP_MASS = 0.06  # kg per RoTip finger body
 ROLL_ARMATURE = 1e-4  # kg m^2: motor + gearbox inertia reflected to the tip (a light rotor makes the servo chatter and the tip creep)
 
@@ -82,7 +86,9 @@ class TipSpec:
 
     def __post_init__(self) -> None:
         if self.variant not in TIP_VARIANTS:
-            raise InvalidInputError(f"unknown tip variant '{self.variant}' (known: {', '.join(TIP_VARIANTS)})")
+            raise InvalidInputError(
+                f"unknown tip variant '{self.variant}' (known: {', '.join(TIP_VARIANTS)})"
+            )
 
     @property
     def friction(self) -> float | None:
@@ -115,18 +121,29 @@ class CellConfig:
     def __post_init__(self) -> None:
         get_material(self.material)
         if not 1 <= self.n_sheets <= MAX_SHEETS:
-            raise InvalidInputError(f"n_sheets must be 1..{MAX_SHEETS} (what the stand holds), got {self.n_sheets}")
+            raise InvalidInputError(
+                f"n_sheets must be 1..{MAX_SHEETS} (what the stand holds), got {self.n_sheets}"
+            )
         if self.stand_tilt_deg < 0 or self.stand_tilt_deg > 75:
             raise InvalidInputError(f"stand_tilt_deg must be in [0, 75], got {self.stand_tilt_deg}")
         if self.location not in LOCATIONS:
             raise InvalidInputError(f"unknown location '{self.location}' (known: {', '.join(LOCATIONS)})")
         if self.deformable is not None and self.deformable < 1:
             raise InvalidInputError("deformable must be >= 1 or None")
-        for name, lo, hi in (("timestep", 1e-5, 0.01), ("segment", 1e-3, 0.05), ("strip_length", 0.02, 0.5), ("bending_halfwidth", 0.005, 0.3), ("mass_scale", 1.0, 1e6), ("placement_noise", 0.0, 0.02)):
+        for name, lo, hi in (
+            ("timestep", 1e-5, 0.01),
+            ("segment", 1e-3, 0.05),
+            ("strip_length", 0.02, 0.5),
+            ("bending_halfwidth", 0.005, 0.3),
+            ("mass_scale", 1.0, 1e6),
+            ("placement_noise", 0.0, 0.02),
+        ):
             v = getattr(self, name)
             if not (np.isfinite(v) and lo <= v <= hi):
                 raise InvalidInputError(f"{name} must be in [{lo}, {hi}], got {v}")
-        if self.stand_friction is not None and not (np.isfinite(self.stand_friction) and 0.0 <= self.stand_friction <= 5.0):
+        if self.stand_friction is not None and not (
+            np.isfinite(self.stand_friction) and 0.0 <= self.stand_friction <= 5.0
+        ):
             raise InvalidInputError(f"stand_friction must be in [0, 5] or None, got {self.stand_friction}")
 
 
@@ -135,7 +152,9 @@ def strip_start(location: str, length: float) -> float:
     return -length / 2 if location == "centre" else 0.0
 
 
-def width_profile(location: str, x: NDArray[np.float64] | float, halfwidth: float, seg: float) -> NDArray[np.float64]:
+def width_profile(
+    location: str, x: NDArray[np.float64] | float, halfwidth: float, seg: float
+) -> NDArray[np.float64]:
     """Width w(x) of sheet that bends with the strip (Appendix B, Fig. 19).
 
     Corner along the bisector: the corner's chord 2x; corner along an edge: one side of the
@@ -176,7 +195,11 @@ def _marker_mesh(name: str, a: float, b: float) -> str:
     w, half, t = b - a, MARKER_SIZE / 2, 1e-5
     corners = [(x, y) for x in (-w / 2, w / 2) for y in (-half, half)]
     vertex = " ".join(f"{x:.9g} {y:.9g} {z:.9g}" for z in (-t / 2, t / 2) for x, y in corners)
-    uv = " ".join(f"{(a + w / 2 + x) / MARKER_SIZE:.9g} {(half - y) / MARKER_SIZE:.9g}" for _z in (0, 1) for x, y in corners)
+    uv = " ".join(
+        f"{(a + w / 2 + x) / MARKER_SIZE:.9g} {(half - y) / MARKER_SIZE:.9g}"
+        for _z in (0, 1)
+        for x, y in corners
+    )
     # vertices: bottom 0-3, top 4-7, each (x-, y-), (x-, y+), (x+, y-), (x+, y+)
     face = "0 1 3 0 3 2 4 6 7 4 7 5 0 2 6 0 6 4 1 5 7 1 7 3 0 4 5 0 5 1 2 3 7 2 7 6"
     return f'<mesh name="{name}" vertex="{vertex}" texcoord="{uv}" face="{face}"/>'
@@ -204,7 +227,9 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
     x0 = strip_start(cfg.location, cfg.strip_length)
     xs = x0 + seg * np.arange(nseg)
     widths = width_profile(cfg.location, xs + seg / 2, cfg.bending_halfwidth, seg)
-    origin = STAND_ORIGIN + np.array([rng.normal(0, cfg.placement_noise), rng.normal(0, cfg.placement_noise), 0.0])
+    origin = STAND_ORIGIN + np.array(
+        [rng.normal(0, cfg.placement_noise), rng.normal(0, cfg.placement_noise), 0.0]
+    )
     R_WS = rotation_about("x", math.radians(cfg.stand_tilt_deg))
     ms = cfg.mass_scale
     gc = 1.0 - 1.0 / ms
@@ -218,26 +243,38 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
         ct = (1 << i) if active else 0
         ca = ((1 << (i - 1)) if i > 0 else 0) | ((1 << (i + 1)) if i < N - 1 else 0) | _BLOCK if active else 0
         z = (i + 0.5) * h
-        parts = [f'<body name="sheet{i}_0" pos="{xs[0]:.9g} 0 {z:.9g}" gravcomp="{gc if active else 1.0}">'
-                 f'<joint name="sheet{i}_x" type="slide" axis="1 0 0"/><joint name="sheet{i}_z" type="slide" axis="0 0 1"/>'
-                 f'<joint name="sheet{i}_r0" type="hinge" axis="0 1 0"/>']
+        parts = [
+            f'<body name="sheet{i}_0" pos="{xs[0]:.9g} 0 {z:.9g}" gravcomp="{gc if active else 1.0}">'
+            f'<joint name="sheet{i}_x" type="slide" axis="1 0 0"/><joint name="sheet{i}_z" type="slide" axis="0 0 1"/>'
+            f'<joint name="sheet{i}_r0" type="hinge" axis="0 1 0"/>'
+        ]
         for j in range(nseg):
             if j > 0:
                 k = mat.bending_rigidity * widths[j] / seg
-                parts.append(f'<body name="sheet{i}_{j}" pos="{seg:.9g} 0 0" gravcomp="{gc if active else 1.0}">'
-                             f'<joint name="sheet{i}_r{j}" type="hinge" axis="0 1 0" stiffness="{k:.6g}" damping="{k * 0.02:.6g}"/>')
+                parts.append(
+                    f'<body name="sheet{i}_{j}" pos="{seg:.9g} 0 0" gravcomp="{gc if active else 1.0}">'
+                    f'<joint name="sheet{i}_r{j}" type="hinge" axis="0 1 0" stiffness="{k:.6g}" damping="{k * 0.02:.6g}"/>'
+                )
             mass = mat.grammage * widths[j] * seg * ms
-            parts.append(f'<geom name="sheet{i}_c{j}" type="capsule" fromto="0 0 0 {seg:.9g} 0 0" size="{h / 2:.9g}" mass="{mass:.6g}" '
-                         f'contype="{ct}" conaffinity="{ca}" friction="{mat.mu_sheet}" group="3"/>')
-            parts.append(f'<geom name="sheet{i}_v{j}" type="box" pos="{seg / 2:.9g} 0 0" size="{seg / 2:.9g} {widths[j] / 2:.9g} {h / 2:.9g}" '
-                         f'contype="0" conaffinity="0" mass="0" rgba="{_fmt(mat.colour)} 1" group="1"/>')
+            parts.append(
+                f'<geom name="sheet{i}_c{j}" type="capsule" fromto="0 0 0 {seg:.9g} 0 0" size="{h / 2:.9g}" mass="{mass:.6g}" '
+                f'contype="{ct}" conaffinity="{ca}" friction="{mat.mu_sheet}" group="3"/>'
+            )
+            parts.append(
+                f'<geom name="sheet{i}_v{j}" type="box" pos="{seg / 2:.9g} 0 0" size="{seg / 2:.9g} {widths[j] / 2:.9g} {h / 2:.9g}" '
+                f'contype="0" conaffinity="0" mass="0" rgba="{_fmt(mat.colour)} 1" group="1"/>'
+            )
             if i == N - 1:
                 for k, (a, b) in enumerate(marker):
                     if xs[j] <= marker_x0 + (a + b) / 2 < xs[j] + seg:
-                        parts.append(f'<geom name="marker{k}" type="mesh" mesh="marker{k}" pos="{marker_x0 + (a + b) / 2 - xs[j]:.9g} 0 {h / 2 + 2e-4:.9g}" '
-                                     'material="aruco" contype="0" conaffinity="0" mass="0" group="1"/>')
+                        parts.append(
+                            f'<geom name="marker{k}" type="mesh" mesh="marker{k}" pos="{marker_x0 + (a + b) / 2 - xs[j]:.9g} 0 {h / 2 + 2e-4:.9g}" '
+                            'material="aruco" contype="0" conaffinity="0" mass="0" group="1"/>'
+                        )
                 if marker and xs[j] <= MARKER_POS_S[0] < xs[j] + seg:
-                    parts.append(f'<site name="marker" pos="{MARKER_POS_S[0] - xs[j]:.9g} 0 {h / 2 + 2e-4:.9g}" group="5" rgba="0 0 0 0"/>')
+                    parts.append(
+                        f'<site name="marker" pos="{MARKER_POS_S[0] - xs[j]:.9g} 0 {h / 2 + 2e-4:.9g}" group="5" rgba="0 0 0 0"/>'
+                    )
         parts.append("</body>" * nseg)
         return "".join(parts)
 
@@ -252,7 +289,11 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
             f'<joint name="{name}_comp{ax}" type="slide" axis="{axis}" stiffness="{k}" damping="{b}" range="{-rng_} {rng_}"/>'
             for ax, axis in (("x", "1 0 0"), ("y", "0 1 0"), ("z", "0 0 1"))
         )
-        lim = f'limited="true" range="{-tip.roll_limit:.6g} {tip.roll_limit:.6g}"' if tip.roll_limit else 'limited="false"'
+        lim = (
+            f'limited="true" range="{-tip.roll_limit:.6g} {tip.roll_limit:.6g}"'
+            if tip.roll_limit
+            else 'limited="false"'
+        )
         return (
             f'<body name="finger_{name}" pos="{x:.6g} 0 0"><joint name="{name}_slide" type="slide" axis="1 0 0" damping="50"/>'
             f'<geom type="box" pos="0 0 {-cyl - 0.02:.6g}" size="0.012 0.011 0.02" mass="0.05" contype="0" conaffinity="0" rgba="0.2 0.2 0.22 1"/>'
@@ -339,10 +380,14 @@ class SimCell:
         m = self.model
         self.n_seg = len(self.layout.segment_x0)
         N = cfg.n_sheets
-        self._capsules = np.array([[m.geom(f"sheet{i}_c{j}").id for j in range(self.n_seg)] for i in range(N)])
+        self._capsules = np.array(
+            [[m.geom(f"sheet{i}_c{j}").id for j in range(self.n_seg)] for i in range(N)]
+        )
         self._bodies = np.array([[m.body(f"sheet{i}_{j}").id for j in range(self.n_seg)] for i in range(N)])
         self._block = m.geom("block").id
-        self.marker_geoms = [g for g in range(m.ngeom) if m.geom(g).name.startswith("marker")]  # the printed marker's pieces
+        self.marker_geoms = [
+            g for g in range(m.ngeom) if m.geom(g).name.startswith("marker")
+        ]  # the printed marker's pieces
         self.tip_geom = {n: m.geom(f"tip_{n}").id for n in ("active", "passive")}
         self.roll_joint = {n: m.joint(f"{n}_roll").id for n in ("active", "passive")}
         self.roll_actuator = {n: m.actuator(f"roll_{n}").id for n in ("active", "passive")}
@@ -381,7 +426,9 @@ class SimCell:
         """T_W^E of the (kinematic) end-effector."""
         R = np.zeros(9)
         mujoco.mju_quat2Mat(R, self.data.mocap_quat[self.mocap])
-        T = np.eye(4)  # built directly: a unit quaternion's matrix needs no validation, and this runs every step
+        T = np.eye(
+            4
+        )  # built directly: a unit quaternion's matrix needs no validation, and this runs every step
         T[:3, :3], T[:3, 3] = R.reshape(3, 3), self.data.mocap_pos[self.mocap]
         return T
 

@@ -33,8 +33,6 @@ from rotipbot.hardware.interfaces import (
     WrenchSensor,
 )
 from rotipbot.sensor.synthetic import membrane_map
-from rotipbot.tactile.optics import load_optics
-from rotipbot.tactile.render import TactileRenderer
 from rotipbot.sim.cell import (
     GRIP_FORCE_RANGE,
     GRIP_OVERDRIVE,
@@ -42,6 +40,8 @@ from rotipbot.sim.cell import (
     _q_of_width,
     _width_of_q,
 )
+from rotipbot.tactile.optics import load_optics
+from rotipbot.tactile.render import TactileRenderer
 
 
 class SimClock(Clock):
@@ -121,7 +121,9 @@ class SimArm(_SimDevice, Arm):
         self._check()
         T = transform(T_W_E, "T_W_E")
         if np.linalg.norm(T[:3, 3]) > self.config.reach:
-            raise InvalidPoseError(f"pose at {np.round(T[:3, 3], 3).tolist()} m is beyond the arm's reach of {self.config.reach} m")
+            raise InvalidPoseError(
+                f"pose at {np.round(T[:3, 3], 3).tolist()} m is beyond the arm's reach of {self.config.reach} m"
+            )
         self._target, self._twist_cmd = T, None
         mujoco.mju_mat2Quat(self._target_quat, T[:3, :3].ravel())
 
@@ -149,7 +151,11 @@ class SimArm(_SimDevice, Arm):
 
     def _servo(self, cell: SimCell) -> None:
         dt = cell.model.opt.timestep
-        self._force += dt / (self.config.force_filter_s + dt) * (float(np.linalg.norm(cell.data.sensor("ft_force").data)) - self._force)
+        self._force += (
+            dt
+            / (self.config.force_filter_s + dt)
+            * (float(np.linalg.norm(cell.data.sensor("ft_force").data)) - self._force)
+        )
         if self._force > self.config.force_limit:
             self._stopped = True
         c = self.config
@@ -158,7 +164,10 @@ class SimArm(_SimDevice, Arm):
             desired = np.zeros(6)
         elif e is not None:
             desired = np.zeros(6)
-            for sl, vmax, amax in ((slice(0, 3), c.max_speed, c.max_accel), (slice(3, 6), c.max_angular_speed, c.max_angular_accel)):
+            for sl, vmax, amax in (
+                (slice(0, 3), c.max_speed, c.max_accel),
+                (slice(3, 6), c.max_angular_speed, c.max_angular_accel),
+            ):
                 dist = np.linalg.norm(e[sl])
                 if dist > 1e-12:
                     speed = min(vmax, math.sqrt(2 * amax * dist), dist / dt)
@@ -218,7 +227,9 @@ class SimGripper(_SimDevice, Gripper):
             # first; switching these contacts on while they overlap would kick the sheets apart.
             self.cell.enable_grasp_contacts()
             self._grasping = True
-        self.cell.data.ctrl[self.cell.grip_actuator] = _q_of_width(width - GRIP_OVERDRIVE, self.cell.sensor_model.membrane.radius)
+        self.cell.data.ctrl[self.cell.grip_actuator] = _q_of_width(
+            width - GRIP_OVERDRIVE, self.cell.sensor_model.membrane.radius
+        )
 
 
 class SimTipMotor(_SimDevice, TipMotor):
@@ -239,7 +250,11 @@ class SimTipMotor(_SimDevice, TipMotor):
     def read(self) -> TipMotorState:
         self._require_connected()
         d = self.cell.data
-        return TipMotorState(angle=float(d.qpos[self._jq]), velocity=float(d.qvel[self._jv]), torque=float(d.actuator_force[self._act]))
+        return TipMotorState(
+            angle=float(d.qpos[self._jq]),
+            velocity=float(d.qvel[self._jv]),
+            torque=float(d.actuator_force[self._act]),
+        )
 
     def send_velocity(self, velocity: float) -> None:
         self._require_connected()
@@ -346,7 +361,9 @@ class SimRGBDCamera(_SimDevice, RGBDCamera):
 
     @property
     def K(self) -> NDArray[np.float64]:
-        return np.array([[self.FOCAL, 0, (self.WIDTH - 1) / 2], [0, self.FOCAL, (self.HEIGHT - 1) / 2], [0, 0, 1.0]])
+        return np.array(
+            [[self.FOCAL, 0, (self.WIDTH - 1) / 2], [0, self.FOCAL, (self.HEIGHT - 1) / 2], [0, 0, 1.0]]
+        )
 
     def read(self) -> RGBDFrame:
         self._require_connected()
@@ -405,7 +422,14 @@ class SimTactileSensor(_SimDevice, TactileSensor):
     RATE = 30.0  # Hz
     KEEP = 4  # frames whose truth stays reachable
 
-    def __init__(self, cell: SimCell, finger: str, stride: int = 2, seed: int = 0, smoothing_passes: int = SMOOTHING_PASSES) -> None:
+    def __init__(
+        self,
+        cell: SimCell,
+        finger: str,
+        stride: int = 2,
+        seed: int = 0,
+        smoothing_passes: int = SMOOTHING_PASSES,
+    ) -> None:
         super().__init__(cell)
         self.finger = finger
         self.stride, self.smoothing_passes = stride, smoothing_passes
@@ -422,7 +446,9 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         self._roll_v = m.jnt_dofadr[cell.roll_joint[finger]]
         self._tick = -1
         self._recent: list[tuple[TactileFrame, TactileTruth]] = []
-        self.listeners: list[Callable[[TactileFrame, TactileTruth], None]] = []  # each new frame with its truth (dataset recording)
+        self.listeners: list[
+            Callable[[TactileFrame, TactileTruth], None]
+        ] = []  # each new frame with its truth (dataset recording)
 
     def _undeformed_pose(self) -> NDArray[np.float64]:
         d = self.cell.data
@@ -476,9 +502,17 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         spin_rate = float(cell.data.qvel[self._roll_v])
         image = self.renderer.render(depth, spin_rate=spin_rate, exposure=1.0 / self.RATE, rng=self.rng).image
         T_E_C = se3.inverse(cell.ee_pose()) @ T @ se3.make(p=-cell.sensor_model.membrane.centre)
-        frame = TactileFrame(image=image, timestamp=cell.time, spin=float(cell.data.qpos[self._roll_q]), T_E_C=T_E_C, reference=self.reference)
-        truth = TactileTruth(depth, ids, self.stride, cell.ee_pose()[:3, :3].T @ cell.tip_contact_force(self.finger))
-        self._recent = [*self._recent[-(self.KEEP - 1):], (frame, truth)]
+        frame = TactileFrame(
+            image=image,
+            timestamp=cell.time,
+            spin=float(cell.data.qpos[self._roll_q]),
+            T_E_C=T_E_C,
+            reference=self.reference,
+        )
+        truth = TactileTruth(
+            depth, ids, self.stride, cell.ee_pose()[:3, :3].T @ cell.tip_contact_force(self.finger)
+        )
+        self._recent = [*self._recent[-(self.KEEP - 1) :], (frame, truth)]
         for fn in self.listeners:
             fn(frame, truth)
         return frame

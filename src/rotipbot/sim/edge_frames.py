@@ -38,7 +38,9 @@ class SimEdgeSetConfig:
     seed: int = 0
 
 
-def write_sim_edge_set(out: Path, cfg: SimEdgeSetConfig = SimEdgeSetConfig(), progress: Progress = lambda x: x) -> dict[str, Any]:
+def write_sim_edge_set(
+    out: Path, cfg: SimEdgeSetConfig = SimEdgeSetConfig(), progress: Progress = lambda x: x
+) -> dict[str, Any]:
     """Adds ``sim_*`` frames to the YOLO dataset in ``out`` (split by episode)."""
     rng = np.random.default_rng(cfg.seed)
     jobs = [(m, s, q) for m in cfg.materials for s in cfg.speeds_deg_s for q in range(cfg.episodes)]
@@ -48,7 +50,9 @@ def write_sim_edge_set(out: Path, cfg: SimEdgeSetConfig = SimEdgeSetConfig(), pr
         split = "val" if q < int(round(cfg.episodes * cfg.val_fraction)) else "train"
         touching = 0
 
-        def record(frame: TactileFrame, truth: TactileTruth) -> None:  # runs inside this iteration's episode only
+        def record(
+            frame: TactileFrame, truth: TactileTruth
+        ) -> None:  # runs inside this iteration's episode only
             nonlocal touching
             if not (truth.depth > 1e-5).any():
                 return
@@ -56,13 +60,41 @@ def write_sim_edge_set(out: Path, cfg: SimEdgeSetConfig = SimEdgeSetConfig(), pr
             if touching % cfg.every:
                 return
             h, w = frame.image.shape[:2]
-            mask = cv2.resize((truth.depth > 1e-5).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
+            mask = cv2.resize(
+                (truth.depth > 1e-5).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST
+            ).astype(bool)
             boxes = sheet_boxes(cv2.resize(truth.object_id, (w, h), interpolation=cv2.INTER_NEAREST), mask)
-            write_window(out, split, f"sim_{material}_{int(speed)}_{q:03d}_{touching:04d}", frame.image, boxes, mask, rng, cfg.centre_jitter_px)
+            write_window(
+                out,
+                split,
+                f"sim_{material}_{int(speed)}_{q:03d}_{touching:04d}",
+                frame.image,
+                boxes,
+                mask,
+                rng,
+                cfg.centre_jitter_px,
+            )
             counts[split] += 1
 
         # the oracle runs these episodes: the frames are the sensor's whatever perception counts
-        ep_cfg = EpisodeConfig(material=material, n_sheets=cfg.n_sheets, target=cfg.target, strategy=Strategy(roll_speed_deg_s=speed), perception="oracle", seed=cfg.seed * 1000 + j)
+        ep_cfg = EpisodeConfig(
+            material=material,
+            n_sheets=cfg.n_sheets,
+            target=cfg.target,
+            strategy=Strategy(roll_speed_deg_s=speed),
+            perception="oracle",
+            seed=cfg.seed * 1000 + j,
+        )
         res = run_sim_episode(ep_cfg, on_active_tactile=record)
-        outcomes.append({"material": material, "speed_deg_s": speed, "seed": ep_cfg.seed, "counted": res["counted"], "aborted": res["aborted"]})
-    return write_edge_manifest(out, {"source": "sim", "counts": counts, "config": asdict(cfg), "episodes": outcomes})
+        outcomes.append(
+            {
+                "material": material,
+                "speed_deg_s": speed,
+                "seed": ep_cfg.seed,
+                "counted": res["counted"],
+                "aborted": res["aborted"],
+            }
+        )
+    return write_edge_manifest(
+        out, {"source": "sim", "counts": counts, "config": asdict(cfg), "episodes": outcomes}
+    )

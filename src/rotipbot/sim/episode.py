@@ -16,11 +16,16 @@ from rotipbot.control.baselines import contact_trial, force_contact
 from rotipbot.control.episode import Episode, Strategy, episode_summary
 from rotipbot.exceptions import InvalidInputError
 from rotipbot.geometry import se3
-from rotipbot.hardware.interfaces import RGBDCamera, RGBDFrame, TactileFrame, TactileSensor
+from rotipbot.hardware.interfaces import (
+    RGBDCamera,
+    RGBDFrame,
+    TactileFrame,
+    TactileSensor,
+)
+from rotipbot.materials import get_material
 from rotipbot.perception.pipeline import LearnedPerception, TactilePerception
 from rotipbot.sim.cell import MAX_SHEETS, TIP_VARIANTS, CellConfig, TipSpec
 from rotipbot.sim.devices import SimTactileSensor, TactileTruth
-from rotipbot.materials import get_material
 from rotipbot.sim.oracle import MixedPerception, OraclePerception
 from rotipbot.sim.scenarios import SimRig, camera_view_pose
 
@@ -46,7 +51,9 @@ class EpisodeConfig:
     seed: int = 0
     occlude_marker: bool = False  # fault injection
     stall_tip: bool = False  # fault injection: the active tip's motor stops turning
-    drop_tactile: float = 0.0  # fault injection once pressed: share of tactile frames lost (1.0: the stream dies)
+    drop_tactile: float = (
+        0.0  # fault injection once pressed: share of tactile frames lost (1.0: the stream dies)
+    )
 
     def __post_init__(self) -> None:
         get_material(self.material)  # names the known materials when unknown
@@ -55,7 +62,9 @@ class EpisodeConfig:
         if self.tip not in TIP_VARIANTS:
             raise InvalidInputError(f"tip must be one of {TIP_VARIANTS}, got {self.tip!r}")
         if not 1 <= self.n_sheets <= MAX_SHEETS:
-            raise InvalidInputError(f"n_sheets must be 1-{MAX_SHEETS} (what the stand holds), got {self.n_sheets}")
+            raise InvalidInputError(
+                f"n_sheets must be 1-{MAX_SHEETS} (what the stand holds), got {self.n_sheets}"
+            )
         if not 1 <= self.target <= self.n_sheets:
             raise InvalidInputError(f"target must be 1..n_sheets ({self.n_sheets}), got {self.target}")
         if not 0.0 <= self.drop_tactile <= 1.0:
@@ -120,13 +129,29 @@ class _LoggedCamera(_Wrapped, RGBDCamera):
         return f
 
 
-def build_episode(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None = None) -> tuple[SimRig, Episode, list[NDArray[np.float64]]]:
+def build_episode(
+    cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None = None
+) -> tuple[SimRig, Episode, list[NDArray[np.float64]]]:
     """The simulated cell, the strategy on it with the configured perception, and the
     viewpoints from which it looks for the marker."""
-    cell_cfg = CellConfig(material=cfg.material, n_sheets=cfg.n_sheets, stand_tilt_deg=cfg.stand_tilt_deg, tip=TipSpec(variant=cfg.tip), seed=cfg.seed)
+    cell_cfg = CellConfig(
+        material=cfg.material,
+        n_sheets=cfg.n_sheets,
+        stand_tilt_deg=cfg.stand_tilt_deg,
+        tip=TipSpec(variant=cfg.tip),
+        seed=cfg.seed,
+    )
     rig = SimRig.create(cell_cfg)
     cell = rig.cell
-    ep = Episode(rig, make_perception(cfg.perception, rig), cfg.strategy, cfg.target, on_event, seed=cfg.seed, model=cell.sensor_model)
+    ep = Episode(
+        rig,
+        make_perception(cfg.perception, rig),
+        cfg.strategy,
+        cfg.target,
+        on_event,
+        seed=cfg.seed,
+        model=cell.sensor_model,
+    )
     if cfg.occlude_marker:  # something lies on the marker
         cell.model.geom_matid[cell.marker_geoms] = -1
         cell.model.geom_rgba[cell.marker_geoms] = (0.9, 0.9, 0.9, 1.0)
@@ -137,8 +162,11 @@ def build_episode(cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None]
 
 
 def run_sim_episode(
-    cfg: EpisodeConfig, on_event: Callable[[dict[str, Any]], None] | None = None, keep: bool = False,
-    on_step: Callable[[Any], None] | None = None, log_path: Path | None = None,
+    cfg: EpisodeConfig,
+    on_event: Callable[[dict[str, Any]], None] | None = None,
+    keep: bool = False,
+    on_step: Callable[[Any], None] | None = None,
+    log_path: Path | None = None,
     on_active_tactile: Callable[[TactileFrame, TactileTruth], None] | None = None,
 ) -> dict[str, Any]:
     """Run one episode; returns the outcome scored against the simulator's ground truth
@@ -155,8 +183,13 @@ def run_sim_episode(
         if e["what"] == "pressed":
             n_W = rig.cell.layout.T_W_S[:3, 2]  # the stack's normal: what the press is measured along
             f = [float(rig.cell.tip_contact_force(n) @ n_W) for n in ("active", "passive")]
-            truth["press"] = {"wrist_estimate_N": e["wrist_force"], "tip_estimates_N": e["tip_forces"], "true_tip_forces_N": [round(x, 3) for x in f],
-                              "error_N": round(e["wrist_force"] - sum(f), 3), "tip_errors_N": [round(a - b, 3) for a, b in zip(e["tip_forces"], f)]}
+            truth["press"] = {
+                "wrist_estimate_N": e["wrist_force"],
+                "tip_estimates_N": e["tip_forces"],
+                "true_tip_forces_N": [round(x, 3) for x in f],
+                "error_N": round(e["wrist_force"] - sum(f), 3),
+                "tip_errors_N": [round(a - b, 3) for a, b in zip(e["tip_forces"], f)],
+            }
             for t in rig.tactile.values():
                 if isinstance(t, _FaultyTactile):
                     t.enabled = True
@@ -177,7 +210,10 @@ def run_sim_episode(
         cell.add_hook(episode_logger(mcap, rig))
         rig.camera = _LoggedCamera(rig.camera, mcap, rig.clock)
     if cfg.drop_tactile:
-        rig.tactile = {n: _FaultyTactile(t, cfg.drop_tactile, cfg.seed + k) for k, (n, t) in enumerate(rig.tactile.items())}  # type: ignore[misc]
+        rig.tactile = {
+            n: _FaultyTactile(t, cfg.drop_tactile, cfg.seed + k)
+            for k, (n, t) in enumerate(rig.tactile.items())
+        }  # type: ignore[misc]
     if on_active_tactile is not None:
         cell_sensor(rig, "active").listeners.append(on_active_tactile)
     if on_step is not None:
@@ -197,8 +233,12 @@ def run_sim_episode(
             mcap.close()
     # grasped: the sheets pinched between the fingers when the gripper closed (ground truth);
     # lifting is reported apart (`lifted`): the strip model's lift is not validated
-    result.update(grasped=truth.get("grasped_at_closure", 0), wall_s=time.perf_counter() - wall0, press=truth.get("press"),
-                  fed_at_s=[t - ep.feed_started for t in fed_at] if ep.feed_started is not None else [])
+    result.update(
+        grasped=truth.get("grasped_at_closure", 0),
+        wall_s=time.perf_counter() - wall0,
+        press=truth.get("press"),
+        fed_at_s=[t - ep.feed_started for t in fed_at] if ep.feed_started is not None else [],
+    )
     result = episode_summary(result)
     if keep:
         result["_rig"], result["_log"] = rig, ep.log
@@ -213,9 +253,21 @@ def cell_sensor(rig: SimRig, name: str) -> SimTactileSensor:
     return t.inner if isinstance(t, _FaultyTactile) else t
 
 
-def run_contact_trial(method: str, seed: int, vision_noise_deg: float = 5.0, n_sheets: int = 5, perception: str = DEFAULT_PERCEPTION) -> dict[str, Any]:
+def run_contact_trial(
+    method: str,
+    seed: int,
+    vision_noise_deg: float = 5.0,
+    n_sheets: int = 5,
+    perception: str = DEFAULT_PERCEPTION,
+) -> dict[str, Any]:
     """Table II in the simulated cell (the methods: ``rotipbot.control.baselines``)."""
-    cfg = EpisodeConfig(n_sheets=n_sheets, target=n_sheets, strategy=Strategy(vision_noise_deg=vision_noise_deg, vision_noise_mm=1.0), perception=perception, seed=seed)
+    cfg = EpisodeConfig(
+        n_sheets=n_sheets,
+        target=n_sheets,
+        strategy=Strategy(vision_noise_deg=vision_noise_deg, vision_noise_mm=1.0),
+        perception=perception,
+        seed=seed,
+    )
     rig, ep, views = build_episode(cfg)
     try:
         return {**contact_trial(ep, method, views), "seed": seed}
@@ -227,7 +279,9 @@ def _angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1.0, 1.0))))
 
 
-def plane_by_modality_trial(stand_tilt_deg: float, seed: int, perception: str = DEFAULT_PERCEPTION) -> dict[str, float]:
+def plane_by_modality_trial(
+    stand_tilt_deg: float, seed: int, perception: str = DEFAULT_PERCEPTION
+) -> dict[str, float]:
     """Sec. V-B-1 / Fig. 9: the stack's plane normal from vision (ArUco + depth), from the
     wrist force at first contact, and from the touching tip's tactile frame; errors in deg
     against the simulator's stand normal."""

@@ -18,10 +18,44 @@ from scipy.spatial.transform import Rotation
 from rotipbot.exceptions import RotipbotError
 
 SCHEMAS: dict[str, dict[str, Any]] = {
-    "foxglove.PoseInFrame": {"type": "object", "properties": {"timestamp": {"type": "object"}, "frame_id": {"type": "string"}, "pose": {"type": "object"}}},
-    "foxglove.RawImage": {"type": "object", "properties": {"timestamp": {"type": "object"}, "frame_id": {"type": "string"}, "width": {"type": "integer"}, "height": {"type": "integer"}, "encoding": {"type": "string"}, "step": {"type": "integer"}, "data": {"type": "string", "contentEncoding": "base64"}}},
-    "foxglove.CompressedImage": {"type": "object", "properties": {"timestamp": {"type": "object"}, "frame_id": {"type": "string"}, "format": {"type": "string"}, "data": {"type": "string", "contentEncoding": "base64"}}},
-    "foxglove.Log": {"type": "object", "properties": {"timestamp": {"type": "object"}, "level": {"type": "integer"}, "message": {"type": "string"}, "name": {"type": "string"}}},
+    "foxglove.PoseInFrame": {
+        "type": "object",
+        "properties": {
+            "timestamp": {"type": "object"},
+            "frame_id": {"type": "string"},
+            "pose": {"type": "object"},
+        },
+    },
+    "foxglove.RawImage": {
+        "type": "object",
+        "properties": {
+            "timestamp": {"type": "object"},
+            "frame_id": {"type": "string"},
+            "width": {"type": "integer"},
+            "height": {"type": "integer"},
+            "encoding": {"type": "string"},
+            "step": {"type": "integer"},
+            "data": {"type": "string", "contentEncoding": "base64"},
+        },
+    },
+    "foxglove.CompressedImage": {
+        "type": "object",
+        "properties": {
+            "timestamp": {"type": "object"},
+            "frame_id": {"type": "string"},
+            "format": {"type": "string"},
+            "data": {"type": "string", "contentEncoding": "base64"},
+        },
+    },
+    "foxglove.Log": {
+        "type": "object",
+        "properties": {
+            "timestamp": {"type": "object"},
+            "level": {"type": "integer"},
+            "message": {"type": "string"},
+            "name": {"type": "string"},
+        },
+    },
     "rotipbot.Json": {"type": "object"},
 }
 
@@ -38,7 +72,9 @@ class McapLog:
         try:
             from mcap.writer import Writer
         except ImportError as exc:
-            raise RotipbotError("MCAP logging needs the extra: pip install -e '.[log]' (the mcap package)") from exc
+            raise RotipbotError(
+                "MCAP logging needs the extra: pip install -e '.[log]' (the mcap package)"
+            ) from exc
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self._f = open(path, "wb")
@@ -50,32 +86,76 @@ class McapLog:
     def _channel(self, topic: str, schema: str) -> int:
         if topic not in self._channels:
             if schema not in self._schemas:
-                self._schemas[schema] = self._w.register_schema(name=schema, encoding="jsonschema", data=json.dumps(SCHEMAS[schema]).encode())
-            self._channels[topic] = self._w.register_channel(topic=topic, message_encoding="json", schema_id=self._schemas[schema])
+                self._schemas[schema] = self._w.register_schema(
+                    name=schema, encoding="jsonschema", data=json.dumps(SCHEMAS[schema]).encode()
+                )
+            self._channels[topic] = self._w.register_channel(
+                topic=topic, message_encoding="json", schema_id=self._schemas[schema]
+            )
         return self._channels[topic]
 
     def write(self, topic: str, t: float, msg: dict[str, Any], schema: str = "rotipbot.Json") -> None:
         ns = int(round(t * 1e9))
-        self._w.add_message(self._channel(topic, schema), log_time=ns, publish_time=ns, data=json.dumps(msg).encode())
+        self._w.add_message(
+            self._channel(topic, schema), log_time=ns, publish_time=ns, data=json.dumps(msg).encode()
+        )
 
     def pose(self, topic: str, t: float, T: np.ndarray, frame: str = "world") -> None:
         q = Rotation.from_matrix(T[:3, :3]).as_quat()  # x, y, z, w
-        self.write(topic, t, {"timestamp": _stamp(t), "frame_id": frame, "pose": {
-            "position": dict(zip("xyz", map(float, T[:3, 3]))), "orientation": dict(zip("xyzw", map(float, q)))}}, "foxglove.PoseInFrame")
+        self.write(
+            topic,
+            t,
+            {
+                "timestamp": _stamp(t),
+                "frame_id": frame,
+                "pose": {
+                    "position": dict(zip("xyz", map(float, T[:3, 3]))),
+                    "orientation": dict(zip("xyzw", map(float, q))),
+                },
+            },
+            "foxglove.PoseInFrame",
+        )
 
     def depth_image(self, topic: str, t: float, depth_m: np.ndarray) -> None:
         img = np.clip(depth_m * 1e6, 0, 65535).astype("<u2")  # micrometres
-        self.write(topic, t, {"timestamp": _stamp(t), "frame_id": topic, "width": int(img.shape[1]), "height": int(img.shape[0]),
-                              "encoding": "16UC1", "step": int(img.shape[1] * 2), "data": base64.b64encode(img.tobytes()).decode()}, "foxglove.RawImage")
+        self.write(
+            topic,
+            t,
+            {
+                "timestamp": _stamp(t),
+                "frame_id": topic,
+                "width": int(img.shape[1]),
+                "height": int(img.shape[0]),
+                "encoding": "16UC1",
+                "step": int(img.shape[1] * 2),
+                "data": base64.b64encode(img.tobytes()).decode(),
+            },
+            "foxglove.RawImage",
+        )
 
     def png(self, topic: str, t: float, rgb: np.ndarray) -> None:
         import cv2
 
         data = cv2.imencode(".png", rgb[:, :, ::-1])[1].tobytes()
-        self.write(topic, t, {"timestamp": _stamp(t), "frame_id": topic, "format": "png", "data": base64.b64encode(data).decode()}, "foxglove.CompressedImage")
+        self.write(
+            topic,
+            t,
+            {
+                "timestamp": _stamp(t),
+                "frame_id": topic,
+                "format": "png",
+                "data": base64.b64encode(data).decode(),
+            },
+            "foxglove.CompressedImage",
+        )
 
     def event(self, t: float, e: dict[str, Any]) -> None:
-        self.write("/events", t, {"timestamp": _stamp(t), "level": 2, "name": e["phase"], "message": json.dumps(e)}, "foxglove.Log")
+        self.write(
+            "/events",
+            t,
+            {"timestamp": _stamp(t), "level": 2, "name": e["phase"], "message": json.dumps(e)},
+            "foxglove.Log",
+        )
 
     def close(self) -> None:
         self._w.finish()
@@ -101,7 +181,11 @@ def episode_logger(log: McapLog, rig: Any, rate_hz: float = 30.0):
         log.write("/gripper", t, {"width": g.width, "force": g.force})
         for name in ("active", "passive"):
             m = rig.motors[name].read()
-            log.write(f"/tip/{name}/motor", t, {k: float(v) for k, v in vars(m).items() if isinstance(v, (int, float))})
+            log.write(
+                f"/tip/{name}/motor",
+                t,
+                {k: float(v) for k, v in vars(m).items() if isinstance(v, (int, float))},
+            )
             f = rig.tactile[name].read()
             if f is not None:
                 log.png(f"/tactile/{name}/image", f.timestamp, f.image)

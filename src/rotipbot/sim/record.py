@@ -15,7 +15,13 @@ from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 FPS = 30
 
 
-def record_press_and_roll(cfg: CellConfig, out: Path, roll_time: float = 4.0, camera: str = "side", size: tuple[int, int] = (480, 640)) -> dict:
+def record_press_and_roll(
+    cfg: CellConfig,
+    out: Path,
+    roll_time: float = 4.0,
+    camera: str = "side",
+    size: tuple[int, int] = (480, 640),
+) -> dict:
     """Press both tips onto the stack, spin the active one, and save what the camera saw."""
     if out.suffix.lower() not in (".mp4", ".gif"):
         raise InvalidInputError(f"output must end in .mp4 or .gif, got '{out.name}'")
@@ -76,7 +82,9 @@ def write_video(frames: list[np.ndarray], path: Path, kind: str) -> None:
         from PIL import Image
 
         imgs = [Image.fromarray(f) for f in frames[::2]]
-        imgs[0].save(path, format="GIF", save_all=True, append_images=imgs[1:], duration=int(2000 / FPS), loop=0)
+        imgs[0].save(
+            path, format="GIF", save_all=True, append_images=imgs[1:], duration=int(2000 / FPS), loop=0
+        )
         return
     import cv2
 

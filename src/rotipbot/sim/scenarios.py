@@ -10,7 +10,13 @@ from numpy.typing import NDArray
 
 from rotipbot.geometry import rotation_about, se3
 from rotipbot.hardware.rig import Rig, RigCalibration
-from rotipbot.sim.cell import CAMERA_OFFSET, HALF_SPACING, MARKER_LENGTH, CellConfig, SimCell
+from rotipbot.sim.cell import (
+    CAMERA_OFFSET,
+    HALF_SPACING,
+    MARKER_LENGTH,
+    CellConfig,
+    SimCell,
+)
 from rotipbot.sim.devices import (
     SimArm,
     SimClock,
@@ -21,7 +27,9 @@ from rotipbot.sim.devices import (
     SimWrenchSensor,
 )
 
-ACTIVE_OFFSET = 0.015  # m from the corner to the active tip along the bisector, where the fingers meet the stack
+ACTIVE_OFFSET = (
+    0.015  # m from the corner to the active tip along the bisector, where the fingers meet the stack
+)
 
 
 @dataclass(kw_only=True)
@@ -44,7 +52,10 @@ class SimRig(Rig):
             gripper=SimGripper(cell),
             motors={n: SimTipMotor(cell, n) for n in ("active", "passive")},
             wrench=SimWrenchSensor(cell, seed=cfg.seed),
-            tactile={n: SimTactileSensor(cell, n, stride=tactile_stride, seed=cfg.seed + k) for k, n in enumerate(("active", "passive"))},
+            tactile={
+                n: SimTactileSensor(cell, n, stride=tactile_stride, seed=cfg.seed + k)
+                for k, n in enumerate(("active", "passive"))
+            },
             camera=SimRGBDCamera(cell, seed=cfg.seed),
             calibration=sim_calibration(cell),
         )
@@ -64,14 +75,22 @@ def sim_calibration(cell: SimCell) -> RigCalibration:
     measures from the stack's corner frame instead)."""
     has_marker = "marker" in [cell.model.site(i).name for i in range(cell.model.nsite)]
     marker_S = cell.to_stand(cell.data.site("marker").xpos[None])[0] if has_marker else np.zeros(3)
-    T_M_T = se3.inverse(se3.make(p=marker_S)) @ cell.T_S_W @ press_pose(cell, ACTIVE_OFFSET, 0.0, clearance=0.0)
+    T_M_T = (
+        se3.inverse(se3.make(p=marker_S)) @ cell.T_S_W @ press_pose(cell, ACTIVE_OFFSET, 0.0, clearance=0.0)
+    )
     T_E_W = se3.inverse(cell.ee_pose())
     fingers = {}
     for n in ("active", "passive"):
         b = cell.model.body(f"finger_{n}").id
         fingers[n] = T_E_W @ se3.make(cell.data.xmat[b].reshape(3, 3), cell.data.xpos[b])
-    return RigCalibration(T_E_camera=se3.make(p=CAMERA_OFFSET), finger_spacing=2 * HALF_SPACING, T_E_finger=fingers,
-                          marker_length=MARKER_LENGTH, T_M_T=T_M_T, tactile_sensor=cell.cfg.sensor)
+    return RigCalibration(
+        T_E_camera=se3.make(p=CAMERA_OFFSET),
+        finger_spacing=2 * HALF_SPACING,
+        T_E_finger=fingers,
+        marker_length=MARKER_LENGTH,
+        T_M_T=T_M_T,
+        tactile_sensor=cell.cfg.sensor,
+    )
 
 
 def stack_top(cell: SimCell) -> float:
@@ -88,7 +107,9 @@ def press_pose(cell: SimCell, active_offset: float, tilt_deg: float, clearance: 
     return cell.layout.T_W_S @ se3.make(R_S_E, p_S)
 
 
-def camera_view_pose(cell: SimCell, target_S: NDArray[np.float64], distance: float = 0.25) -> NDArray[np.float64]:
+def camera_view_pose(
+    cell: SimCell, target_S: NDArray[np.float64], distance: float = 0.25
+) -> NDArray[np.float64]:
     """End-effector pose that puts the wrist camera ``distance`` above a point of the stand frame."""
     R_W_E = cell.layout.T_W_S[:3, :3] @ rotation_about("x", math.pi)
     p_W = cell.layout.T_W_S[:3, :3] @ (np.asarray(target_S) + [0.0, 0.0, distance]) + cell.layout.T_W_S[:3, 3]

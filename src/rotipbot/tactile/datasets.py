@@ -24,9 +24,9 @@ from numpy.typing import NDArray
 
 from rotipbot._atomic import write_json
 from rotipbot.geometry import rotation_about
+from rotipbot.materials import get_material
 from rotipbot.perception.edges import CROP, contact_centre, crop_window
 from rotipbot.sensor.model import RoTipModel
-from rotipbot.materials import get_material
 from rotipbot.tactile import scenes
 from rotipbot.tactile.optics import Optics
 from rotipbot.tactile.randomise import Appearance, Randomisation, draw_optics, drift
@@ -37,7 +37,11 @@ Progress = Callable[[Iterable[Any]], Iterable[Any]]
 
 def _normal(rng: np.random.Generator, max_tilt_deg: float) -> NDArray[np.float64]:
     tilt = math.radians(rng.uniform(0.0, max_tilt_deg))
-    return rotation_about("z", rng.uniform(0, 2 * math.pi)) @ rotation_about("x", tilt) @ np.array([0.0, 0.0, -1.0])
+    return (
+        rotation_about("z", rng.uniform(0, 2 * math.pi))
+        @ rotation_about("x", tilt)
+        @ np.array([0.0, 0.0, -1.0])
+    )
 
 
 def write_png(path: Path, img: NDArray) -> None:
@@ -56,45 +60,84 @@ class SegmentationSetConfig:
     val_fraction: float = 0.3
     max_tilt_deg: float = 50.0
     press_range: tuple[float, float] = (0.0008, 0.0025)
-    scenes: tuple[tuple[str, float], ...] = (("flat", 0.3), ("fabric", 0.25), ("ball", 0.2), ("stack", 0.2), ("empty", 0.05))
+    scenes: tuple[tuple[str, float], ...] = (
+        ("flat", 0.3),
+        ("fabric", 0.25),
+        ("ball", 0.2),
+        ("stack", 0.2),
+        ("empty", 0.05),
+    )
     randomisation: Randomisation | None = Randomisation()  # None: the sensor's own optics only
     seed: int = 0
 
 
-def augment(images: Sequence[NDArray[np.uint8]], mask: NDArray[np.uint8], rng: np.random.Generator) -> tuple[list[NDArray[np.uint8]], NDArray[np.uint8]]:
+def augment(
+    images: Sequence[NDArray[np.uint8]], mask: NDArray[np.uint8], rng: np.random.Generator
+) -> tuple[list[NDArray[np.uint8]], NDArray[np.uint8]]:
     """Flip, rotation, crop and contrast, applied alike to the images (a frame and its
     reference) and the mask."""
     h, w = mask.shape
     flips = [rng.random() < 0.5, rng.random() < 0.5]
     scale = rng.uniform(1.0, 1.18)  # a crop of 85-100 % of the frame, resized back
-    M = cv2.getRotationMatrix2D((w / 2 + rng.uniform(-20, 20), h / 2 + rng.uniform(-15, 15)), rng.uniform(-20, 20), scale)
+    M = cv2.getRotationMatrix2D(
+        (w / 2 + rng.uniform(-20, 20), h / 2 + rng.uniform(-15, 15)), rng.uniform(-20, 20), scale
+    )
     alpha, beta = rng.uniform(0.8, 1.25), rng.uniform(-20, 20)
 
     def warp(a: NDArray[np.uint8], interpolation: int) -> NDArray[np.uint8]:
         a = a[:, ::-1] if flips[0] else a
         a = a[::-1] if flips[1] else a
-        return cv2.warpAffine(np.ascontiguousarray(a), M, (w, h), flags=interpolation, borderMode=cv2.BORDER_REFLECT)
+        return cv2.warpAffine(
+            np.ascontiguousarray(a), M, (w, h), flags=interpolation, borderMode=cv2.BORDER_REFLECT
+        )
 
-    out = [np.clip(warp(im, cv2.INTER_LINEAR).astype(np.float32) * alpha + beta, 0, 255).astype(np.uint8) for im in images]
+    out = [
+        np.clip(warp(im, cv2.INTER_LINEAR).astype(np.float32) * alpha + beta, 0, 255).astype(np.uint8)
+        for im in images
+    ]
     return out, warp(mask, cv2.INTER_NEAREST)
 
 
-def _scene(model: RoTipModel, kind: str, cfg: SegmentationSetConfig, rng: np.random.Generator) -> NDArray[np.float32]:
+def _scene(
+    model: RoTipModel, kind: str, cfg: SegmentationSetConfig, rng: np.random.Generator
+) -> NDArray[np.float32]:
     if kind == "empty":
         return np.zeros(model.image_shape, np.float32)
     spin = rng.uniform(0, 2 * math.pi)
     if kind == "ball":
-        return scenes.press(model, _normal(rng, cfg.max_tilt_deg), rng.uniform(0.0003, 0.0015), scenes.sphere(rng.uniform(0.002, 0.008)), spin=spin).depth
+        return scenes.press(
+            model,
+            _normal(rng, cfg.max_tilt_deg),
+            rng.uniform(0.0003, 0.0015),
+            scenes.sphere(rng.uniform(0.002, 0.008)),
+            spin=spin,
+        ).depth
     if kind == "stack":
         n = int(rng.integers(1, 5))
         edges = [(float(o), float(rng.uniform(-0.3, 0.3))) for o in np.sort(rng.uniform(-0.004, 0.004, n))]
-        field = scenes.sheet_stack(edges, get_material(str(rng.choice(["printer", "coated", "plastic"]))).thickness, corner=bool(rng.random() < 0.5))
+        field = scenes.sheet_stack(
+            edges,
+            get_material(str(rng.choice(["printer", "coated", "plastic"]))).thickness,
+            corner=bool(rng.random() < 0.5),
+        )
         return scenes.press(model, _normal(rng, 15.0), rng.uniform(*cfg.press_range), field, spin=spin).depth
-    field = scenes.woven(rng.uniform(0.6e-4, 2.5e-4), rng.uniform(0.8e-3, 2.5e-3)) if kind == "fabric" else scenes.flat()
-    return scenes.press(model, _normal(rng, cfg.max_tilt_deg), rng.uniform(*cfg.press_range), field, spin=spin).depth
+    field = (
+        scenes.woven(rng.uniform(0.6e-4, 2.5e-4), rng.uniform(0.8e-3, 2.5e-3))
+        if kind == "fabric"
+        else scenes.flat()
+    )
+    return scenes.press(
+        model, _normal(rng, cfg.max_tilt_deg), rng.uniform(*cfg.press_range), field, spin=spin
+    ).depth
 
 
-def write_segmentation_set(model: RoTipModel, optics: Optics, out: Path, cfg: SegmentationSetConfig = SegmentationSetConfig(), progress: Progress = lambda x: x) -> dict[str, Any]:
+def write_segmentation_set(
+    model: RoTipModel,
+    optics: Optics,
+    out: Path,
+    cfg: SegmentationSetConfig = SegmentationSetConfig(),
+    progress: Progress = lambda x: x,
+) -> dict[str, Any]:
     """``{train,val}/{images,references,masks}/NNNN_KK.png``: a frame, the same sensor's
     no-contact frame (rendered with the same drawn optics, its own noise) and the contact."""
     rng = np.random.default_rng(cfg.seed)
@@ -120,7 +163,14 @@ def write_segmentation_set(model: RoTipModel, optics: Optics, out: Path, cfg: Se
             write_png(out / split / "references" / name, ims[1])
             write_png(out / split / "masks" / name, m)
             counts[split] += 1
-    manifest = {"kind": "segmentation", "sensor": model.name, "counts": counts, "config": asdict(cfg), "masks": "PNG, 255 = contact", "references": "each frame's no-contact frame of the same (drawn) sensor"}
+    manifest = {
+        "kind": "segmentation",
+        "sensor": model.name,
+        "counts": counts,
+        "config": asdict(cfg),
+        "masks": "PNG, 255 = contact",
+        "references": "each frame's no-contact frame of the same (drawn) sensor",
+    }
     write_json(out / "manifest.json", manifest)
     return manifest
 
@@ -132,7 +182,9 @@ class EdgeSetConfig:
     frames_per_sequence: int = 12
     speeds_deg_s: tuple[float, ...] = (90.0, 180.0, 270.0)  # the paper's speed and 2x, 3x
     centre_jitter_px: float = 40.0
-    straight_fraction: float = 0.35  # sequences of straight sheet ends: corners alone leave the edge class rare
+    straight_fraction: float = (
+        0.35  # sequences of straight sheet ends: corners alone leave the edge class rare
+    )
     val_fraction: float = 0.3
     seed: int = 0
 
@@ -176,10 +228,24 @@ class _Press:
 
     @staticmethod
     def draw(rng: np.random.Generator) -> _Press:
-        return _Press(_normal(rng, 12.0), rng.uniform(-0.25, 0.25), rng.uniform(0, 2 * math.pi), rng.uniform(0.0012, 0.0022))
+        return _Press(
+            _normal(rng, 12.0),
+            rng.uniform(-0.25, 0.25),
+            rng.uniform(0, 2 * math.pi),
+            rng.uniform(0.0012, 0.0022),
+        )
 
 
-def _render(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, offsets: NDArray[np.float64], press: _Press, rng: np.random.Generator, corner: bool = True) -> EdgeSequence:
+def _render(
+    model: RoTipModel,
+    renderer: TactileRenderer,
+    material: str,
+    speed_deg_s: float,
+    offsets: NDArray[np.float64],
+    press: _Press,
+    rng: np.random.Generator,
+    corner: bool = True,
+) -> EdgeSequence:
     """Frames of sheets whose corners (or, without ``corner``, straight ends) lie at
     ``offsets[f]`` (bottom sheet first) while the tip spins."""
     thickness = get_material(material).thickness
@@ -194,10 +260,26 @@ def _render(model: RoTipModel, renderer: TactileRenderer, material: str, speed_d
         boxes.append(frame.boxes)
         masks.append(frame.mask)
         spins.append(spin)
-    return EdgeSequence(images, boxes, masks, np.asarray(offsets), np.array(spins), press.normal_C, feed_per_frame(model, speed_deg_s))
+    return EdgeSequence(
+        images,
+        boxes,
+        masks,
+        np.asarray(offsets),
+        np.array(spins),
+        press.normal_C,
+        feed_per_frame(model, speed_deg_s),
+    )
 
 
-def edge_sequence(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, n_frames: int, rng: np.random.Generator, straight_fraction: float = 0.0) -> EdgeSequence:
+def edge_sequence(
+    model: RoTipModel,
+    renderer: TactileRenderer,
+    material: str,
+    speed_deg_s: float,
+    n_frames: int,
+    rng: np.random.Generator,
+    straight_fraction: float = 0.0,
+) -> EdgeSequence:
     """2-3 staggered corners (or, with probability ``straight_fraction``, straight sheet
     ends) sliding together across the active tip (detector training data)."""
     corner = bool(rng.random() >= straight_fraction)
@@ -208,7 +290,15 @@ def edge_sequence(model: RoTipModel, renderer: TactileRenderer, material: str, s
     return _render(model, renderer, material, speed_deg_s, offsets, press, rng, corner=corner)
 
 
-def feeding_sequence(model: RoTipModel, renderer: TactileRenderer, material: str, speed_deg_s: float, n_sheets: int, rng: np.random.Generator, margin: float = 0.001) -> EdgeSequence:
+def feeding_sequence(
+    model: RoTipModel,
+    renderer: TactileRenderer,
+    material: str,
+    speed_deg_s: float,
+    n_sheets: int,
+    rng: np.random.Generator,
+    margin: float = 0.001,
+) -> EdgeSequence:
     """A complete feeding of ``n_sheets`` sheets, one after another (Sec. IV-C).
 
     The stack's corners start together (0.5 mm scatter) just outside the contact; the tip
@@ -229,7 +319,13 @@ def feeding_sequence(model: RoTipModel, renderer: TactileRenderer, material: str
     return _render(model, renderer, material, speed_deg_s, np.array(frames), press, rng)
 
 
-def write_edge_set(model: RoTipModel, optics: Optics, out: Path, cfg: EdgeSetConfig = EdgeSetConfig(), progress: Progress = lambda x: x) -> dict[str, Any]:
+def write_edge_set(
+    model: RoTipModel,
+    optics: Optics,
+    out: Path,
+    cfg: EdgeSetConfig = EdgeSetConfig(),
+    progress: Progress = lambda x: x,
+) -> dict[str, Any]:
     """YOLO layout: images/{train,val}, labels/{train,val}, data.yaml (classes: edge, corner)."""
     rng = np.random.default_rng(cfg.seed)
     renderer = TactileRenderer(model, optics)
@@ -237,28 +333,56 @@ def write_edge_set(model: RoTipModel, optics: Optics, out: Path, cfg: EdgeSetCon
     counts = {"train": 0, "val": 0}
     for material, speed, q in progress(jobs):
         split = "val" if q < int(round(cfg.sequences * cfg.val_fraction)) else "train"
-        seq = edge_sequence(model, renderer, material, speed, cfg.frames_per_sequence, rng, cfg.straight_fraction)
+        seq = edge_sequence(
+            model, renderer, material, speed, cfg.frames_per_sequence, rng, cfg.straight_fraction
+        )
         for f, (img, boxes, mask) in enumerate(zip(seq.images, seq.boxes, seq.masks)):
-            write_window(out, split, f"{material}_{int(speed)}_{q:03d}_{f:02d}", img, boxes, mask, rng, cfg.centre_jitter_px)
+            write_window(
+                out,
+                split,
+                f"{material}_{int(speed)}_{q:03d}_{f:02d}",
+                img,
+                boxes,
+                mask,
+                rng,
+                cfg.centre_jitter_px,
+            )
             counts[split] += 1
-    return write_edge_manifest(out, {"source": "analytic", "sensor": model.name, "counts": counts, "config": asdict(cfg)})
+    return write_edge_manifest(
+        out, {"source": "analytic", "sensor": model.name, "counts": counts, "config": asdict(cfg)}
+    )
 
 
-def write_window(out: Path, split: str, stem: str, image: NDArray[np.uint8], boxes: Sequence[Box], mask: NDArray[np.bool_], rng: np.random.Generator, jitter_px: float) -> None:
+def write_window(
+    out: Path,
+    split: str,
+    stem: str,
+    image: NDArray[np.uint8],
+    boxes: Sequence[Box],
+    mask: NDArray[np.bool_],
+    rng: np.random.Generator,
+    jitter_px: float,
+) -> None:
     """One detector input and its YOLO labels: a window around the contact (its centroid,
     jittered so that the detector does not rely on exact centring) at full resolution."""
     u, v = contact_centre(mask)
-    win, (x0, y0) = crop_window(image, (u + rng.uniform(-jitter_px, jitter_px), v + rng.uniform(-jitter_px, jitter_px)), CROP)
+    win, (x0, y0) = crop_window(
+        image, (u + rng.uniform(-jitter_px, jitter_px), v + rng.uniform(-jitter_px, jitter_px)), CROP
+    )
     write_png(out / "images" / split / f"{stem}.png", win)
     (out / "labels" / split).mkdir(parents=True, exist_ok=True)
     rows = [b.shifted(-x0, -y0).clipped(CROP, CROP) for b in boxes]
-    (out / "labels" / split / f"{stem}.txt").write_text("".join("%d %.6f %.6f %.6f %.6f\n" % b.yolo(CROP, CROP) for b in rows if b is not None))
+    (out / "labels" / split / f"{stem}.txt").write_text(
+        "".join("%d %.6f %.6f %.6f %.6f\n" % b.yolo(CROP, CROP) for b in rows if b is not None)
+    )
 
 
 def write_edge_manifest(out: Path, manifest: dict[str, Any]) -> dict[str, Any]:
     """``data.yaml`` for ultralytics and ``manifest.json``, merged with what the folder
     already holds (analytic and simulated frames share one dataset)."""
-    (out / "data.yaml").write_text(f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnames:\n  0: edge\n  1: corner\n")
+    (out / "data.yaml").write_text(
+        f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnames:\n  0: edge\n  1: corner\n"
+    )
     path = out / "manifest.json"
     parts = json.loads(path.read_text()).get("parts", {}) if path.exists() else {}
     parts[manifest["source"]] = manifest

@@ -48,16 +48,31 @@ def load_optics(sensor: str | os.PathLike[str] = "rotip_default") -> Optics:
         doc = json.loads(path.read_text(encoding="utf-8"))
         if doc.get("format") != FORMAT or doc.get("version") != 1:
             raise CalibrationError(f"{path}: expected format '{FORMAT}' version 1")
-        leds = tuple(Led(float(l["angle_deg"]), tuple(float(c) for c in l["rgb"])) for l in doc["leds"])  # type: ignore[misc]
-        keys = ("led_ring_radius", "ambient", "diffuse", "specular", "shininess", "vignetting", "noise_std", "smoothing_px", "contact_threshold")
+        leds = tuple(Led(float(led["angle_deg"]), tuple(float(c) for c in led["rgb"])) for led in doc["leds"])  # type: ignore[misc]
+        keys = (
+            "led_ring_radius",
+            "ambient",
+            "diffuse",
+            "specular",
+            "shininess",
+            "vignetting",
+            "noise_std",
+            "smoothing_px",
+            "contact_threshold",
+        )
         vals = {k: float(doc[k]) for k in keys}
-        vals.update({k: float(doc.get(k, d)) for k, d in (("exposure", 225.0), ("drape_px", 0.0), ("drape", 0.0))})
+        vals.update(
+            {k: float(doc.get(k, d)) for k, d in (("exposure", 225.0), ("drape_px", 0.0), ("drape", 0.0))}
+        )
         rgb = tuple(float(c) for c in doc["membrane_rgb"])
     except (KeyError, TypeError, ValueError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise CalibrationError(f"{path}: malformed optics ({exc})") from exc
-    if not leds or len(rgb) != 3 or any(len(l.rgb) != 3 for l in leds):
+    if not leds or len(rgb) != 3 or any(len(led.rgb) != 3 for led in leds):
         raise CalibrationError(f"{path}: need at least one LED and RGB triples")
-    if not all(math.isfinite(v) for v in (*vals.values(), *rgb, *(c for l in leds for c in l.rgb))) or not 0 < vals["exposure"] <= 255:
+    if (
+        not all(math.isfinite(v) for v in (*vals.values(), *rgb, *(c for led in leds for c in led.rgb)))
+        or not 0 < vals["exposure"] <= 255
+    ):
         raise CalibrationError(f"{path}: optics values must be finite and the exposure in (0, 255]")
     return Optics(leds=leds, membrane_rgb=rgb, **vals)  # type: ignore[arg-type]
 
@@ -65,5 +80,5 @@ def load_optics(sensor: str | os.PathLike[str] = "rotip_default") -> Optics:
 def save_optics(optics: Optics, folder: str | os.PathLike[str], notes: str = "") -> Path:
     """``folder/optics.json``, in the format :func:`load_optics` reads."""
     doc = {"format": FORMAT, "version": 1, **asdict(optics), "notes": notes}
-    doc["leds"] = [{"angle_deg": l.angle_deg, "rgb": list(l.rgb)} for l in optics.leds]
+    doc["leds"] = [{"angle_deg": led.angle_deg, "rgb": list(led.rgb)} for led in optics.leds]
     return write_json(Path(folder) / "optics.json", doc)

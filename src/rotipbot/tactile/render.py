@@ -46,7 +46,13 @@ class Box:
 
     def yolo(self, width: int, height: int) -> tuple[int, float, float, float, float]:
         cls = 0 if self.label == "edge" else 1
-        return (cls, (self.x0 + self.x1) / 2 / width, (self.y0 + self.y1) / 2 / height, (self.x1 - self.x0) / width, (self.y1 - self.y0) / height)
+        return (
+            cls,
+            (self.x0 + self.x1) / 2 / width,
+            (self.y0 + self.y1) / 2 / height,
+            (self.x1 - self.x0) / width,
+            (self.y1 - self.y0) / height,
+        )
 
 
 @dataclass(frozen=True)
@@ -86,18 +92,29 @@ class TactileRenderer:
             a = math.radians(led.angle_deg)
             pos = np.array([optics.led_ring_radius * math.cos(a), optics.led_ring_radius * math.sin(a), 0.0])
             d = pos - p
-            self.lights.append(((d / (np.linalg.norm(d, axis=2, keepdims=True) + 1e-12)).astype(np.float32), np.asarray(led.rgb, np.float32)))
+            self.lights.append(
+                (
+                    (d / (np.linalg.norm(d, axis=2, keepdims=True) + 1e-12)).astype(np.float32),
+                    np.asarray(led.rgb, np.float32),
+                )
+            )
         yy, xx = np.mgrid[0:h, 0:w]
-        r2 = ((xx - model.intrinsics.cx) ** 2 + (yy - model.intrinsics.cy) ** 2) / (model.intrinsics.cx**2 + model.intrinsics.cy**2)
+        r2 = ((xx - model.intrinsics.cx) ** 2 + (yy - model.intrinsics.cy) ** 2) / (
+            model.intrinsics.cx**2 + model.intrinsics.cy**2
+        )
         self.vignette = (1.0 - optics.vignetting * r2).astype(np.float32)[..., None]
         apex = model.project(model.membrane.top[None])[0]
         self.axis_px = (float(apex[0]), float(apex[1]))
         self.gain = 1.0
         raw = self._shade(self.n)
-        self.gain = float(optics.exposure / max(np.percentile(raw[self.valid], 99.5), 1e-6))  # exposure set once per sensor
+        self.gain = float(
+            optics.exposure / max(np.percentile(raw[self.valid], 99.5), 1e-6)
+        )  # exposure set once per sensor
         self.background = raw * self.gain
 
-    def _shade(self, normals: NDArray[np.float32], win: tuple[slice, slice] = (slice(None), slice(None))) -> NDArray[np.float32]:
+    def _shade(
+        self, normals: NDArray[np.float32], win: tuple[slice, slice] = (slice(None), slice(None))
+    ) -> NDArray[np.float32]:
         """Phong shading of the membrane with the LED ring, in grey levels, over a window."""
         o = self.optics
         base = np.asarray(o.membrane_rgb, np.float32)
@@ -109,7 +126,10 @@ class TactileRenderer:
             ndl = _dot(normals, Lw)
             rv = 2.0 * ndl * nv - _dot(Lw, view)  # (2 (n.l) n - l) . v
             spec = np.clip(rv, 0.0, None) ** o.shininess
-            img += np.clip(ndl, 0.0, None)[..., None] * (o.diffuse * rgb * base) + (o.specular * spec)[..., None] * rgb
+            img += (
+                np.clip(ndl, 0.0, None)[..., None] * (o.diffuse * rgb * base)
+                + (o.specular * spec)[..., None] * rgb
+            )
         img *= self.vignette[win]
         img[~self.valid[win]] = 0.0
         return img * (255.0 * self.gain)
@@ -129,13 +149,17 @@ class TactileRenderer:
         contact mask: what :meth:`render` starts from, and what appearance fitting compares."""
         d = np.asarray(depth)
         if d.ndim != 2 or not np.issubdtype(d.dtype, np.floating) or not np.all(np.isfinite(d)):
-            raise InvalidInputError(f"depth must be a finite 2-D float map, got shape {d.shape} dtype {d.dtype}")
+            raise InvalidInputError(
+                f"depth must be a finite 2-D float map, got shape {d.shape} dtype {d.dtype}"
+            )
         h, w = self.model.image_shape
         if abs(d.shape[1] / d.shape[0] - w / h) > 1e-6:
             raise InvalidInputError(f"depth map {d.shape} does not have the sensor's {h}x{w} aspect")
         d = self._full_res(d.astype(np.float32), cv2.INTER_LINEAR)
         o = self.optics
-        if o.drape > 0 and o.drape_px > 0:  # the membrane around a contact bends too: it shades, but does not touch
+        if (
+            o.drape > 0 and o.drape_px > 0
+        ):  # the membrane around a contact bends too: it shades, but does not touch
             draped = np.maximum(d, o.drape * cv2.GaussianBlur(d, (0, 0), o.drape_px))
         d = cv2.GaussianBlur(d, (0, 0), max(o.smoothing_px, 0.1))
         mask = (d > o.contact_threshold) & self.valid
@@ -175,14 +199,24 @@ class TactileRenderer:
                 acc += cv2.warpAffine(delta, M, (w, h), flags=cv2.INTER_LINEAR)
             img = self.background + acc / k
         if o.noise_std > 0:
-            noise = (rng or np.random.default_rng()).normal(0.0, o.noise_std, (h // 4, w // 4, 3)).astype(np.float32)
+            noise = (
+                (rng or np.random.default_rng())
+                .normal(0.0, o.noise_std, (h // 4, w // 4, 3))
+                .astype(np.float32)
+            )
             img += cv2.resize(noise, (w, h), interpolation=cv2.INTER_NEAREST)
         image = np.clip(img, 0, 255).astype(np.uint8)
-        boxes = () if object_id is None else sheet_boxes(self._full_res(np.asarray(object_id, np.int16), cv2.INTER_NEAREST), mask)
+        boxes = (
+            ()
+            if object_id is None
+            else sheet_boxes(self._full_res(np.asarray(object_id, np.int16), cv2.INTER_NEAREST), mask)
+        )
         return RenderedFrame(image=image, mask=mask, boxes=boxes)
 
 
-def sheet_boxes(object_id: NDArray[np.integer], mask: NDArray[np.bool_], min_pixels: int = 30) -> tuple[Box, ...]:
+def sheet_boxes(
+    object_id: NDArray[np.integer], mask: NDArray[np.bool_], min_pixels: int = 30
+) -> tuple[Box, ...]:
     """One box per visible end of a sheet inside the contact: where the sheet touches the
     membrane next to a surface lower down (a sheet below or the support).
 
@@ -201,7 +235,9 @@ def sheet_boxes(object_id: NDArray[np.integer], mask: NDArray[np.bool_], min_pix
         for sl_a, sl_b in ((np.s_[:, :-1], np.s_[:, 1:]), (np.s_[:-1, :], np.s_[1:, :])):
             step[sl_a] |= own[sl_a] & other[sl_b]
             step[sl_b] |= own[sl_b] & other[sl_a]
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(cv2.dilate(step.astype(np.uint8), np.ones((3, 3), np.uint8)))
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(
+            cv2.dilate(step.astype(np.uint8), np.ones((3, 3), np.uint8))
+        )
         for c in range(1, n):
             x, y, bw, bh, area = stats[c]
             if area < min_pixels:
@@ -212,5 +248,13 @@ def sheet_boxes(object_id: NDArray[np.integer], mask: NDArray[np.bool_], min_pix
             ev = np.linalg.eigvalsh(cov)
             label = "corner" if ev[0] > 0.02 * ev[1] and ev[0] > 4.0 else "edge"
             pad = BOX_PAD
-            boxes.append(Box(max(0, int(x) - pad), max(0, int(y) - pad), min(w, int(x + bw) + pad), min(h, int(y + bh) + pad), label))
+            boxes.append(
+                Box(
+                    max(0, int(x) - pad),
+                    max(0, int(y) - pad),
+                    min(w, int(x + bw) + pad),
+                    min(h, int(y + bh) + pad),
+                    label,
+                )
+            )
     return tuple(boxes)

@@ -41,18 +41,32 @@ def _check_rgbd(rgb: NDArray, depth: NDArray | None, K: NDArray) -> None:
         raise InvalidInputError("K must be a finite 3x3 camera matrix")
 
 
-def detect_marker(rgb: NDArray[np.uint8], K: NDArray[np.float64], marker_length: float, marker_id: int = 0, depth: NDArray[np.float32] | None = None, patch_scale: float = 3.0, rng: np.random.Generator | None = None) -> MarkerPose:
+def detect_marker(
+    rgb: NDArray[np.uint8],
+    K: NDArray[np.float64],
+    marker_length: float,
+    marker_id: int = 0,
+    depth: NDArray[np.float32] | None = None,
+    patch_scale: float = 3.0,
+    rng: np.random.Generator | None = None,
+) -> MarkerPose:
     """Marker ``marker_id``'s pose; with ``depth`` (metres, 0 = no reading) refined by a plane fit."""
     _check_rgbd(rgb, depth, K)
-    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(DICTIONARY), cv2.aruco.DetectorParameters())
+    detector = cv2.aruco.ArucoDetector(
+        cv2.aruco.getPredefinedDictionary(DICTIONARY), cv2.aruco.DetectorParameters()
+    )
     corners, ids, _ = detector.detectMarkers(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
     if ids is None or marker_id not in ids.ravel():
-        raise MarkerNotFoundError(f"ArUco marker {marker_id} not visible (occluded, out of view or too small)")
+        raise MarkerNotFoundError(
+            f"ArUco marker {marker_id} not visible (occluded, out of view or too small)"
+        )
     c = corners[list(ids.ravel()).index(marker_id)].reshape(4, 2).astype(np.float64)
     s = marker_length / 2
     obj = np.array([[-s, s, 0], [s, s, 0], [s, -s, 0], [-s, -s, 0]], np.float64)  # IPPE_SQUARE's order
     ok, rvec, tvec = cv2.solvePnP(obj, c, np.asarray(K, np.float64), None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
-    if not ok or not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))):  # IPPE can fail on a fronto-parallel square
+    if not ok or not (
+        np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))
+    ):  # IPPE can fail on a fronto-parallel square
         ok, rvec, tvec = cv2.solvePnP(obj, c, np.asarray(K, np.float64), None, flags=cv2.SOLVEPNP_ITERATIVE)
     if not ok or not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))):
         raise MarkerNotFoundError("solvePnP failed on the marker's corners")
@@ -62,7 +76,14 @@ def detect_marker(rgb: NDArray[np.uint8], K: NDArray[np.float64], marker_length:
     return MarkerPose(refine_with_depth(T, c, depth, K, patch_scale, rng), c, True)
 
 
-def refine_with_depth(T_C_M: NDArray[np.float64], corners_px: NDArray[np.float64], depth: NDArray[np.float32], K: NDArray[np.float64], patch_scale: float = 3.0, rng: np.random.Generator | None = None) -> NDArray[np.float64]:
+def refine_with_depth(
+    T_C_M: NDArray[np.float64],
+    corners_px: NDArray[np.float64],
+    depth: NDArray[np.float32],
+    K: NDArray[np.float64],
+    patch_scale: float = 3.0,
+    rng: np.random.Generator | None = None,
+) -> NDArray[np.float64]:
     """Rotate the marker onto the depth plane around it and put it at the measured depth."""
     centre = corners_px.mean(axis=0)
     half = patch_scale * np.abs(corners_px - centre).max()
@@ -73,7 +94,9 @@ def refine_with_depth(T_C_M: NDArray[np.float64], corners_px: NDArray[np.float64
     z = depth[v0:v1, u0:u1].astype(np.float64)
     ok = np.isfinite(z) & (z > 0)
     if ok.sum() < 50:
-        raise MarkerNotFoundError(f"only {int(ok.sum())} depth readings around the marker: cannot refine its pose")
+        raise MarkerNotFoundError(
+            f"only {int(ok.sum())} depth readings around the marker: cannot refine its pose"
+        )
     Kinv = np.linalg.inv(K)
     rays = np.column_stack([u[ok], v[ok], np.ones(ok.sum())]) @ Kinv.T
     pts = rays * z[ok][:, None]

@@ -24,7 +24,13 @@ class MotorError(RotipbotError):
     """A tip motor cannot be reached, reports a hardware error or runs too hot."""
 
 
-HARDWARE_ERRORS = {0: "input voltage", 2: "overheating", 3: "motor encoder", 4: "electrical shock", 5: "overload"}
+HARDWARE_ERRORS = {
+    0: "input voltage",
+    2: "overheating",
+    3: "motor encoder",
+    4: "electrical shock",
+    5: "overload",
+}
 
 
 @dataclass(frozen=True)
@@ -63,10 +69,20 @@ class DynamixelConfig:
     def __post_init__(self) -> None:
         if not self.port:
             raise InvalidInputError("the tip motors need a serial port")
-        if not self.ids or len(set(self.ids.values())) != len(self.ids) or any(not 0 <= i <= 252 for i in self.ids.values()):
+        if (
+            not self.ids
+            or len(set(self.ids.values())) != len(self.ids)
+            or any(not 0 <= i <= 252 for i in self.ids.values())
+        ):
             raise InvalidInputError(f"motor ids must be distinct, 0..252, got {self.ids}")
-        if not 0 < self.max_velocity_rad_s <= 50 or not 0 < self.current_limit_a <= 10 or not 20 <= self.max_temperature_c <= 90:
-            raise InvalidInputError("velocity, current and temperature limits must be positive and within the servo's range")
+        if (
+            not 0 < self.max_velocity_rad_s <= 50
+            or not 0 < self.current_limit_a <= 10
+            or not 20 <= self.max_temperature_c <= 90
+        ):
+            raise InvalidInputError(
+                "velocity, current and temperature limits must be positive and within the servo's range"
+            )
 
 
 class DynamixelBus:
@@ -85,7 +101,9 @@ class DynamixelBus:
                 try:
                     from dynamixel_sdk import PacketHandler, PortHandler
                 except ImportError as exc:  # pragma: no cover
-                    raise MotorError("the tip motors need dynamixel-sdk: pip install 'rotipbot[hardware]'") from exc
+                    raise MotorError(
+                        "the tip motors need dynamixel-sdk: pip install 'rotipbot[hardware]'"
+                    ) from exc
                 port = PortHandler(self.config.port)
                 try:
                     ok = port.openPort() and port.setBaudRate(self.config.baudrate)
@@ -94,7 +112,9 @@ class DynamixelBus:
                 else:
                     why = ""
                 if not ok:
-                    raise MotorError(f"cannot open the motor bus on {self.config.port} at {self.config.baudrate} baud{why} (see docs/hardware.md)")
+                    raise MotorError(
+                        f"cannot open the motor bus on {self.config.port} at {self.config.baudrate} baud{why} (see docs/hardware.md)"
+                    )
                 self.port, self.packets = port, PacketHandler(2.0)
             self.users += 1
 
@@ -119,7 +139,9 @@ class DynamixelBus:
             if result == 0 and not error & 0x7F:
                 return bytes(data)
             last = self.packets.getTxRxResult(result) if result != 0 else self.packets.getRxPacketError(error)
-        raise MotorError(f"motor {motor_id}: reading {length} bytes at {address} failed {self.config.retries} times: {last}")
+        raise MotorError(
+            f"motor {motor_id}: reading {length} bytes at {address} failed {self.config.retries} times: {last}"
+        )
 
     def write(self, motor_id: int, address: int, value: int, length: int) -> None:
         data = list(int(value).to_bytes(length, "little", signed=value < 0))
@@ -180,10 +202,14 @@ class DynamixelTipMotor(TipMotor):
         err = self.bus.read(self.id, m.hardware_error, 1)[0]
         if err:
             names = [n for bit, n in HARDWARE_ERRORS.items() if err & (1 << bit)]
-            raise MotorError(f"{self.role} tip motor {self.id}: hardware error {', '.join(names) or hex(err)} (reboot it after clearing the cause)")
+            raise MotorError(
+                f"{self.role} tip motor {self.id}: hardware error {', '.join(names) or hex(err)} (reboot it after clearing the cause)"
+            )
         temp = self.bus.read(self.id, m.present_temperature, 1)[0]
         if temp > self.bus.config.max_temperature_c:
-            raise MotorError(f"{self.role} tip motor {self.id} at {temp} C, above the {self.bus.config.max_temperature_c} C limit")
+            raise MotorError(
+                f"{self.role} tip motor {self.id} at {temp} C, above the {self.bus.config.max_temperature_c} C limit"
+            )
         return TipMotorState(angle=angle, velocity=velocity, torque=current * m.torque_per_amp)
 
     def send_velocity(self, velocity: float) -> None:
@@ -197,7 +223,9 @@ class DynamixelTipMotor(TipMotor):
 
     def hold(self) -> None:
         self._require_connected()
-        self._set_mode(self.m.extended_position_mode)  # the torque goes off first: hold where the shaft stopped
+        self._set_mode(
+            self.m.extended_position_mode
+        )  # the torque goes off first: hold where the shaft stopped
         raw = self.bus.read(self.id, self.m.present_current + 6, 4)
         self.bus.write(self.id, self.m.goal_position, int.from_bytes(raw, "little", signed=True), 4)
 

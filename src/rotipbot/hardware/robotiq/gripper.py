@@ -16,7 +16,14 @@ from typing import Any
 
 from rotipbot.exceptions import InvalidInputError, RotipbotError
 from rotipbot.hardware.interfaces import Gripper, GripperState
-from rotipbot.hardware.robotiq.registers import COMMAND_ADDRESS, DEVICE_ID, STATUS_ADDRESS, Calibration, Command, Status
+from rotipbot.hardware.robotiq.registers import (
+    COMMAND_ADDRESS,
+    DEVICE_ID,
+    STATUS_ADDRESS,
+    Calibration,
+    Command,
+    Status,
+)
 
 
 class GripperError(RotipbotError):
@@ -40,15 +47,25 @@ class RobotiqConfig:
 
     def __post_init__(self) -> None:
         if (self.port is None) == (self.host is None):
-            raise InvalidInputError("give exactly one of port (Modbus RTU) or host (Modbus TCP) for the gripper")
+            raise InvalidInputError(
+                "give exactly one of port (Modbus RTU) or host (Modbus TCP) for the gripper"
+            )
         if not 0 <= self.device_id <= 247:
             raise InvalidInputError(f"Modbus device id must be 0..247, got {self.device_id}")
         if not 2.0 <= self.poll_hz <= 500.0:
-            raise InvalidInputError(f"poll_hz must be 2..500 (the gripper faults after 1 s of silence), got {self.poll_hz}")
+            raise InvalidInputError(
+                f"poll_hz must be 2..500 (the gripper faults after 1 s of silence), got {self.poll_hz}"
+            )
         lo, hi = self.calibration.force_n
         if not lo <= self.max_force_n <= hi:
-            raise InvalidInputError(f"max_force_n must be within the 2F-85's {lo}..{hi} N, got {self.max_force_n}")
-        if not 0 < self.timeout_s <= 5 or not 0 < self.stale_after_s <= 5 or not 0 < self.activation_timeout_s <= 60:
+            raise InvalidInputError(
+                f"max_force_n must be within the 2F-85's {lo}..{hi} N, got {self.max_force_n}"
+            )
+        if (
+            not 0 < self.timeout_s <= 5
+            or not 0 < self.stale_after_s <= 5
+            or not 0 < self.activation_timeout_s <= 60
+        ):
             raise InvalidInputError("gripper timeouts must be positive and at most a few seconds")
 
 
@@ -62,7 +79,9 @@ class RobotiqGripper(Gripper):
         self._status: Status | None = None
         self._stamp = 0.0
         self._error: str | None = None
-        self._force = 0.0  # the cap of the last command: the 2F-85 reports no force, only that it stopped on an object
+        self._force = (
+            0.0  # the cap of the last command: the 2F-85 reports no force, only that it stopped on an object
+        )
         self.polls = 0
 
     def _make_client(self) -> Any:
@@ -72,7 +91,15 @@ class RobotiqGripper(Gripper):
             raise GripperError("the Robotiq driver needs pymodbus: pip install 'rotipbot[hardware]'") from exc
         c = self.config
         if c.port is not None:
-            return ModbusSerialClient(c.port, baudrate=c.baudrate, bytesize=8, parity="N", stopbits=1, timeout=c.timeout_s, retries=1)
+            return ModbusSerialClient(
+                c.port,
+                baudrate=c.baudrate,
+                bytesize=8,
+                parity="N",
+                stopbits=1,
+                timeout=c.timeout_s,
+                retries=1,
+            )
         return ModbusTcpClient(c.host, port=c.tcp_port, timeout=c.timeout_s, retries=1)
 
     @property
@@ -85,7 +112,9 @@ class RobotiqGripper(Gripper):
 
     def _write(self, cmd: Command) -> None:
         with self._io:
-            r = self._client.write_registers(COMMAND_ADDRESS, cmd.registers(), device_id=self.config.device_id)
+            r = self._client.write_registers(
+                COMMAND_ADDRESS, cmd.registers(), device_id=self.config.device_id
+            )
         if r.isError():
             raise GripperError(f"gripper at {self._where()} refused a command: {r}")
 
@@ -102,14 +131,18 @@ class RobotiqGripper(Gripper):
         c = self.config
         self._client = self._client or self._make_client()
         if not self._client.connect():
-            raise GripperError(f"cannot reach the gripper at {self._where()} (wiring, port permissions, or the UR's tool communication; see docs/hardware.md)")
+            raise GripperError(
+                f"cannot reach the gripper at {self._where()} (wiring, port permissions, or the UR's tool communication; see docs/hardware.md)"
+            )
         try:
             self._write(Command(activate=False, go=False))  # reset clears a fault such as 0x09
             self._write(Command(activate=True, go=False))
             t_end = time.monotonic() + c.activation_timeout_s
             while not (s := self._read_status()).ready:
                 if time.monotonic() > t_end:
-                    raise GripperError(f"gripper at {self._where()} did not activate in {c.activation_timeout_s} s (status {s.activation}, {s.fault_text})")
+                    raise GripperError(
+                        f"gripper at {self._where()} did not activate in {c.activation_timeout_s} s (status {s.activation}, {s.fault_text})"
+                    )
                 time.sleep(0.02)
         except Exception as exc:
             self._client.close()
@@ -138,7 +171,10 @@ class RobotiqGripper(Gripper):
             self._require_connected()
         age = time.monotonic() - self._stamp
         if self._status is None or age > self.config.stale_after_s:
-            raise GripperError(f"gripper at {self._where()} silent for {age:.2f} s" + (f" ({self._error})" if self._error else ""))
+            raise GripperError(
+                f"gripper at {self._where()} silent for {age:.2f} s"
+                + (f" ({self._error})" if self._error else "")
+            )
         if self._status.fault not in (0x00,):
             raise GripperError(f"gripper fault 0x{self._status.fault:02X}: {self._status.fault_text}")
         return self._status
@@ -146,15 +182,23 @@ class RobotiqGripper(Gripper):
     def read(self) -> GripperState:
         s = self.status()
         holding = s.object in (1, 2)
-        return GripperState(width=self.config.calibration.width(s.position), force=self._force if holding else 0.0)
+        return GripperState(
+            width=self.config.calibration.width(s.position), force=self._force if holding else 0.0
+        )
 
     def send(self, width: float, force_limit: float | None = None) -> None:
         self.status()
         if not math.isfinite(width) or width < 0:
             raise InvalidInputError(f"gripper width must be a non-negative number of metres, got {width}")
-        force = min(self.config.max_force_n, force_limit if force_limit is not None else self.config.max_force_n)
+        force = min(
+            self.config.max_force_n, force_limit if force_limit is not None else self.config.max_force_n
+        )
         cal = self.config.calibration
-        self._write(Command(True, True, cal.count(width), cal.speed_byte(self.config.speed_mm_s), cal.force_byte(force)))
+        self._write(
+            Command(
+                True, True, cal.count(width), cal.speed_byte(self.config.speed_mm_s), cal.force_byte(force)
+            )
+        )
         self._force = max(force, cal.force_n[0])
 
     def disconnect(self) -> None:

@@ -51,7 +51,11 @@ class Command:
 
     def registers(self) -> list[int]:
         action = (1 if self.activate else 0) | (8 if self.go else 0) | (16 if self.automatic_release else 0)
-        pos, speed, force = _byte("position", self.position), _byte("speed", self.speed), _byte("force", self.force)
+        pos, speed, force = (
+            _byte("position", self.position),
+            _byte("speed", self.speed),
+            _byte("force", self.force),
+        )
         return [action << 8, pos, (speed << 8) | force]
 
     @staticmethod
@@ -59,7 +63,14 @@ class Command:
         if len(regs) != 3 or any(not 0 <= r <= 0xFFFF for r in regs):
             raise InvalidInputError(f"a command is 3 registers of 16 bits, got {regs!r}")
         action = regs[0] >> 8
-        return Command(bool(action & 1), bool(action & 8), regs[1] & 0xFF, regs[2] >> 8, regs[2] & 0xFF, bool(action & 16))
+        return Command(
+            bool(action & 1),
+            bool(action & 8),
+            regs[1] & 0xFF,
+            regs[2] >> 8,
+            regs[2] & 0xFF,
+            bool(action & 16),
+        )
 
 
 @dataclass(frozen=True)
@@ -86,16 +97,34 @@ class Status:
         return FAULTS.get(self.fault, f"fault 0x{self.fault:02X}")
 
     def registers(self) -> list[int]:
-        status = (1 if self.activated else 0) | (8 if self.going else 0) | ((self.activation & 3) << 4) | ((self.object & 3) << 6)
+        status = (
+            (1 if self.activated else 0)
+            | (8 if self.going else 0)
+            | ((self.activation & 3) << 4)
+            | ((self.object & 3) << 6)
+        )
         cu = _byte("current", int(round(self.current_ma / 10.0)))
-        return [status << 8, ((self.fault & 0x0F) << 8) | _byte("position request", self.position_request), (_byte("position", self.position) << 8) | cu]
+        return [
+            status << 8,
+            ((self.fault & 0x0F) << 8) | _byte("position request", self.position_request),
+            (_byte("position", self.position) << 8) | cu,
+        ]
 
     @staticmethod
     def from_registers(regs: list[int]) -> Status:
         if len(regs) != 3 or any(not 0 <= r <= 0xFFFF for r in regs):
             raise InvalidInputError(f"a status is 3 registers of 16 bits, got {regs!r}")
         s = regs[0] >> 8
-        return Status(bool(s & 1), bool(s & 8), (s >> 4) & 3, (s >> 6) & 3, (regs[1] >> 8) & 0x0F, regs[1] & 0xFF, regs[2] >> 8, 10.0 * (regs[2] & 0xFF))
+        return Status(
+            bool(s & 1),
+            bool(s & 8),
+            (s >> 4) & 3,
+            (s >> 6) & 3,
+            (regs[1] >> 8) & 0x0F,
+            regs[1] & 0xFF,
+            regs[2] >> 8,
+            10.0 * (regs[2] & 0xFF),
+        )
 
 
 @dataclass(frozen=True)
@@ -111,13 +140,17 @@ class Calibration:
 
     def __post_init__(self) -> None:
         if not 0 <= self.open_count < self.closed_count <= 255:
-            raise InvalidInputError(f"need 0 <= open_count < closed_count <= 255, got {self.open_count}, {self.closed_count}")
+            raise InvalidInputError(
+                f"need 0 <= open_count < closed_count <= 255, got {self.open_count}, {self.closed_count}"
+            )
         if not 0.01 <= self.stroke_m <= 0.3:
             raise InvalidInputError(f"stroke_m must be 0.01..0.3 m, got {self.stroke_m}")
 
     def width(self, count: int) -> float:
         """Distance between the tips' axes at a position count (m)."""
-        share = (self.closed_count - min(max(count, self.open_count), self.closed_count)) / (self.closed_count - self.open_count)
+        share = (self.closed_count - min(max(count, self.open_count), self.closed_count)) / (
+            self.closed_count - self.open_count
+        )
         return share * self.stroke_m + self.axis_offset_m
 
     def count(self, width: float) -> int:

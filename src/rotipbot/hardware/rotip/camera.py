@@ -58,7 +58,13 @@ class RoTipCameraConfig:
 
 
 class RoTipCamera(TactileSensor):
-    def __init__(self, config: RoTipCameraConfig, camera_pose: CameraPose, clock: Clock | None = None, capture: Callable[..., Any] = cv2.VideoCapture) -> None:
+    def __init__(
+        self,
+        config: RoTipCameraConfig,
+        camera_pose: CameraPose,
+        clock: Clock | None = None,
+        capture: Callable[..., Any] = cv2.VideoCapture,
+    ) -> None:
         self.config, self.camera_pose, self.clock = config, camera_pose, clock or WallClock()
         self._capture_factory = capture
         self._cap: Any = None
@@ -85,7 +91,9 @@ class RoTipCamera(TactileSensor):
             cap.set(cv2.CAP_PROP_FPS, c.fps)
             cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)
         if not cap.isOpened():
-            raise CameraError(f"cannot open RoTip camera {c.source!r} (is it plugged in, and readable by this user? see docs/hardware.md)")
+            raise CameraError(
+                f"cannot open RoTip camera {c.source!r} (is it plugged in, and readable by this user? see docs/hardware.md)"
+            )
         return cap
 
     def _grab(self) -> NDArray[np.uint8] | None:
@@ -93,7 +101,9 @@ class RoTipCamera(TactileSensor):
         if not ok or bgr is None:
             return None
         if bgr.shape[:2] != (self.config.height, self.config.width) or bgr.ndim != 3:
-            raise CameraError(f"camera {self.config.source!r} gives {bgr.shape[1]}x{bgr.shape[0]} frames, configured {self.config.width}x{self.config.height}")
+            raise CameraError(
+                f"camera {self.config.source!r} gives {bgr.shape[1]}x{bgr.shape[0]} frames, configured {self.config.width}x{self.config.height}"
+            )
         return np.ascontiguousarray(bgr[:, :, ::-1])
 
     def connect(self) -> None:
@@ -108,10 +118,16 @@ class RoTipCamera(TactileSensor):
                 free.append(img)
             elif self.clock.now() > t_end:
                 self._cap.release()
-                raise CameraError(f"camera {self.config.source!r} delivered {len(free)} of {self.config.reference_frames} reference frames in {self.config.open_timeout_s} s")
+                raise CameraError(
+                    f"camera {self.config.source!r} delivered {len(free)} of "
+                    f"{self.config.reference_frames} reference frames in "
+                    f"{self.config.open_timeout_s} s"
+                )
         self.reference = np.median(np.stack(free), axis=0).astype(np.uint8)
         self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name=f"rotip-camera-{self.config.source}", daemon=True)
+        self._thread = threading.Thread(
+            target=self._run, name=f"rotip-camera-{self.config.source}", daemon=True
+        )
         self._thread.start()
 
     def _run(self) -> None:
@@ -126,7 +142,13 @@ class RoTipCamera(TactileSensor):
                 self._stop.wait(0.005)
                 continue
             spin, T_E_C = self.camera_pose()
-            frame = TactileFrame(image=img, timestamp=self.clock.now(), spin=float(spin), T_E_C=np.asarray(T_E_C, np.float64), reference=self.reference)
+            frame = TactileFrame(
+                image=img,
+                timestamp=self.clock.now(),
+                spin=float(spin),
+                T_E_C=np.asarray(T_E_C, np.float64),
+                reference=self.reference,
+            )
             with self._lock:
                 self._latest = frame
                 self.frames_received += 1
