@@ -92,7 +92,7 @@ PAPER_TABLE_VI = {
 
 # Part of every stored result's key: bump it when a change alters what an episode does, so
 # that a resumed bench never mixes results of the old code with the new.
-RESULTS_VERSION = 5
+RESULTS_VERSION = 6
 
 
 def _key(kind: str, cfg: Any) -> str:
