@@ -10,7 +10,12 @@ ROOT = Path(__file__).resolve().parents[1] / "src" / "rotipbot"
 # what each package may use besides itself; the strategy must run on a real robot
 ALLOWED = {
     "control": {"hardware", "perception", "vision", "geometry", "sensor", "exceptions", "_atomic"},
-    "hardware": {"geometry", "sensor", "exceptions", "_atomic"},  # drivers: a camera pose needs the mount and the sensor model
+    "hardware": {
+        "geometry",
+        "sensor",
+        "exceptions",
+        "_atomic",
+    },  # drivers: a camera pose needs the mount and the sensor model
     "perception": {"hardware", "geometry", "sensor", "exceptions", "_atomic"},
     "geometry": {"exceptions"},
     "vision": {"geometry", "perception", "exceptions"},

@@ -37,6 +37,14 @@ def test_offsets_recovered_from_nominal(truth_and_set, model):
     assert max(res.normal_errors_deg) < 0.5 < max(res.initial_normal_errors_deg)
 
 
+def test_sign_flipped_normals_are_refused_not_fitted(truth_and_set, model):
+    truth, cs = truth_and_set
+    start = replace(model, intrinsics=truth.intrinsics)
+    flipped = [(m, -np.asarray(n)) for m, n in cs.tilted]  # normals pointing into the surface
+    with pytest.raises(CalibrationDataError, match="towards the sensor|bound"):
+        calibrate_offsets(start, cs.vertical, flipped)
+
+
 def test_manifest_round_trip(tmp_path, truth_and_set):
     truth, cs = truth_and_set
     manifest = write_calibration_set(cs, truth, tmp_path)

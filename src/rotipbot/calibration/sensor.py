@@ -122,6 +122,10 @@ def _errors(
     return np.array(centre).reshape(-1, 2), np.array(normal).reshape(-1, 3)
 
 
+MAX_PLANE_ERROR_DEG = 10.0  # a calibrated sensor recovers a known press to a degree or two
+MAX_CENTRE_ERROR_MM = 1.0
+
+
 def calibrate_offsets(
     model: RoTipModel,
     vertical_masks: Sequence[ArrayLike],
@@ -166,6 +170,18 @@ def calibrate_offsets(
 
     ce1, ne1 = report(calibrated)
     ce0, ne0 = report(model)
+    if max(ne1) > MAX_PLANE_ERROR_DEG or max(ce1) > MAX_CENTRE_ERROR_MM:
+        raise CalibrationDataError(
+            f"offset calibration does not explain the presses: tilted-plane errors up to {max(ne1):.1f} deg "
+            f"(at most {MAX_PLANE_ERROR_DEG} deg), vertical centres up to {max(ce1):.2f} mm (at most "
+            f"{MAX_CENTRE_ERROR_MM} mm); check that each known normal points out of the surface, towards the sensor"
+        )
+    if np.any(np.isclose(sol.x, lower, rtol=0, atol=1e-6)) or np.any(
+        np.isclose(sol.x, upper, rtol=0, atol=1e-6)
+    ):
+        raise CalibrationDataError(
+            f"offset calibration ended on a bound of its search ({np.round(sol.x * 1e3, 3).tolist()} mm): the data do not fix the offsets"
+        )
     return OffsetsResult(calibrated, tuple(float(v) for v in o0), ce1, ne1, ce0, ne0)  # type: ignore[arg-type]
 
 
