@@ -62,3 +62,29 @@ def test_mask_errors(model):
         estimate_contact_plane(small, model)
     with pytest.raises(MaskError, match="dtype"):
         estimate_contact_plane(np.ones((480, 640), np.float32), model)
+
+
+@pytest.mark.parametrize(
+    "draw, match",
+    [
+        (
+            lambda m: m.__setitem__((slice(None), slice(0, 20)), True),
+            "passes through the camera",
+        ),  # a strip along the border
+        (
+            lambda m: m.__setitem__((slice(100, 400), slice(300, 302)), True),
+            "passes through the camera",
+        ),  # a straight line
+        (
+            lambda m: m.__setitem__((slice(0, 9), slice(0, 9)), True),
+            "distinct points|nearly a line",
+        ),  # a corner blob
+    ],
+)
+def test_degenerate_boundaries_are_refused(model, draw, match):
+    from rotipbot.exceptions import PlaneFitError
+
+    mask = np.zeros((480, 640), bool)
+    draw(mask)
+    with pytest.raises(PlaneFitError, match=match):
+        estimate_contact_plane(mask, model)

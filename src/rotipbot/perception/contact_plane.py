@@ -19,6 +19,9 @@ from rotipbot.sensor.model import RoTipModel
 
 MIN_CONTACT_AREA_PX = 50
 MAX_BOUNDARY_POINTS = 1500
+MIN_BOUNDARY_POINTS = 12  # distinct pixels: fewer fix no plane
+MIN_SPREAD = 0.05  # of the membrane radius, across the boundary's main direction
+MIN_CAMERA_DISTANCE = 0.2  # of the radius: a plane through the camera is a straight line in the image
 
 
 @dataclass(frozen=True)
@@ -88,10 +91,24 @@ def estimate_contact_plane(
     m = check_mask(mask, model, min_area_px)
     px = boundary_pixels(m)
     bp = model.backproject(px) if len(px) else None
-    if bp is None or bp.valid.sum() < 3:
-        raise PlaneFitError("the contact boundary has fewer than 3 points on the membrane")
+    n_distinct = 0 if bp is None else len(np.unique(px[bp.valid], axis=0))
+    if n_distinct < MIN_BOUNDARY_POINTS:
+        raise PlaneFitError(
+            f"the contact boundary has {n_distinct} distinct points on the membrane (at least {MIN_BOUNDARY_POINTS} fix a plane)"
+        )
     pts = bp.points[bp.valid]
+    r = model.membrane.radius
+    spread = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False) / np.sqrt(len(pts))
+    if spread[1] < MIN_SPREAD * r:
+        raise PlaneFitError(
+            f"the contact boundary is nearly a line on the membrane (spread {spread[1] * 1e3:.2f} mm): no plane"
+        )
     plane = fit_plane_ransac(pts, threshold, rng if rng is not None else np.random.default_rng(0))
+    if abs(plane.normal @ plane.point) < MIN_CAMERA_DISTANCE * r:  # the camera sits at the origin
+        raise PlaneFitError(
+            "the fitted plane passes through the camera: the boundary is a straight line in the image "
+            "(the edge of a mask or of the field of view), not where a surface cuts the membrane"
+        )
     n = plane.normal if plane.normal @ (model.membrane.centre - plane.point) > 0 else -plane.normal
     return ContactPlane(
         normal=n, point=plane.point, plane=plane, boundary_px=px[bp.valid], area_px=int(m.sum())
