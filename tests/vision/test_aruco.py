@@ -28,6 +28,15 @@ def test_bad_input_is_named():
         detect_marker(np.zeros((4, 4), np.uint8), np.eye(3), 0.02)
     with pytest.raises(InvalidInputError, match="depth"):
         detect_marker(np.zeros((4, 4, 3), np.uint8), np.eye(3), 0.02, depth=np.zeros((3, 3), np.float32))
+    rgb, K = np.zeros((480, 640, 3), np.uint8), np.array([[600.0, 0, 320], [0, 600, 240], [0, 0, 1]])
+    with pytest.raises(InvalidInputError, match="not a camera matrix"):
+        detect_marker(rgb, np.zeros((3, 3)), 0.02)
+    with pytest.raises(InvalidInputError, match="millimetres"):
+        detect_marker(rgb, K, 0.02, depth=np.full((480, 640), 500, np.uint16))
+    with pytest.raises(InvalidInputError, match="metres in"):
+        detect_marker(rgb, K, 0.02, depth=np.full((480, 640), 500.0, np.float32))
+    with pytest.raises(InvalidInputError, match="marker_length"):
+        detect_marker(rgb, K, -0.02)
 
 
 def test_the_marker_bends_with_a_limp_sheet_and_stays_readable(make_episode_setup):

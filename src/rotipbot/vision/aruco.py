@@ -32,13 +32,40 @@ class MarkerPose:
     refined: bool  # whether the depth refinement was applied
 
 
-def _check_rgbd(rgb: NDArray, depth: NDArray | None, K: NDArray) -> None:
+MAX_DEPTH_M = 10.0  # an RGB-D camera on a wrist sees nothing farther; more means millimetres
+
+
+def _check_rgbd(rgb: NDArray, depth: NDArray | None, K: NDArray, marker_length: float) -> None:
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise InvalidInputError(f"rgb must be HxWx3 uint8, got shape {rgb.shape} dtype {rgb.dtype}")
-    if depth is not None and depth.shape != rgb.shape[:2]:
-        raise InvalidInputError(f"depth shape {depth.shape} does not match the rgb image {rgb.shape[:2]}")
-    if np.asarray(K).shape != (3, 3) or not np.all(np.isfinite(K)):
+    if depth is not None:
+        if depth.shape != rgb.shape[:2]:
+            raise InvalidInputError(f"depth shape {depth.shape} does not match the rgb image {rgb.shape[:2]}")
+        if not np.issubdtype(depth.dtype, np.floating):
+            raise InvalidInputError(
+                f"depth must be float metres, got dtype {depth.dtype} (a z16 image is millimetres: scale it)"
+            )
+        finite = depth[np.isfinite(depth)]
+        if finite.size and (finite.max() > MAX_DEPTH_M or finite.min() < 0):
+            raise InvalidInputError(
+                f"depth must be metres in [0, {MAX_DEPTH_M}] (0: no reading), got {finite.min():.4g}..{finite.max():.4g}"
+            )
+    K = np.asarray(K)
+    if K.shape != (3, 3) or not np.all(np.isfinite(K)):
         raise InvalidInputError("K must be a finite 3x3 camera matrix")
+    h, w = rgb.shape[:2]
+    if not (
+        K[0, 0] > 0
+        and K[1, 1] > 0
+        and 0 <= K[0, 2] <= w
+        and 0 <= K[1, 2] <= h
+        and np.allclose(K[2], [0, 0, 1])
+    ):
+        raise InvalidInputError(
+            f"K is not a camera matrix for a {w}x{h} image (positive focal lengths, principal point inside, last row 0 0 1): {K.tolist()}"
+        )
+    if not (np.isfinite(marker_length) and 0.003 <= marker_length <= 1.0):
+        raise InvalidInputError(f"marker_length must be 3 mm..1 m (metres), got {marker_length}")
 
 
 def detect_marker(
@@ -51,7 +78,7 @@ def detect_marker(
     rng: np.random.Generator | None = None,
 ) -> MarkerPose:
     """Marker ``marker_id``'s pose; with ``depth`` (metres, 0 = no reading) refined by a plane fit."""
-    _check_rgbd(rgb, depth, K)
+    _check_rgbd(rgb, depth, K, marker_length)
     detector = cv2.aruco.ArucoDetector(
         cv2.aruco.getPredefinedDictionary(DICTIONARY), cv2.aruco.DetectorParameters()
     )
