@@ -73,7 +73,7 @@ def test_a_tactile_frame_holds_an_rgb_image_only():
         with pytest.raises(InvalidInputError, match="uint8 HxWx3"):
             TactileFrame(image, 0.0, 0.0, np.eye(4))
     with pytest.raises(InvalidInputError, match="finite"):
-        TactileFrame(np.zeros((4, 4, 3), np.uint8), float("nan"), 0.0, np.eye(4))
+        TactileFrame(np.zeros((16, 16, 3), np.uint8), float("nan"), 0.0, np.eye(4))
     # the sensor's no-contact frame rides along, shaped like the image
     TactileFrame(
         np.zeros((480, 640, 3), np.uint8), 0.0, 0.0, np.eye(4), reference=np.zeros((480, 640, 3), np.uint8)

@@ -174,9 +174,15 @@ class TactileFrame:
 
     def __post_init__(self) -> None:
         im = self.image
-        if not isinstance(im, np.ndarray) or im.dtype != np.uint8 or im.ndim != 3 or im.shape[2] != 3:
+        if (
+            not isinstance(im, np.ndarray)
+            or im.dtype != np.uint8
+            or im.ndim != 3
+            or im.shape[2] != 3
+            or min(im.shape[:2]) < 16
+        ):
             raise InvalidInputError(
-                f"tactile image must be a uint8 HxWx3 RGB array, got {getattr(im, 'dtype', type(im))} {getattr(im, 'shape', '')}"
+                f"tactile image must be a uint8 HxWx3 RGB array, at least 16 px a side, got {getattr(im, 'dtype', type(im))} {getattr(im, 'shape', '')}"
             )
         if not np.isfinite(self.timestamp) or not np.isfinite(self.spin):
             raise InvalidInputError(

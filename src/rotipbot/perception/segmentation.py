@@ -21,8 +21,10 @@ def check_image(image: NDArray, shape: tuple[int, int]) -> NDArray[np.uint8]:
     img = np.asarray(image)
     if img.dtype != np.uint8:
         raise InvalidInputError(f"tactile image must be uint8, got {img.dtype}")
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise InvalidInputError(f"tactile image must be HxWx3 (RGB), got shape {img.shape}")
+    if img.ndim != 3 or img.shape[2] != 3 or min(img.shape[:2]) < 16:
+        raise InvalidInputError(
+            f"tactile image must be HxWx3 (RGB), at least 16 px a side, got shape {img.shape}"
+        )
     if img.shape[:2] != shape:
         raise InvalidInputError(
             f"tactile image must be {shape[0]}x{shape[1]}, got {img.shape[0]}x{img.shape[1]}"
