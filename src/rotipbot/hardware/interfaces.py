@@ -182,7 +182,8 @@ class TactileFrame:
             or min(im.shape[:2]) < 16
         ):
             raise InvalidInputError(
-                f"tactile image must be a uint8 HxWx3 RGB array, at least 16 px a side, got {getattr(im, 'dtype', type(im))} {getattr(im, 'shape', '')}"
+                "tactile image must be a uint8 HxWx3 RGB array, at least 16 px a side, "
+                f"got {getattr(im, 'dtype', type(im))} {getattr(im, 'shape', '')}"
             )
         if not np.isfinite(self.timestamp) or not np.isfinite(self.spin):
             raise InvalidInputError(
