@@ -1,15 +1,19 @@
-"""A Robotiq 2F-85 behind a real pymodbus TCP server on the loopback: activation takes a
+"""A Robotiq 2F-85 behind a real pymodbus server (TCP on the loopback, or RTU over two
+pseudo-terminals wired back to back): activation takes a
 moment, the fingers move at the commanded speed, stop on an object, and the gripper faults
 (0x09) after 1 s without a request, as the real one does."""
 
 from __future__ import annotations
 
 import asyncio
+import os
+import select
 import socket
+import tty
 import threading
 import time
 
-from pymodbus.server import ModbusTcpServer
+from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from rotipbot.hardware.robotiq.registers import (
@@ -86,12 +90,52 @@ class GripperModel:
         return None
 
 
+class NullModem:
+    """Two pseudo-terminals wired back to back, as a USB-RS485 adapter and the gripper are:
+    what one end writes, the other reads."""
+
+    def __init__(self) -> None:
+        self._fds = [os.openpty() for _ in range(2)]
+        for _, slave in self._fds:
+            tty.setraw(slave)
+        self.ends = [os.ttyname(slave) for _, slave in self._fds]
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._pump, daemon=True)
+        self._thread.start()
+
+    def _pump(self) -> None:
+        (a, _), (b, _) = self._fds
+        while not self._stop.is_set():
+            ready, _, _ = select.select([a, b], [], [], 0.05)
+            for fd in ready:
+                try:
+                    data = os.read(fd, 4096)
+                except OSError:
+                    continue
+                os.write(b if fd == a else a, data)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        for m, s in self._fds:
+            os.close(m)
+            os.close(s)
+
+
 class FakeRobotiqServer:
-    def __init__(self, model: GripperModel) -> None:
-        self.model = model
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            self.port = s.getsockname()[1]
+    """The gripper model behind a pymodbus server: Modbus TCP on the loopback, or (with
+    ``serial``) Modbus RTU at 115200 8N1 on one end of a :class:`NullModem`; ``self.port`` is
+    then the other end's path, for the driver."""
+
+    def __init__(self, model: GripperModel, serial: bool = False) -> None:
+        self.model, self.serial = model, serial
+        self.modem = NullModem() if serial else None
+        if self.modem is not None:
+            self.port = self.modem.ends[1]
+        else:
+            with socket.socket() as s:
+                s.bind(("127.0.0.1", 0))
+                self.port = s.getsockname()[1]
         blocks = (
             [SimData(0, 1, False, DataType.BITS)],
             [SimData(0, 1, False, DataType.BITS)],
@@ -104,7 +148,10 @@ class FakeRobotiqServer:
 
     def _serve(self) -> None:
         async def main() -> None:
-            self.server = ModbusTcpServer(self.device, address=("127.0.0.1", self.port))
+            if self.modem is not None:
+                self.server = ModbusSerialServer(self.device, port=self.modem.ends[0], baudrate=115200)
+            else:
+                self.server = ModbusTcpServer(self.device, address=("127.0.0.1", self.port))
             await self.server.serve_forever()
 
         asyncio.set_event_loop(self._loop)
@@ -112,6 +159,9 @@ class FakeRobotiqServer:
 
     def __enter__(self) -> FakeRobotiqServer:
         self._thread.start()
+        if self.modem is not None:
+            time.sleep(0.3)  # the serial server opens its end
+            return self
         t_end = time.monotonic() + 5
         while time.monotonic() < t_end:
             with socket.socket() as s:
@@ -123,3 +173,5 @@ class FakeRobotiqServer:
     def __exit__(self, *exc: object) -> None:
         asyncio.run_coroutine_threadsafe(self.server.shutdown(), self._loop).result(timeout=5)
         self._thread.join(timeout=5)
+        if self.modem is not None:
+            self.modem.close()

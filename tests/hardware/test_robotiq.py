@@ -39,10 +39,12 @@ def test_width_calibration_is_monotonic_and_clamped():
         Calibration(open_count=200, closed_count=100)
 
 
-def test_activates_closes_on_an_object_and_caps_the_force():
+@pytest.mark.parametrize("serial", [False, True], ids=["modbus-tcp", "modbus-rtu"])
+def test_activates_closes_on_an_object_and_caps_the_force(serial):
     model = GripperModel(object_at=150)
-    with FakeRobotiqServer(model) as srv:
-        g = RobotiqGripper(RobotiqConfig(host="127.0.0.1", tcp_port=srv.port, max_force_n=40.0))
+    with FakeRobotiqServer(model, serial=serial) as srv:
+        where = {"port": srv.port} if serial else {"host": "127.0.0.1", "tcp_port": srv.port}
+        g = RobotiqGripper(RobotiqConfig(**where, max_force_n=40.0))
         g.connect()
         try:
             assert g.read().width == pytest.approx(0.085, abs=1e-3) and g.status().ready
@@ -63,10 +65,9 @@ def test_activates_closes_on_an_object_and_caps_the_force():
                 g.read()
         finally:
             g.disconnect()
-    # the server is gone: a status older than stale_after_s is an error, not a value
-    g2 = RobotiqGripper(RobotiqConfig(host="127.0.0.1", tcp_port=srv.port, timeout_s=0.1))
-    with pytest.raises(GripperError, match="cannot reach"):
-        g2.connect()
+    # the server is gone: nothing answers
+    with pytest.raises(GripperError, match="cannot reach|did not answer"):
+        RobotiqGripper(RobotiqConfig(**where, timeout_s=0.1)).connect()
 
 
 def test_a_pulled_cable_makes_the_gripper_stale():
