@@ -9,9 +9,9 @@ import asyncio
 import os
 import select
 import socket
-import tty
 import threading
 import time
+import tty
 
 from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
