@@ -36,7 +36,7 @@ def write_cell(folder, gripper_port, motor_port, **extra):
         "gripper": {"driver": "robotiq-2f85", "host": "127.0.0.1", "tcp_port": gripper_port},
         "tip_motors": {"driver": "dynamixel", "port": motor_port},
         "tactile": {"active": cam, "passive": cam},
-        "arm": {"driver": "ur5e", "host": "127.0.0.1"},
+        "camera": {"driver": "realsense-d435"},
         **extra,
     }
     (folder / "cell.json").write_text(json.dumps(doc))
@@ -54,7 +54,9 @@ def test_robot_check_reports_each_device_of_a_cell(tmp_path):
         assert (
             "reference yes" in rows["tactile.active"]["detail"] and "width=0.085" in rows["gripper"]["detail"]
         )
-        assert rows["arm"]["status"] == "missing" and "not part of this release" in rows["arm"]["detail"]
+        assert (
+            rows["camera"]["status"] == "missing" and "not part of this release" in rows["camera"]["detail"]
+        )
         r = CliRunner().invoke(app, ["robot", "check", "--cell", str(path)])
         assert (
             r.exit_code == 1 and "motor.passive" in r.output

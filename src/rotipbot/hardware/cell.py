@@ -8,7 +8,7 @@
      "tip_motors": {"driver": "dynamixel", "port": "/dev/serial/by-id/usb-ROBOTIS_...", "ids": {"active": 1, "passive": 2}},
      "tactile": {"active": {"driver": "rotip-camera", "source": "/dev/v4l/by-id/..."},
                  "passive": {"driver": "rotip-camera", "source": "/dev/v4l/by-id/..."}},
-     "arm": {"driver": "ur5e", "host": "192.168.1.10"},
+     "arm": {"driver": "ur5e", "host": "192.168.1.10", "max_speed_m_s": 0.1},
      "camera": {"driver": "realsense-d435"}}
 
 Paths are relative to the file. Drivers are imported only when a cell uses them, so a
@@ -33,7 +33,7 @@ from rotipbot.hardware.rig import FINGERS, RigCalibration, load_rig_calibration
 FORMAT = "rotipbot-cell"
 VERSION = 1
 ROLES = ("tip_motors", "gripper", "tactile", "arm", "camera")  # connected in this order, released in reverse
-PENDING = {"ur5e": "the UR5e driver (ur-rtde)", "realsense-d435": "the RealSense D435 driver (pyrealsense2)"}
+PENDING = {"realsense-d435": "the RealSense D435 driver (pyrealsense2)"}
 
 
 class CellFileError(CalibrationError):
@@ -120,6 +120,11 @@ def build_devices(cell: CellFile) -> CellDevices:
             from rotipbot.hardware.robotiq import RobotiqConfig, RobotiqGripper
 
             out.devices["gripper"] = RobotiqGripper(_settings(RobotiqConfig, entry, f"{cell.path}: gripper"))
+        elif role == "arm" and driver == "ur5e":
+            from rotipbot.hardware.ur import URArm, URConfig, URWrench
+
+            arm = URArm(_settings(URConfig, entry, f"{cell.path}: arm"))
+            out.devices["arm"], out.devices["wrench"] = arm, URWrench(arm)
         elif role == "tip_motors" and driver == "dynamixel":
             from rotipbot.hardware.dynamixel import (
                 DynamixelBus,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -163,14 +164,19 @@ class DynamixelTipMotor(TipMotor):
     def is_connected(self) -> bool:
         return self._connected
 
-    def _set_mode(self, mode: int) -> None:
-        """Torque off, write the mode (an EEPROM setting), torque on."""
+    def _set_mode(self, mode: int, goal_address: int, goal: Callable[[], int]) -> None:
+        """Torque off, write the mode (an EEPROM setting) and a goal taken with the torque off,
+        torque on: the servo never acts on a goal left over from the other mode."""
         if self.mode == mode:
             return
         self.bus.write(self.id, self.m.torque_enable, 0, 1)
         self.bus.write(self.id, self.m.operating_mode, mode, 1)
+        self.bus.write(self.id, goal_address, goal(), 4)
         self.bus.write(self.id, self.m.torque_enable, 1, 1)
         self.mode = mode
+
+    def _present_counts(self) -> int:
+        return int.from_bytes(self.bus.read(self.id, self.m.present_current + 6, 4), "little", signed=True)
 
     def connect(self) -> None:
         if self._connected:
@@ -218,16 +224,15 @@ class DynamixelTipMotor(TipMotor):
             raise InvalidInputError(f"tip velocity must be finite, got {velocity}")
         limit = self.bus.config.max_velocity_rad_s
         v = max(-limit, min(limit, velocity))
-        self._set_mode(self.m.velocity_mode)
+        self._set_mode(self.m.velocity_mode, self.m.goal_velocity, lambda: 0)
         self.bus.write(self.id, self.m.goal_velocity, int(math.copysign(self._velocity_units(v), v)), 4)
 
     def hold(self) -> None:
         self._require_connected()
-        self._set_mode(
-            self.m.extended_position_mode
-        )  # the torque goes off first: hold where the shaft stopped
-        raw = self.bus.read(self.id, self.m.present_current + 6, 4)
-        self.bus.write(self.id, self.m.goal_position, int.from_bytes(raw, "little", signed=True), 4)
+        if self.mode == self.m.extended_position_mode:
+            self.bus.write(self.id, self.m.goal_position, self._present_counts(), 4)
+        else:  # the goal is where the shaft stopped once the torque went off
+            self._set_mode(self.m.extended_position_mode, self.m.goal_position, self._present_counts)
 
     def disconnect(self) -> None:
         """Hold where it is (a turning tip must not keep turning), then release the bus."""
