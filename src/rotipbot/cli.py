@@ -439,7 +439,6 @@ def bench_segmentation(
             help="ONNX model(s) to compare; default: the shipped one and, in a checkout, the RGB-only baseline."
         ),
     ] = None,
-    calibration: CalibrationOpt = DEFAULT_SENSOR,
     limit: int | None = None,
     real: Annotated[
         bool,
