@@ -33,7 +33,7 @@ from rotipbot.exceptions import CalibrationError
 from rotipbot.perception.segmentation import check_image
 from rotipbot.sensor.model import RoTipModel
 from rotipbot.sensor.synthetic import plane_press_mask
-from rotipbot.tactile.datasets import augment, write_png
+from rotipbot.tactile.datasets import write_augmented
 
 
 def write_labelled_set(
@@ -59,14 +59,7 @@ def write_labelled_set(
         m = np.asarray(mask, bool)
         if m.shape != ref.shape[:2]:
             raise CalibrationError(f"mask {i} is {m.shape}, the frames are {ref.shape[:2]}")
-        m8 = m.astype(np.uint8) * 255
-        for k in range(max(1, augmentations)):
-            ims, mk = ([img, ref], m8) if k == 0 else augment([img, ref], m8, rng)
-            name = f"{i:04d}_{k:02d}.png"
-            write_png(out / "train" / "images" / name, ims[0])
-            write_png(out / "train" / "references" / name, ims[1])
-            write_png(out / "train" / "masks" / name, mk)
-            n += 1
+        n += write_augmented(out / "train", i, img, ref, m, augmentations, rng)
     manifest = {
         "kind": "segmentation",
         "source": source,

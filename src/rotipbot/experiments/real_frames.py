@@ -20,6 +20,7 @@ import time
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
+from importlib.util import find_spec
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,13 @@ from rotipbot.exceptions import RotipbotError
 from rotipbot.experiments.figures import pyplot, save_figure
 
 TAXIM = "taxim==1.4.1"
+
+
+def training_available() -> bool:
+    """Whether fine-tuning can run here (the train extra)."""
+    return all(find_spec(m) is not None for m in ("torch", "segmentation_models_pytorch"))
+
+
 Segment = Callable[[NDArray[np.uint8], NDArray[np.uint8]], NDArray[np.bool_]]
 
 
@@ -179,14 +187,12 @@ def run_real_bench(
         rows = {name: score(pack, seg, test_idx) for name, seg in segmenters.items()}
         if init is not None:
             name = f"adapted on {len(train_idx)} frames"
-            try:
+            if not training_available():
+                rows[name] = {"skipped": "fine-tuning needs the train extra: pip install -e '.[train]'"}
+            else:
                 with tempfile.TemporaryDirectory() as tmp:
                     seg, info = adapted(pack, train_idx, init, Path(workdir or tmp), epochs, seed)
                     rows[name] = {**score(pack, seg, test_idx), **info}
-            except RotipbotError as exc:
-                if "train" not in str(exc):
-                    raise
-                rows[name] = {"skipped": str(exc)}
         sensors[pack.name] = {
             "frames": len(pack.images),
             "adaptation_frames": train_idx.tolist(),

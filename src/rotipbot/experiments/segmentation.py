@@ -7,35 +7,18 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from rotipbot._atomic import write_json
-from rotipbot.exceptions import RotipbotError
 from rotipbot.experiments.figures import pyplot, save_figure
-from rotipbot.perception.learned import OnnxSegmenter, miou
+from rotipbot.perception.learned import OnnxSegmenter, miou, read_split
 from rotipbot.perception.segmentation import ClassicalSegmenter
 
 PAPER_TABLE_VII = "DeepLabV3+ on an RTX-3090: best 96.92 % mIoU (ResNet-50 @ 256) at 174 Hz"
 
 
 def _val(data: Path, limit: int | None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    items = []
-    for p in sorted((data / "val" / "images").glob("*.png"))[:limit]:
-        ref = data / "val" / "references" / p.name
-        if not ref.is_file():
-            raise RotipbotError(
-                f"{data} has no no-contact frame for {p.name}: rewrite it with `rotipbot data segmentation`"
-            )
-        rgb = [cv2.imread(str(f))[:, :, ::-1].copy() for f in (p, ref)]
-        items.append(
-            (rgb[0], rgb[1], cv2.imread(str(data / "val" / "masks" / p.name), cv2.IMREAD_GRAYSCALE) > 127)
-        )
-    if not items:
-        raise RotipbotError(
-            f"no held-out images in {data / 'val' / 'images'}: write them with `rotipbot data segmentation`"
-        )
-    return items
+    return [(img, ref, m) for _name, img, ref, m in read_split(data / "val", True, limit)]
 
 
 def evaluate(

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -27,8 +28,10 @@ from typing import Any
 import numpy as np
 
 from rotipbot.exceptions import CalibrationError, RotipbotError
+from rotipbot.geometry import rotation_about, se3
 from rotipbot.hardware.interfaces import Device
 from rotipbot.hardware.rig import FINGERS, RigCalibration, load_rig_calibration
+from rotipbot.sensor import load_calibration
 
 FORMAT = "rotipbot-cell"
 VERSION = 1
@@ -164,9 +167,6 @@ def build_devices(cell: CellFile) -> CellDevices:
 def camera_pose(rig: RigCalibration, finger: str, motor: Any) -> Callable[[], tuple[float, np.ndarray]]:
     """(spin, T_E_C) of a tip's camera now: the finger's mount turned by the motor's angle,
     then back from the tip frame (at the membrane's centre) to the camera."""
-    from rotipbot.geometry import rotation_about, se3
-    from rotipbot.sensor import load_calibration
-
     centre = load_calibration(rig.tactile_sensor).membrane.centre
     T_E_F = rig.T_E_finger[finger]
 
@@ -187,8 +187,6 @@ def _summary(reading: Any) -> str:
 
 def check_cell(cell: CellFile, wait_s: float = 0.5) -> list[dict[str, str]]:
     """Connect each device in the safe order, read it once, release it: what works."""
-    import time
-
     built = build_devices(cell)
     rows = [{"device": role, "status": "missing", "detail": why} for role, why in built.pending.items()]
     connected: list[Device] = []

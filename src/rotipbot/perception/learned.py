@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -128,6 +128,28 @@ class OnnxSegmenter:
         return cv2.resize(prob, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR) > 0
 
 
+def read_split(
+    folder: Path, with_reference: bool = True, limit: int | None = None
+) -> Iterator[tuple[str, NDArray[np.uint8], NDArray[np.uint8] | None, NDArray[np.bool_]]]:
+    """(name, RGB frame, RGB reference or None, mask) of each sample of a dataset split
+    (``images/``, ``references/``, ``masks/``, as ``data segmentation`` and ``calibrate
+    presses`` write them), or an error naming what is missing."""
+    images = sorted((folder / "images").glob("*.png"))[:limit]
+    if not images:
+        raise RotipbotError(
+            f"no images in {folder / 'images'}: write a dataset with `rotipbot data segmentation` or `rotipbot calibrate presses`"
+        )
+    for p in images:
+        img = cv2.imread(str(p))
+        ref = cv2.imread(str(folder / "references" / p.name)) if with_reference else None
+        m = cv2.imread(str(folder / "masks" / p.name), cv2.IMREAD_GRAYSCALE)
+        if img is None or m is None or (with_reference and ref is None):
+            raise RotipbotError(
+                f"{folder}: {p.name} lacks its mask or its no-contact frame (references/); rewrite it with `rotipbot data segmentation`"
+            )
+        yield p.name, img[:, :, ::-1].copy(), None if ref is None else ref[:, :, ::-1].copy(), m > 127
+
+
 def load_split(
     folder: Path, input_mode: str, hw: Sequence[int], limit: int | None = None
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
@@ -135,27 +157,11 @@ def load_split(
     is contact: the boundary the model learns then sits where the full-resolution one does
     (a nearest-neighbour mask moves it by up to a source pixel, and most errors lie within
     a few pixels of the boundary)."""
-    images = sorted((folder / "images").glob("*.png"))[:limit]
-    if not images:
-        raise RotipbotError(
-            f"no images in {folder / 'images'}: write a dataset with `rotipbot data segmentation` or `rotipbot calibrate presses`"
-        )
-    if input_mode == "relative" and not (folder / "references").is_dir():
-        raise RotipbotError(
-            f"{folder} has no references/ (no-contact frames), which a relative model needs; rewrite it with `rotipbot data segmentation`"
-        )
     h, w = int(hw[0]), int(hw[1])
     xs, ys = [], []
-    for p in images:
-        img = cv2.imread(str(p))[:, :, ::-1]
-        ref = (
-            cv2.imread(str(folder / "references" / p.name))[:, :, ::-1] if input_mode == "relative" else None
-        )
-        m = cv2.imread(str(folder / "masks" / p.name), cv2.IMREAD_GRAYSCALE)
-        if m is None or (input_mode == "relative" and ref is None):
-            raise RotipbotError(f"{p.name}: its mask or reference is missing in {folder}")
+    for _name, img, ref, m in read_split(folder, input_mode == "relative", limit):
         xs.append(preprocess(img, ref, input_mode, hw)[0])
-        ys.append(cv2.resize((m > 127).astype(np.float32), (w, h), interpolation=cv2.INTER_AREA))
+        ys.append(cv2.resize(m.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA))
     return np.stack(xs), np.stack(ys)
 
 

@@ -131,6 +131,28 @@ def _scene(
     ).depth
 
 
+def write_augmented(
+    folder: Path,
+    index: int,
+    image: NDArray[np.uint8],
+    reference: NDArray[np.uint8],
+    mask: NDArray[np.bool_],
+    augmentations: int,
+    rng: np.random.Generator,
+) -> int:
+    """``folder/{images,references,masks}/IIII_KK.png``: a frame, its sensor's reference and
+    its mask, then ``augmentations - 1`` copies augmented alike; returns how many were written."""
+    m8 = np.asarray(mask, bool).astype(np.uint8) * 255
+    n = max(1, augmentations)
+    for k in range(n):
+        ims, m = ([image, reference], m8) if k == 0 else augment([image, reference], m8, rng)
+        name = f"{index:04d}_{k:02d}.png"
+        write_png(folder / "images" / name, ims[0])
+        write_png(folder / "references" / name, ims[1])
+        write_png(folder / "masks" / name, m)
+    return n
+
+
 def write_segmentation_set(
     model: RoTipModel,
     optics: Optics,
@@ -155,14 +177,9 @@ def write_segmentation_set(
         if r is not None:
             look = Appearance.draw(model.image_shape, rng, r)
             images = [look.apply(images[0]), look.apply(drift(images[1], rng, r))]
-        mask = frame.mask.astype(np.uint8) * 255
-        for k in range(cfg.augmentations):
-            ims, m = (images, mask) if k == 0 else augment(images, mask, rng)
-            name = f"{i:04d}_{k:02d}.png"
-            write_png(out / split / "images" / name, ims[0])
-            write_png(out / split / "references" / name, ims[1])
-            write_png(out / split / "masks" / name, m)
-            counts[split] += 1
+        counts[split] += write_augmented(
+            out / split, i, images[0], images[1], frame.mask, cfg.augmentations, rng
+        )
     manifest = {
         "kind": "segmentation",
         "sensor": model.name,

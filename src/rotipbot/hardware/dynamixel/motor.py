@@ -47,6 +47,7 @@ class MotorModel:
     goal_velocity: int = 104
     goal_position: int = 116
     present_current: int = 126  # 2 bytes, then velocity (4) and position (4): one read
+    present_position: int = 132
     present_temperature: int = 146
     rpm_per_unit: float = 0.229
     counts_per_rev: int = 4096
@@ -176,7 +177,7 @@ class DynamixelTipMotor(TipMotor):
         self.mode = mode
 
     def _present_counts(self) -> int:
-        return int.from_bytes(self.bus.read(self.id, self.m.present_current + 6, 4), "little", signed=True)
+        return int.from_bytes(self.bus.read(self.id, self.m.present_position, 4), "little", signed=True)
 
     def connect(self) -> None:
         if self._connected:

@@ -175,7 +175,7 @@ class RobotiqGripper(Gripper):
                 f"gripper at {self._where()} silent for {age:.2f} s"
                 + (f" ({self._error})" if self._error else "")
             )
-        if self._status.fault not in (0x00,):
+        if self._status.fault != 0:
             raise GripperError(f"gripper fault 0x{self._status.fault:02X}: {self._status.fault_text}")
         return self._status
 
