@@ -71,6 +71,9 @@ def test_a_lost_answer_is_retried_and_errors_are_named(motors):
     fake, bus, tips = motors
     fake.drop_next = 1
     assert math.isfinite(tips["passive"].read().angle)
+    fake.drop_next = 1  # a write's status packet lost: written again
+    bus.write(2, 116, 1234, 4)
+    assert fake.servos[2].get(116, 4) == 1234
     fake.servos[2].table[70] = 1 << 5
     with pytest.raises(MotorError, match="overload"):
         tips["passive"].read()

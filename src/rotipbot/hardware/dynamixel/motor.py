@@ -146,9 +146,14 @@ class DynamixelBus:
         )
 
     def write(self, motor_id: int, address: int, value: int, length: int) -> None:
+        """A register write, repeated when its status packet is lost (writing a register twice
+        is harmless); a refusal by the servo is not repeated."""
         data = list(int(value).to_bytes(length, "little", signed=value < 0))
-        with self.lock:
-            result, error = self.packets.writeTxRx(self.port, motor_id, address, length, data)
+        for _ in range(self.config.retries):
+            with self.lock:
+                result, error = self.packets.writeTxRx(self.port, motor_id, address, length, data)
+            if result == 0:
+                break
         self._check(motor_id, f"writing {value} at {address}", result, error)
 
 
