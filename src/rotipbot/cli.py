@@ -309,12 +309,14 @@ def sim_tactile_strip(
 
 @train.command("segmentation")
 def train_segmentation_cmd(
-    data_dir: Annotated[
-        Path,
+    data_dirs: Annotated[
+        list[Path],
         typer.Option(
-            "--data", help="Dataset from `rotipbot data segmentation` or `rotipbot calibrate presses`."
+            "--data",
+            help="Dataset from `rotipbot data segmentation`, `data feeding` (which also labels the sheets' ends: "
+            "the model then learns them too) or `calibrate presses`; repeat to train on several.",
         ),
-    ] = Path("results/data/segmentation"),
+    ] = [Path("results/data/segmentation")],
     out: Annotated[
         Path, typer.Option("--out", "-o", help="ONNX file to write (its card and weights go beside it).")
     ] = Path("results/models/segmentation.onnx"),
@@ -349,7 +351,7 @@ def train_segmentation_cmd(
     ] = None,
     seed: int = 0,
 ) -> None:
-    """Contact segmentation (default: U-Net / MobileNetV2 on the relative change), cross-entropy, exported to ONNX."""
+    """Contact (and sheet-end) segmentation (default: U-Net / MobileNetV2 on the relative change), exported to ONNX."""
     from rotipbot.perception.learned import (
         DEFAULT_ARCH,
         shipped_model,
@@ -367,9 +369,12 @@ def train_segmentation_cmd(
     smp_arch = {**DEFAULT_ARCH, "arch": arch, "encoder_name": encoder, "encoder_depth": encoder_depth}
     if arch != DEFAULT_ARCH["arch"] or encoder_depth != DEFAULT_ARCH["encoder_depth"]:
         smp_arch.pop("decoder_channels")  # the architecture's own default
+    missing = [str(d) for d in data_dirs if not (d / "train").is_dir()]
+    if missing:
+        _fail(RotipbotError(f"no train/ split in {', '.join(missing)}: write the dataset first"))
     rep = _run(
         train_segmentation,
-        data_dir,
+        data_dirs,
         out,
         smp_arch,
         input_mode,
@@ -425,6 +430,9 @@ def train_edges_cmd(
 BASELINE_RGB = Path(
     "models/baselines/segmentation-rgb.onnx"
 )  # the former default: the frame alone, no reference
+BASELINE_EDGES = Path(
+    "models/baselines/edges.onnx"
+)  # the former edge finder: YOLO11n boxes in a contact window
 
 
 @bench.command("segmentation")
@@ -584,6 +592,85 @@ def bench_edges(
             table.add_row(f"  {cls}", "", f"{c['recall']:.3f}", f"{c['ap50']:.3f}", f"{c['ap50_95']:.3f}")
     console.print(table)
     console.print(f"wrote {json_path} and {png_path}")
+
+
+@bench.command("sheet-ends")
+def bench_sheet_ends(
+    out: OutDir = Path("results/sheet-ends"),
+    data_dir: Annotated[Path, typer.Option("--data", help="Dataset from `rotipbot data feeding`.")] = Path(
+        "results/data/feeding"
+    ),
+    model: Annotated[
+        list[Path] | None,
+        typer.Option(
+            help="Segmenters that mark sheet ends, to compare; default: the shipped one if it does."
+        ),
+    ] = None,
+    detector: Annotated[
+        Path | None,
+        typer.Option(
+            help="Also the YOLO11 detector (default: models/baselines/edges.onnx or the shipped one)."
+        ),
+    ] = None,
+    limit: int | None = None,
+) -> None:
+    """Sheet ends per held-out frame of simulated feeding: recall, precision and ms per frame of each finder."""
+    from rotipbot._atomic import write_json
+    from rotipbot.experiments.edges import plot_sheet_ends, run_sheet_end_bench
+    from rotipbot.perception.edges import OnnxEdgeDetector, contact_centre, edge_centres, shipped_detector
+    from rotipbot.perception.learned import OnnxSegmenter, shipped_model
+
+    segs = [_run(OnnxSegmenter, m) for m in (model or [m for m in [shipped_model()] if m is not None])]
+    finders = {}
+    for seg in segs:
+        if not seg.finds_edges:
+            continue
+
+        def one_pass(img, ref, seg=seg):
+            mask, prob = seg.predict(img, ref)
+            return edge_centres(prob, mask, float(seg.card["edge_threshold"]))
+
+        finders[f"{seg.name}, contact and ends in one pass"] = one_pass
+    det_path = detector or next((p for p in (BASELINE_EDGES, shipped_detector()) if p and p.is_file()), None)
+    contact_seg = next((s for s in segs), None)
+    if det_path is not None and contact_seg is not None:
+        det = _run(OnnxEdgeDetector, det_path)
+
+        def yolo(img, ref):
+            c = det(img, contact_centre(contact_seg(img, ref)))
+            return np.array([d.centre for d in c], np.float64).reshape(-1, 2)
+
+        finders[f"YOLO11n ({det_path.name}) behind the contact segmenter"] = yolo
+    if not finders:
+        _fail(
+            RotipbotError(
+                "nothing to compare: give --model with a segmenter that marks sheet ends, or --detector"
+            )
+        )
+    result = _run(run_sheet_end_bench, data_dir, finders, limit, progress=_progress("finders"))
+    json_path, png_path = (
+        write_json(out / "sheet_ends.json", result),
+        plot_sheet_ends(result, out / "sheet_ends.png"),
+    )
+    table = _table(
+        f"Sheet ends on {result['frames']} held-out frames",
+        "finder",
+        "recall",
+        "precision",
+        "ms/frame",
+        "per material (recall/precision)",
+    )
+    for label, r in result["finders"].items():
+        per = ", ".join(f"{m} {v['recall']:.2f}/{v['precision']:.2f}" for m, v in r["materials"].items())
+        table.add_row(
+            label,
+            f"{r['all']['recall']:.2f}",
+            f"{r['all']['precision']:.2f}",
+            f"{r['ms_per_frame']:.1f}",
+            per,
+        )
+    console.print(table)
+    console.print(f"wrote {json_path}, {png_path}")
 
 
 @bench.command("counting")
@@ -920,6 +1007,30 @@ def data_segmentation(
     manifest = _run(write_segmentation_set, model, optics, out, cfg, progress=_progress("rendering"))
     console.print(
         f"wrote {manifest['counts']['train']} training and {manifest['counts']['val']} validation images to {out}"
+    )
+
+
+@data.command("feeding")
+def data_feeding(
+    out: OutDir = Path("results/data/feeding"),
+    episodes: Annotated[
+        int, typer.Option(help="Simulated episodes per material, speed and stand angle.")
+    ] = 1,
+    looks: Annotated[
+        int, typer.Option(help="Renders per frame: the sensor's own optics, then optics drawn around them.")
+    ] = 2,
+    every: Annotated[int, typer.Option(help="Keep every k-th frame that touches.")] = 2,
+    workers: Annotated[int, typer.Option(help="Episodes simulated in parallel.")] = 1,
+    seed: int = 0,
+) -> None:
+    """The active tip's frames while simulated episodes feed sheets, with contact and sheet-end masks
+    from the sheets' geometry (printer, coated, plastic, cotton, denim; 90 and 180 deg/s; 0 and 60 deg); resumes."""
+    from rotipbot.sim.edge_frames import FeedingSetConfig, write_feeding_set
+
+    cfg = _run(FeedingSetConfig, episodes=episodes, looks=looks, every=every, seed=seed)
+    manifest = _run(write_feeding_set, out, cfg, workers, progress=_progress("simulated feedings"))
+    console.print(
+        f"wrote {manifest['counts']['train']} training and {manifest['counts']['val']} validation frames to {out}"
     )
 
 

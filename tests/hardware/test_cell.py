@@ -7,12 +7,16 @@ from typer.testing import CliRunner
 
 pytest.importorskip("pymodbus")
 pytest.importorskip("dynamixel_sdk")
+pytest.importorskip(
+    "pyrealsense2", reason="needs pyrealsense2 and Debian's libusb-1.0-0", exc_type=ImportError
+)
 
 from fakes.dynamixel import FakeDynamixelBus  # noqa: E402
 from fakes.robotiq import FakeRobotiqServer, GripperModel  # noqa: E402
 
 from rotipbot.cli import app  # noqa: E402
 from rotipbot.hardware.cell import CellFileError, check_cell, load_cell  # noqa: E402
+from rotipbot.hardware.realsense import write_recording  # noqa: E402
 from rotipbot.hardware.rig import RigCalibration  # noqa: E402
 
 
@@ -29,6 +33,9 @@ def write_cell(folder, gripper_port, motor_port, **extra):
         out.write(np.full((480, 640, 3), 90 + k % 3, np.uint8))
     out.release()
     cam = {"driver": "rotip-camera", "source": "tip.avi", "reference_frames": 3}
+    depth = np.full((480, 640), 0.25, np.float32)
+    K = np.array([[615.0, 0, 320], [0, 615.0, 240], [0, 0, 1]])
+    write_recording(folder / "d435.db3", [(np.full((480, 640, 3), 120, np.uint8), depth)] * 3, K)
     doc = {
         "format": "rotipbot-cell",
         "version": 1,
@@ -36,7 +43,7 @@ def write_cell(folder, gripper_port, motor_port, **extra):
         "gripper": {"driver": "robotiq-2f85", "host": "127.0.0.1", "tcp_port": gripper_port},
         "tip_motors": {"driver": "dynamixel", "port": motor_port},
         "tactile": {"active": cam, "passive": cam},
-        "camera": {"driver": "realsense-d435"},
+        "camera": {"driver": "realsense-d435", "playback": "d435.db3", "real_time": False},
         **extra,
     }
     (folder / "cell.json").write_text(json.dumps(doc))
@@ -54,17 +61,15 @@ def test_robot_check_reports_each_device_of_a_cell(tmp_path):
         assert (
             "reference yes" in rows["tactile.active"]["detail"] and "width=0.085" in rows["gripper"]["detail"]
         )
-        assert (
-            rows["camera"]["status"] == "missing" and "not part of this release" in rows["camera"]["detail"]
-        )
+        assert rows["camera"]["status"] == "ok" and "depth median 0.250 m" in rows["camera"]["detail"]
         r = CliRunner().invoke(app, ["robot", "check", "--cell", str(path)])
-        assert (
-            r.exit_code == 1 and "motor.passive" in r.output
-        )  # the arm's driver is missing: not every device works
+        assert r.exit_code == 0 and "motor.passive" in r.output and "camera" in r.output  # every device works
     # the devices are gone: each is reported, none crashes the check
     rows = {r["device"]: r for r in check_cell(load_cell(path))}
     assert rows["gripper"]["status"] == "error" and "cannot reach" in rows["gripper"]["detail"]
     assert rows["motor.active"]["status"] == "error"
+    r = CliRunner().invoke(app, ["robot", "check", "--cell", str(path)])
+    assert r.exit_code == 1  # not every device works
 
 
 def test_bad_cell_files_are_named(tmp_path):

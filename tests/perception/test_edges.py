@@ -75,3 +75,19 @@ def test_shipped_detector_finds_corners_on_held_out_frames(model):
     with pytest.raises(ValueError, match="centre"):
         det.detector(seq.images[0])  # a window detector needs to know where the contact is
     assert total > 5 and hits / total >= 0.5
+
+
+def test_edge_centres_map_each_marked_stretch_to_sensor_pixels():
+    """Two stretches of a 160x120 edge map, one inside the contact and one outside: one
+    centre, at the stretch's middle in 640x480 pixels (4x)."""
+    from rotipbot.perception.edges import edge_centres
+
+    prob = np.zeros((120, 160), np.float32)
+    prob[50:60, 40] = 0.9  # rows 50-59, column 40: middle (40.5, 55) -> (161.5, 219.5)
+    prob[10, 140:150] = 0.9  # outside the contact
+    prob[80, 80] = 0.3  # below the threshold
+    contact = np.zeros((480, 640), bool)
+    contact[150:400, 100:400] = True
+    c = edge_centres(prob, contact, threshold=0.5)
+    assert c.shape == (1, 2) and c[0] == pytest.approx((161.5, 219.5))
+    assert edge_centres(prob, np.zeros_like(contact), 0.5).shape == (0, 2)

@@ -18,3 +18,38 @@ def test_simulated_feeding_frames_are_labelled_from_the_sheet_ids(tmp_path):
     rows = np.array([[float(v) for v in line.split()] for p in labels for line in p.read_text().splitlines()])
     assert len(rows) >= 2, "the fed sheets' edges are labelled"
     assert set(rows[:, 0]) <= {0.0, 1.0} and np.all((rows[:, 1:] >= 0) & (rows[:, 1:] <= 1))
+
+
+def test_feeding_set_labels_contact_and_sheet_ends_and_resumes(tmp_path, monkeypatch):
+    """Every sample has its frame, its sensor's reference, the contact and the sheets' ends;
+    the ends lie inside the (slightly widened) contact, the fed sheet's end is labelled in
+    some frames, the drawn look differs from the sensor's own, and a second call keeps
+    what is written instead of simulating again."""
+    import cv2
+
+    from rotipbot.sim import edge_frames
+    from rotipbot.sim.edge_frames import FeedingSetConfig, write_feeding_set
+
+    cfg = FeedingSetConfig(
+        materials=("printer",), speeds_deg_s=(90.0,), tilts_deg=(0.0,), n_sheets=3, target=1, every=6
+    )
+    man = write_feeding_set(tmp_path, cfg)
+    names = sorted(p.name for p in (tmp_path / "train" / "images").glob("*.png"))
+    assert len(names) == man["counts"]["train"] > 10 and man["episodes"][0]["counted"] == 1
+    ends = 0
+    for sub in ("references", "masks", "edges"):
+        assert sorted(p.name for p in (tmp_path / "train" / sub).glob("*.png")) == names
+    for n in names:
+        m = cv2.imread(str(tmp_path / "train" / "masks" / n), cv2.IMREAD_GRAYSCALE) > 127
+        e = cv2.imread(str(tmp_path / "train" / "edges" / n), cv2.IMREAD_GRAYSCALE) > 127
+        assert not (e & ~cv2.dilate(m.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)).any()
+        ends += int(e.any())
+    assert ends >= 2
+    own, drawn = (cv2.imread(str(tmp_path / "train" / "references" / names[k])) for k in (0, -1))
+    assert np.abs(own.astype(float) - drawn.astype(float)).mean() > 3.0
+
+    def no_simulation(*_a, **_k):
+        raise AssertionError("a written episode was simulated again")
+
+    monkeypatch.setattr(edge_frames, "run_sim_episode", no_simulation)
+    assert write_feeding_set(tmp_path, cfg)["counts"] == man["counts"]

@@ -129,3 +129,21 @@ def test_classical_segmenter_recovers_contacts(model, renderer, rng):
         seg(np.zeros((480, 640, 3), np.float32), reference)
     with pytest.raises(InvalidInputError, match="HxWx3"):
         seg(np.zeros((480, 640), np.uint8), reference)
+
+
+def test_edge_map_is_a_band_along_the_top_sheets_end_inside_the_contact():
+    """Sheet 1 lies on sheet 0 and ends at column 100: the step lies between columns 99
+    and 100 (both sides are marked), the 5 px band covers columns 97-102, and only the
+    contact's rows (10-49, widened by 2)."""
+    from rotipbot.tactile.render import edge_map
+
+    ids = np.zeros((60, 200), np.int16)
+    ids[:, :100] = 1
+    mask = np.zeros((60, 200), bool)
+    mask[10:50, 20:180] = True
+    band = edge_map(ids, mask, width_px=5)
+    rows, cols = np.nonzero(band)
+    assert set(cols) == set(range(97, 103))
+    assert (rows.min(), rows.max()) == (8, 51)
+    assert not edge_map(ids, np.zeros_like(mask)).any()  # nothing outside the contact
+    assert not edge_map(np.ones_like(ids), mask).any()  # one sheet everywhere: no end

@@ -6,16 +6,21 @@ with, so they measure the shipped detector on frames it has never seen.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from rotipbot.exceptions import RotipbotError
 from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.perception.counting import along_feed, feed_counter, feed_direction_C
-from rotipbot.perception.edges import CLASSES, Detection, OnnxEdgeDetector
+from rotipbot.perception.edges import CLASSES, Detection, OnnxEdgeDetector, edge_centres
+from rotipbot.perception.learned import read_split
 from rotipbot.sensor.model import RoTipModel
 from rotipbot.tactile.datasets import (
     EdgeSequence,
@@ -244,4 +249,88 @@ def plot_edges(result: dict[str, Any], path: Any) -> Any:
     ax.set_xticks(x, keys)
     ax.set(ylim=(0, 1.05), title="Edge detection (Table V; x: paper)")
     ax.legend(fontsize=8)
+    return save_figure(fig, path, dpi=110)
+
+
+EdgeFinder = Callable[[NDArray[np.uint8], NDArray[np.uint8]], NDArray[np.float64]]
+MATCH_PX = 20.0  # px (about 1.1 mm on the membrane): a found end this close to a true one is that end
+
+
+def match_centres(found: NDArray[np.float64], truth: NDArray[np.float64], radius: float = MATCH_PX) -> int:
+    """How many true sheet ends have a found one within ``radius`` (each found one used once)."""
+    used: set[int] = set()
+    hits = 0
+    for t in truth:
+        d = np.linalg.norm(found - t, axis=1) if len(found) else np.zeros(0)
+        for j in np.argsort(d):
+            if d[j] > radius:
+                break
+            if int(j) not in used:
+                used.add(int(j))
+                hits += 1
+                break
+    return hits
+
+
+def run_sheet_end_bench(
+    data: Path, finders: dict[str, EdgeFinder], limit: int | None = None, progress: Progress = lambda x: x
+) -> dict[str, Any]:
+    """Per frame of the held-out simulated feedings (``rotipbot data feeding``): recall and
+    precision of each finder's sheet-end centres against those of the sheets' geometry
+    (the ``edges/`` label, one centre per connected stretch), per material; and the time
+    per frame on this CPU."""
+    items = list(read_split(data / "val", True, limit))
+    truth = {}
+    for name, _img, _ref, m in items:
+        e = cv2.imread(str(data / "val" / "edges" / name), cv2.IMREAD_GRAYSCALE)
+        if e is None:
+            raise RotipbotError(
+                f"{data / 'val'}: {name} has no edges/ label: write it with `rotipbot data feeding`"
+            )
+        truth[name] = edge_centres((e > 127).astype(np.float32), m, 0.5, min_pixels=30)
+    rows: dict[str, Any] = {}
+    for label, find in progress(list(finders.items())):
+        per: dict[str, list[int]] = {}
+        t0 = time.perf_counter()
+        for name, img, ref, _m in items:
+            c = find(img, ref)
+            acc = per.setdefault(name.split("_")[0], [0, 0, 0])
+            acc[0] += match_centres(c, truth[name])
+            acc[1] += len(truth[name])
+            acc[2] += len(c)
+        ms = 1e3 * (time.perf_counter() - t0) / max(1, len(items))
+        rows[label] = {
+            "ms_per_frame": ms,
+            "materials": {
+                m: {"recall": h / max(1, n), "precision": min(h, f) / max(1, f), "ends": n, "found": f}
+                for m, (h, n, f) in sorted(per.items())
+            },
+        }
+        tot = np.sum([v for v in per.values()], axis=0)
+        rows[label]["all"] = {
+            "recall": tot[0] / max(1, tot[1]),
+            "precision": min(tot[0], tot[2]) / max(1, tot[2]),
+        }
+    return {"frames": len(items), "data": str(data), "match_px": MATCH_PX, "finders": rows}
+
+
+def plot_sheet_ends(result: dict[str, Any], path: Path) -> Path:
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, r in result["finders"].items():
+        ax.scatter(r["all"]["recall"], r["all"]["precision"], s=60)
+        ax.annotate(
+            f"{label} ({r['ms_per_frame']:.0f} ms)",
+            (r["all"]["recall"], r["all"]["precision"]),
+            fontsize=7,
+            xytext=(4, 4),
+            textcoords="offset points",
+        )
+    ax.set(
+        xlim=(0, 1),
+        ylim=(0, 1),
+        xlabel="recall (per frame)",
+        ylabel="precision",
+        title=f"Sheet ends on {result['frames']} held-out feeding frames",
+    )
     return save_figure(fig, path, dpi=110)

@@ -30,7 +30,7 @@ def perception_cost(frames: int = 60, material: str = "printer", seed: int = 0) 
         stages: dict[str, list[float]] = {
             "render (simulation only)": [],
             "segment (both tips)": [],
-            "detect (active tip)": [],
+            "sheet ends (active tip)": [],
             "count": [],
         }
         model = rig.cell.sensor_model
@@ -52,7 +52,7 @@ def perception_cost(frames: int = 60, material: str = "printer", seed: int = 0) 
     finally:
         rig.close()
     med = {k: float(np.median(v)) for k, v in stages.items()}
-    learned = med["segment (both tips)"] + med["detect (active tip)"] + med["count"]
+    learned = med["segment (both tips)"] + med["sheet ends (active tip)"] + med["count"]
     return {
         "median_ms": med,
         "perception_ms": learned,

@@ -9,7 +9,7 @@
      "tactile": {"active": {"driver": "rotip-camera", "source": "/dev/v4l/by-id/..."},
                  "passive": {"driver": "rotip-camera", "source": "/dev/v4l/by-id/..."}},
      "arm": {"driver": "ur5e", "host": "192.168.1.10", "max_speed_m_s": 0.1},
-     "camera": {"driver": "realsense-d435"}}
+     "camera": {"driver": "realsense-d435", "serial": "123456789012"}}
 
 Paths are relative to the file. Drivers are imported only when a cell uses them, so a
 missing vendor library is a message naming the extra to install, not an import error.
@@ -36,7 +36,6 @@ from rotipbot.sensor import load_calibration
 FORMAT = "rotipbot-cell"
 VERSION = 1
 ROLES = ("tip_motors", "gripper", "tactile", "arm", "camera")  # connected in this order, released in reverse
-PENDING = {"realsense-d435": "the RealSense D435 driver (pyrealsense2)"}
 
 
 class CellFileError(CalibrationError):
@@ -108,7 +107,6 @@ class CellDevices:
     """The drivers a cell file names, built but not connected."""
 
     devices: dict[str, Device] = field(default_factory=dict)
-    pending: dict[str, str] = field(default_factory=dict)  # role -> why it has no driver here
 
 
 def build_devices(cell: CellFile) -> CellDevices:
@@ -117,8 +115,12 @@ def build_devices(cell: CellFile) -> CellDevices:
         if role == "tactile":
             continue
         driver = entry["driver"]
-        if driver in PENDING:
-            out.pending[role] = f"{PENDING[driver]} is not part of this release"
+        if role == "camera" and driver == "realsense-d435":
+            from rotipbot.hardware.realsense import RealSenseCamera, RealSenseConfig
+
+            if entry.get("playback"):
+                entry = {**entry, "playback": _source(cell, str(entry["playback"]))}
+            out.devices["camera"] = RealSenseCamera(_settings(RealSenseConfig, entry, f"{cell.path}: camera"))
         elif role == "gripper" and driver == "robotiq-2f85":
             from rotipbot.hardware.robotiq import RobotiqConfig, RobotiqGripper
 
@@ -178,6 +180,10 @@ def camera_pose(rig: RigCalibration, finger: str, motor: Any) -> Callable[[], tu
 
 
 def _summary(reading: Any) -> str:
+    if hasattr(reading, "depth"):
+        valid = reading.depth[reading.depth > 0]
+        median = f"{float(np.median(valid)):.3f} m" if valid.size else "none"
+        return f"colour {reading.rgb.shape[1]}x{reading.rgb.shape[0]}, depth median {median}, fx {reading.K[0, 0]:.1f}"
     if hasattr(reading, "image"):
         return f"frame {reading.image.shape[1]}x{reading.image.shape[0]}, reference {'yes' if reading.reference is not None else 'no'}"
     if reading is None:
@@ -188,7 +194,7 @@ def _summary(reading: Any) -> str:
 def check_cell(cell: CellFile, wait_s: float = 0.5) -> list[dict[str, str]]:
     """Connect each device in the safe order, read it once, release it: what works."""
     built = build_devices(cell)
-    rows = [{"device": role, "status": "missing", "detail": why} for role, why in built.pending.items()]
+    rows: list[dict[str, str]] = []
     connected: list[Device] = []
     try:
         for name, dev in built.devices.items():

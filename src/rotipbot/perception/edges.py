@@ -48,6 +48,30 @@ class Detection:
         return ((self.box[0] + self.box[2]) / 2, (self.box[1] + self.box[3]) / 2)
 
 
+def edge_centres(
+    prob: NDArray[np.floating],
+    contact: NDArray[np.bool_],
+    threshold: float,
+    min_pixels: int = 2,
+) -> NDArray[np.float64]:
+    """Centres (u, v, sensor pixels) of the sheet ends a segmenter marked: its per-pixel
+    edge probability (at the network's resolution) above ``threshold`` inside the contact,
+    one centre per connected stretch (the middle of its bounding box, as for the boxes the
+    sheets' geometry gives, :func:`~rotipbot.tactile.render.sheet_boxes`)."""
+    h, w = prob.shape
+    H, W = contact.shape
+    inside = cv2.resize(contact.astype(np.uint8), (w, h), interpolation=cv2.INTER_AREA) > 0
+    inside = cv2.dilate(inside.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    n, _labels, stats, _ = cv2.connectedComponentsWithStats(((prob > threshold) & inside).astype(np.uint8))
+    sx, sy = W / w, H / h
+    out = [
+        ((x + bw / 2) * sx - 0.5, (y + bh / 2) * sy - 0.5)
+        for x, y, bw, bh, area in stats[1:n]
+        if area >= min_pixels
+    ]
+    return np.array(out, np.float64).reshape(-1, 2)
+
+
 CROP = 320  # px: the window around the contact the detector sees, at the sensor's full resolution
 
 

@@ -118,14 +118,28 @@ class OnnxSegmenter:
     def needs_reference(self) -> bool:
         return self.input_mode == "relative"
 
-    def __call__(
+    @property
+    def finds_edges(self) -> bool:
+        """Whether the model also marks the sheets' ends (a third output channel)."""
+        return "edge" in self.card.get("classes", ())
+
+    def predict(
         self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None = None
-    ) -> NDArray[np.bool_]:
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float32] | None]:
+        """The contact mask at the sensor's resolution and, for a model that finds edges, the
+        probability of a sheet's end per network pixel (``input_hw``)."""
         img = check_image(image, self.shape)
         ref = None if reference is None else check_image(reference, self.shape)
         logits = self.session.run(None, {"image": preprocess(img, ref, self.input_mode, self.input_hw)})[0][0]
         prob = logits[1] - logits[0]
-        return cv2.resize(prob, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR) > 0
+        contact = cv2.resize(prob, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR) > 0
+        edges = 1.0 / (1.0 + np.exp(-logits[2])) if self.finds_edges else None
+        return contact, edges
+
+    def __call__(
+        self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None = None
+    ) -> NDArray[np.bool_]:
+        return self.predict(image, reference)[0]
 
 
 def read_split(
@@ -152,17 +166,25 @@ def read_split(
 
 def load_split(
     folder: Path, input_mode: str, hw: Sequence[int], limit: int | None = None
-) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
     """Network inputs of a dataset split and, per low-resolution pixel, the share of it that
-    is contact: the boundary the model learns then sits where the full-resolution one does
-    (a nearest-neighbour mask moves it by up to a source pixel, and most errors lie within
-    a few pixels of the boundary)."""
+    is contact and the share that lies on a sheet's end (NaN for samples without edge
+    labels, ``edges/``): the boundary the model learns then sits where the full-resolution
+    one does (a nearest-neighbour mask moves it by up to a source pixel, and most errors
+    lie within a few pixels of the boundary)."""
     h, w = int(hw[0]), int(hw[1])
-    xs, ys = [], []
-    for _name, img, ref, m in read_split(folder, input_mode == "relative", limit):
+    xs, ys, es = [], [], []
+    for name, img, ref, m in read_split(folder, input_mode == "relative", limit):
         xs.append(preprocess(img, ref, input_mode, hw)[0])
         ys.append(cv2.resize(m.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA))
-    return np.stack(xs), np.stack(ys)
+        edge_file = folder / "edges" / name
+        e = cv2.imread(str(edge_file), cv2.IMREAD_GRAYSCALE) if edge_file.is_file() else None
+        es.append(
+            np.full((h, w), np.nan, np.float32)
+            if e is None
+            else cv2.resize((e > 127).astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
+        )
+    return np.stack(xs), np.stack(ys), np.stack(es)
 
 
 def miou(pred: NDArray[np.bool_], truth: NDArray[np.bool_]) -> float:
@@ -186,14 +208,38 @@ def _used_weights(model: Any, probe: Any) -> dict[str, NDArray[np.float32]]:
     return {k: v.detach().cpu().numpy() for k, v in model.state_dict().items() if k.rsplit(".", 1)[0] in used}
 
 
-def _build(smp_args: dict[str, Any]) -> Any:
+def _build(smp_args: dict[str, Any], classes: int = 2) -> Any:
     import segmentation_models_pytorch as smp
 
-    return smp.create_model(**smp_args, encoder_weights=None, in_channels=3, classes=2)
+    return smp.create_model(**smp_args, encoder_weights=None, in_channels=3, classes=classes)
+
+
+EDGE_POS_WEIGHT = 10.0  # a sheet's end covers about 1 % of the frame: misses cost more than false marks
+EDGE_PRIOR_LOGIT = -4.0
+HEAD = "segmentation_head.0."  # smp's output convolution: one row per output channel
+
+
+def _edge_threshold(model: Any, x: NDArray[np.float32], e: NDArray[np.float32]) -> float:
+    """The probability above which a pixel is a sheet's end: the best pixel F1 on labelled
+    validation samples."""
+    import torch
+
+    with torch.no_grad():
+        p = torch.cat(
+            [torch.sigmoid(model(torch.from_numpy(x[i : i + 32]))[:, 2]) for i in range(0, len(x), 32)]
+        )
+    p, t = p.numpy().ravel(), e.ravel() > 0.25
+    best = (0.0, 0.5)
+    for th in np.arange(0.2, 0.95, 0.05):
+        pred = p > th
+        tp = float(np.sum(pred & t))
+        f1 = 2 * tp / max(1.0, float(pred.sum() + t.sum()))
+        best = max(best, (f1, float(th)))
+    return round(best[1], 2)
 
 
 def train_segmentation(
-    data: Path,
+    data: Path | Sequence[Path],
     out: Path,
     arch: dict[str, Any] | None = None,
     input_mode: str = "relative",
@@ -211,8 +257,10 @@ def train_segmentation(
     """Train a segmentation-models-pytorch network (no pretrained weights: nothing is
     downloaded) with cross-entropy against soft (area-coverage) targets and export ONNX,
     card and weights. ``init``: a model (``.onnx`` with its card and ``.npz``) to fine-tune
-    instead; its architecture and input are kept and its batch-norm statistics frozen (a few
-    real frames are too few to re-estimate them)."""
+    instead; its architecture and input are kept and, for a few real frames (fewer than 200,
+    too few to re-estimate them), its batch-norm statistics frozen. Where the data labels
+    the sheets' ends (``edges/``), the model learns them as a third output channel
+    (weighted binary cross-entropy) beside the contact; ``data``: one folder or several."""
     try:
         import torch
     except ImportError as exc:
@@ -233,13 +281,24 @@ def train_segmentation(
     arch = dict(arch or DEFAULT_ARCH)
     if input_mode not in INPUTS:
         raise RotipbotError(f"input must be one of {INPUTS}, got {input_mode!r}")
-    x, y = load_split(data / "train", input_mode, input_hw, limit)
-    model = _build(arch)
+    folders = [Path(data)] if isinstance(data, (str, os.PathLike)) else [Path(d) for d in data]
+    parts = [load_split(d / "train", input_mode, input_hw, limit) for d in folders]
+    x, y, e = (np.concatenate([p[k] for p in parts]) for k in range(3))
+    labelled = np.isfinite(e[:, 0, 0])
+    classes = 3 if labelled.any() else 2
+    model = _build(arch, classes)
+    if classes == 3:  # start from "no edge anywhere" (a prior of 2 %), not from a coin toss per pixel
+        with torch.no_grad():
+            model.segmentation_head[0].bias[2] = EDGE_PRIOR_LOGIT
     if init is not None:
         with np.load(Path(init).with_suffix(".npz")) as w:
-            missing = model.load_state_dict(
-                {k: torch.from_numpy(w[k]) for k in w.files}, strict=False
-            ).unexpected_keys
+            weights = {k: torch.from_numpy(w[k]) for k in w.files}
+        state = model.state_dict()
+        for k in [k for k in weights if k.startswith(HEAD) and weights[k].shape != state[k].shape]:
+            grown = state[k].clone()  # a new output channel: the old ones start where they were
+            grown[: len(weights[k])] = weights[k]
+            weights[k] = grown
+        missing = model.load_state_dict(weights, strict=False).unexpected_keys
         if missing:
             raise ModelNotFoundError(f"{init}: weights {missing[:3]} do not fit {arch}")
     if optimizer == "sgd-paper":
@@ -254,6 +313,7 @@ def train_segmentation(
     else:
         raise RotipbotError(f"optimizer must be 'adam' or 'sgd-paper', got {optimizer!r}")
     loss_fn = torch.nn.CrossEntropyLoss()
+    edge_loss = torch.nn.BCEWithLogitsLoss(pos_weight=torch.tensor(EDGE_POS_WEIGHT))
     rng = np.random.default_rng(seed)
     losses = []
     t0 = time.perf_counter()
@@ -265,7 +325,8 @@ def train_segmentation(
         else None
     )
     model.train()
-    if init is not None:
+    freeze = init is not None and len(x) < 200
+    if freeze:
         for m in model.modules():
             if isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
                 m.eval()
@@ -273,12 +334,17 @@ def train_segmentation(
         if i == 0:
             order = rng.permutation(len(x))
         idx = order[i : i + batch_size]
-        if len(idx) < 2 and init is None:  # batch norm needs two samples
+        if len(idx) < 2 and not freeze:  # batch norm needs two samples
             continue
         xb, share = torch.from_numpy(x[idx]), torch.from_numpy(y[idx])
         yb = torch.stack([1 - share, share], 1)  # class probabilities per pixel
         opt.zero_grad()
-        loss = loss_fn(model(xb), yb)
+        out_b = model(xb)
+        loss = loss_fn(out_b[:, :2], yb)
+        lab = labelled[idx]
+        if classes == 3 and lab.any():
+            sel = torch.from_numpy(np.flatnonzero(lab))
+            loss = loss + edge_loss(out_b[sel, 2], torch.from_numpy(e[idx][lab]))
         loss.backward()
         opt.step()
         if schedule is not None:
@@ -300,6 +366,14 @@ def train_segmentation(
             dynamo=False,
         ),
     )
+    edge_threshold = None
+    if classes == 3:
+        vals = [
+            load_split(d / "val", input_mode, input_hw) for d in folders if (d / "val" / "edges").is_dir()
+        ]
+        vx, ve = (np.concatenate([v[k] for v in vals]) for k in (0, 2)) if vals else (x, e)
+        keep = np.isfinite(ve[:, 0, 0])
+        edge_threshold = _edge_threshold(model, vx[keep], ve[keep])
     probe = torch.from_numpy(x[:1])
     with torch.no_grad():
         ref = model(probe).numpy()
@@ -319,7 +393,9 @@ def train_segmentation(
         "input": input_mode,
         "input_hw": [h, w],
         "image_shape": [480, 640],
-        "classes": ["background", "contact"],
+        "classes": ["background", "contact", "edge"][:classes],
+        "edge_threshold": edge_threshold,
+        "edge_labels": int(labelled.sum()),
         "normalisation": "5 (I - R) / (R + 16), R the no-contact frame"
         if input_mode == "relative"
         else "ImageNet mean/std on RGB 0-255",
@@ -328,16 +404,23 @@ def train_segmentation(
         "schedule": "cosine" if schedule is not None else "constant",
         "epochs": epochs,
         "batch_size": batch_size,
-        "targets": "soft (area coverage)",
+        "targets": "soft (area coverage)"
+        + (
+            "; edges: weighted binary cross-entropy (pos_weight %g)" % EDGE_POS_WEIGHT if classes == 3 else ""
+        ),
         "seed": seed,
         "train_images": len(x),
         "train_seconds": train_s,
         "loss_first": losses[0] if losses else None,
         "loss_last": losses[-1] if losses else None,
-        "data": str(data),
+        "data": ", ".join(str(d) for d in folders),
         "init": None
         if init is None
-        else {"model": str(init), "trained_on": base.get("data") if base else None, "batch_norm": "frozen"},
+        else {
+            "model": str(init),
+            "trained_on": base.get("data") if base else None,
+            "batch_norm": "frozen" if freeze else "trained",
+        },
         "weights": out.with_suffix(".npz").name,
     }
     write_json(out.with_suffix(".json"), card)

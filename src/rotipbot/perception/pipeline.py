@@ -1,9 +1,9 @@
 """What the strategy needs from a tactile frame, as one component it is given.
 
 A :class:`TactilePerception` turns one RoTip frame into its contact mask and the centres
-of the sheet edges it sees. The default is the shipped learned pipeline (contact
-segmentation against the sensor's no-contact frame, then YOLO11 in a window around the
-contact); the simulator adds an oracle with the same interface, as the upper bound.
+of the sheet edges it sees. The default is the shipped learned pipeline (one network
+segments the contact and the sheets' ends against the sensor's no-contact frame); the
+simulator adds an oracle with the same interface, as the upper bound.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from rotipbot.exceptions import ImplausibleFrameError
 from rotipbot.hardware.interfaces import TactileFrame
-from rotipbot.perception.edges import OnnxEdgeDetector, contact_centre
+from rotipbot.perception.edges import OnnxEdgeDetector, contact_centre, edge_centres
 from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, shipped_model
 
 
@@ -63,8 +63,10 @@ def plausibility(
 
 
 class LearnedPerception:
-    """The shipped (or given) ONNX models, run with onnxruntime on the frame (and, for a
-    reference-conditioned segmenter, the frame's no-contact reference)."""
+    """The shipped (or given) ONNX models, run with onnxruntime on the frame and its
+    no-contact reference. A segmenter that also marks the sheets' ends gives contact and
+    edges in one pass (the edges of a frame come from the pass that segmented it); an
+    older contact-only segmenter is paired with the YOLO11 detector."""
 
     name = "learned"
     loses_edges = True
@@ -78,16 +80,26 @@ class LearnedPerception:
                 "no contact-segmentation model shipped: create one with `rotipbot train segmentation`"
             )
         self.segmenter = OnnxSegmenter(seg)
-        self.detector = OnnxEdgeDetector(detector)
+        self.detector = (
+            OnnxEdgeDetector(detector) if detector is not None or not self.segmenter.finds_edges else None
+        )
+        self._recent: list[tuple[NDArray[np.uint8], NDArray[np.float32] | None]] = []  # both tips' frames
 
     def contact(self, frame: TactileFrame) -> NDArray[np.bool_]:
         """The segmented contact; :class:`ImplausibleFrameError` for a frame unlike a tactile one."""
-        mask = self.segmenter(frame.image, frame.reference)
+        mask, edges = self.segmenter.predict(frame.image, frame.reference)
+        self._recent = [*self._recent[-3:], (frame.image, edges)]
         why = plausibility(frame.image, frame.reference, mask)
         if why is not None:
             raise ImplausibleFrameError(why)
         return mask
 
     def edges(self, frame: TactileFrame, contact: NDArray[np.bool_]) -> NDArray[np.float64]:
-        dets = self.detector(frame.image, contact_centre(contact))
-        return np.array([d.centre for d in dets], np.float64).reshape(-1, 2)
+        if self.detector is not None:
+            dets = self.detector(frame.image, contact_centre(contact))
+            return np.array([d.centre for d in dets], np.float64).reshape(-1, 2)
+        prob = next((p for im, p in self._recent if im is frame.image), None)
+        if prob is None:
+            prob = self.segmenter.predict(frame.image, frame.reference)[1]
+            assert prob is not None
+        return edge_centres(prob, contact, float(self.segmenter.card["edge_threshold"]))

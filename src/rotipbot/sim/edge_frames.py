@@ -10,19 +10,27 @@ truth behind each frame, and written into the same YOLO dataset.
 
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
+from rotipbot._atomic import write_json
 from rotipbot.control.episode import Strategy
+from rotipbot.exceptions import InvalidInputError
 from rotipbot.hardware.interfaces import TactileFrame
+from rotipbot.sensor.calibration import load_calibration
+from rotipbot.sim.cell import CellConfig
 from rotipbot.sim.devices import TactileTruth
 from rotipbot.sim.episode import EpisodeConfig, run_sim_episode
-from rotipbot.tactile.datasets import Progress, write_edge_manifest, write_window
-from rotipbot.tactile.render import sheet_boxes
+from rotipbot.tactile.datasets import Progress, write_augmented, write_edge_manifest, write_window
+from rotipbot.tactile.optics import load_optics
+from rotipbot.tactile.randomise import Appearance, Randomisation, draw_optics, drift
+from rotipbot.tactile.render import TactileRenderer, edge_map, sheet_boxes
 
 
 @dataclass(frozen=True)
@@ -98,3 +106,132 @@ def write_sim_edge_set(
     return write_edge_manifest(
         out, {"source": "sim", "counts": counts, "config": asdict(cfg), "episodes": outcomes}
     )
+
+
+@dataclass(frozen=True)
+class FeedingSetConfig:
+    """Frames of the active tip while simulated episodes feed sheets, for a segmenter that
+    learns contact and sheet edges together. Each recorded frame is rendered ``looks``
+    times: with the sensor's own optics, then with optics drawn around them
+    (``randomisation``)."""
+
+    materials: tuple[str, ...] = ("printer", "coated", "plastic", "cotton", "denim")
+    speeds_deg_s: tuple[float, ...] = (90.0, 180.0)
+    tilts_deg: tuple[float, ...] = (0.0, 60.0)
+    episodes: int = 1  # per material, speed and tilt
+    n_sheets: int = 6
+    target: int = 4
+    every: int = 2  # keep every k-th frame that touches
+    max_frames: int = 90  # per episode and look, evenly spread: a stalled feeding must not fill the set
+    looks: int = 2
+    augmentations: int = 1
+    val_every: int = 5  # every k-th episode is validation
+    randomisation: Randomisation | None = Randomisation()
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if min(self.episodes, self.looks, self.every, self.max_frames) < 1 or self.val_every < 2:
+            raise InvalidInputError("episodes, looks, every and max_frames must be >= 1, val_every >= 2")
+
+
+def _feeding_episode(
+    out: Path, cfg: FeedingSetConfig, j: int, job: tuple[str, float, float, int]
+) -> dict[str, Any]:
+    material, speed, tilt, q = job
+    name = f"{material}_{int(speed)}_{int(tilt)}_{q:02d}"
+    done = out / "episodes" / f"{name}.json"
+    if done.is_file():  # resumed: this episode's frames are written
+        return json.loads(done.read_text())
+    split = "val" if j % cfg.val_every == cfg.val_every - 1 else "train"
+    rng = np.random.default_rng([cfg.seed, j])
+    recorded: list[tuple[NDArray[np.float32], NDArray[np.int16], float]] = []
+    last: list[tuple[float, float]] = []
+
+    def record(frame: TactileFrame, truth: TactileTruth) -> None:
+        rate = (frame.spin - last[0][1]) / (frame.timestamp - last[0][0]) if last else 0.0
+        last[:] = [(frame.timestamp, frame.spin)]
+        if (truth.depth > 1e-5).any():
+            recorded.append((truth.depth, truth.object_id, rate))
+
+    ep_cfg = EpisodeConfig(
+        material=material,
+        n_sheets=cfg.n_sheets,
+        target=cfg.target,
+        stand_tilt_deg=tilt,
+        strategy=Strategy(roll_speed_deg_s=speed),
+        perception="oracle",  # the frames are the sensor's, whatever perception counts
+        seed=cfg.seed * 1000 + j,
+    )
+    cell_cfg = CellConfig(material=material)
+    model = load_calibration(cell_cfg.sensor)
+    own = load_optics(model.name)
+    res = run_sim_episode(ep_cfg, on_active_tactile=record)
+    h, w = model.image_shape
+    looks = [own] + [
+        own if cfg.randomisation is None else draw_optics(own, rng, cfg.randomisation)
+        for _ in range(cfg.looks - 1)
+    ]
+    written = 0
+    for li, optics in enumerate(looks):
+        renderer = TactileRenderer(model, optics)
+        reference = renderer.reference(rng)
+        look = (
+            None if li == 0 or cfg.randomisation is None else Appearance.draw((h, w), rng, cfg.randomisation)
+        )
+        kept = recorded[:: cfg.every]
+        kept = [kept[i] for i in np.linspace(0, len(kept) - 1, min(len(kept), cfg.max_frames)).astype(int)]
+        for f, (depth, ids, rate) in enumerate(kept):
+            frame = renderer.render(depth, spin_rate=rate, rng=rng)
+            edges = edge_map(cv2.resize(ids, (w, h), interpolation=cv2.INTER_NEAREST), frame.mask)
+            image, ref = frame.image, reference
+            if look is not None:
+                image, ref = look.apply(image), look.apply(drift(reference, rng, cfg.randomisation))
+            written += write_augmented(
+                out / split, f"{name}_{li}_{f:04d}", image, ref, frame.mask, cfg.augmentations, rng, edges
+            )
+    info = {
+        "episode": name,
+        "split": split,
+        "samples": written,
+        "seed": ep_cfg.seed,
+        "counted": res["counted"],
+        "aborted": res["aborted"],
+    }
+    write_json(done, info)
+    return info
+
+
+def write_feeding_set(
+    out: Path, cfg: FeedingSetConfig = FeedingSetConfig(), workers: int = 1, progress: Progress = lambda x: x
+) -> dict[str, Any]:
+    """``{train,val}/{images,references,masks,edges}/``: the active tip's frames while feeding,
+    the sensor's no-contact frame, the contact and each sheet's end (from the sheets'
+    geometry behind every frame, :func:`~rotipbot.tactile.render.edge_map`), split by
+    episode. Resumes: episodes already written are kept."""
+    jobs = [
+        (m, s, t, q)
+        for m in cfg.materials
+        for s in cfg.speeds_deg_s
+        for t in cfg.tilts_deg
+        for q in range(cfg.episodes)
+    ]
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as pool:
+            futures = [pool.submit(_feeding_episode, out, cfg, j, job) for j, job in enumerate(jobs)]
+            episodes = [f.result() for f in progress(futures)]
+    else:
+        episodes = [_feeding_episode(out, cfg, j, job) for j, job in progress(list(enumerate(jobs)))]
+    counts = {s: sum(e["samples"] for e in episodes if e["split"] == s) for s in ("train", "val")}
+    manifest = {
+        "kind": "segmentation",
+        "source": "simulated feeding",
+        "counts": counts,
+        "config": asdict(cfg),
+        "masks": "PNG, 255 = contact",
+        "edges": "PNG, 255 = within 2 px of a sheet's end inside the contact",
+        "episodes": episodes,
+    }
+    write_json(out / "manifest.json", manifest)
+    return manifest

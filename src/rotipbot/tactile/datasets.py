@@ -72,11 +72,11 @@ class SegmentationSetConfig:
 
 
 def augment(
-    images: Sequence[NDArray[np.uint8]], mask: NDArray[np.uint8], rng: np.random.Generator
-) -> tuple[list[NDArray[np.uint8]], NDArray[np.uint8]]:
+    images: Sequence[NDArray[np.uint8]], masks: Sequence[NDArray[np.uint8]], rng: np.random.Generator
+) -> tuple[list[NDArray[np.uint8]], list[NDArray[np.uint8]]]:
     """Flip, rotation, crop and contrast, applied alike to the images (a frame and its
-    reference) and the mask."""
-    h, w = mask.shape
+    reference) and the masks (contact, and sheet edges where labelled)."""
+    h, w = masks[0].shape
     flips = [rng.random() < 0.5, rng.random() < 0.5]
     scale = rng.uniform(1.0, 1.18)  # a crop of 85-100 % of the frame, resized back
     M = cv2.getRotationMatrix2D(
@@ -95,7 +95,7 @@ def augment(
         np.clip(warp(im, cv2.INTER_LINEAR).astype(np.float32) * alpha + beta, 0, 255).astype(np.uint8)
         for im in images
     ]
-    return out, warp(mask, cv2.INTER_NEAREST)
+    return out, [warp(m, cv2.INTER_NEAREST) for m in masks]
 
 
 def _scene(
@@ -133,23 +133,28 @@ def _scene(
 
 def write_augmented(
     folder: Path,
-    index: int,
+    index: int | str,
     image: NDArray[np.uint8],
     reference: NDArray[np.uint8],
     mask: NDArray[np.bool_],
     augmentations: int,
     rng: np.random.Generator,
+    edges: NDArray[np.bool_] | None = None,
 ) -> int:
     """``folder/{images,references,masks}/IIII_KK.png``: a frame, its sensor's reference and
-    its mask, then ``augmentations - 1`` copies augmented alike; returns how many were written."""
-    m8 = np.asarray(mask, bool).astype(np.uint8) * 255
+    its mask (and, where the sheets' edges are known, ``edges/``: the pixels along each
+    sheet's end), then ``augmentations - 1`` copies augmented alike; returns how many were
+    written."""
+    labels = [np.asarray(m, bool).astype(np.uint8) * 255 for m in (mask, edges) if m is not None]
     n = max(1, augmentations)
+    stem = f"{index:04d}" if isinstance(index, int) else index
     for k in range(n):
-        ims, m = ([image, reference], m8) if k == 0 else augment([image, reference], m8, rng)
-        name = f"{index:04d}_{k:02d}.png"
+        ims, ms = ([image, reference], labels) if k == 0 else augment([image, reference], labels, rng)
+        name = f"{stem}_{k:02d}.png"
         write_png(folder / "images" / name, ims[0])
         write_png(folder / "references" / name, ims[1])
-        write_png(folder / "masks" / name, m)
+        for sub, m in zip(("masks", "edges"), ms):
+            write_png(folder / sub / name, m)
     return n
 
 

@@ -12,6 +12,7 @@ only on the sensor is computed once, so a frame costs a few array passes.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -214,20 +215,17 @@ class TactileRenderer:
         return RenderedFrame(image=image, mask=mask, boxes=boxes)
 
 
-def sheet_boxes(
-    object_id: NDArray[np.integer], mask: NDArray[np.bool_], min_pixels: int = 30
-) -> tuple[Box, ...]:
-    """One box per visible end of a sheet inside the contact: where the sheet touches the
-    membrane next to a surface lower down (a sheet below or the support).
+def sheet_steps(
+    object_id: NDArray[np.integer], mask: NDArray[np.bool_]
+) -> Iterator[tuple[int, NDArray[np.bool_]]]:
+    """Per sheet touching inside the contact, the pixels along its visible end: where the
+    sheet touches the membrane next to a surface lower down (a sheet below or the support).
 
     ``object_id`` names the surface facing each pixel (-1: none known); the lower side need
-    not touch, as the membrane bridges the step just behind an edge. A straight end is an
-    edge; one that bends by a right angle (a sheet's corner) is a corner.
+    not touch, as the membrane bridges the step just behind an edge.
     """
     surf = object_id.astype(np.int32)
     ids = np.where(mask, surf, -1)
-    h, w = ids.shape
-    boxes = []
     for k in np.unique(ids[ids >= 0]):
         own = ids == k
         other = (surf != k) & (surf != -1)
@@ -235,6 +233,26 @@ def sheet_boxes(
         for sl_a, sl_b in ((np.s_[:, :-1], np.s_[:, 1:]), (np.s_[:-1, :], np.s_[1:, :])):
             step[sl_a] |= own[sl_a] & other[sl_b]
             step[sl_b] |= own[sl_b] & other[sl_a]
+        yield int(k), step
+
+
+def edge_map(object_id: NDArray[np.integer], mask: NDArray[np.bool_], width_px: int = 5) -> NDArray[np.bool_]:
+    """The sheets' ends inside the contact as a band ``width_px`` wide: the dense label a
+    segmenter learns sheet edges from."""
+    out = np.zeros(object_id.shape, bool)
+    for _k, step in sheet_steps(object_id, mask):
+        out |= step
+    return cv2.dilate(out.astype(np.uint8), np.ones((width_px, width_px), np.uint8)).astype(bool)
+
+
+def sheet_boxes(
+    object_id: NDArray[np.integer], mask: NDArray[np.bool_], min_pixels: int = 30
+) -> tuple[Box, ...]:
+    """One box per visible end of a sheet inside the contact (:func:`sheet_steps`). A
+    straight end is an edge; one that bends by a right angle (a sheet's corner) is a corner."""
+    h, w = object_id.shape
+    boxes = []
+    for _k, step in sheet_steps(object_id, mask):
         n, labels, stats, _ = cv2.connectedComponentsWithStats(
             cv2.dilate(step.astype(np.uint8), np.ones((3, 3), np.uint8))
         )
