@@ -783,7 +783,8 @@ def _system_bench(
     from rotipbot._atomic import write_atomic, write_json
     from rotipbot.experiments import system
 
-    perception = _check_perception(perception)
+    if name != "perception" or perception is not None:  # the perception bench runs all three by default
+        perception = _check_perception(perception)
     jobs = getattr(system, f"{name}_jobs")(quick, seed, perception)
     n_jobs = len(jobs)
     if stored:
@@ -807,7 +808,9 @@ def _system_bench(
         environment=environment(),
         quick=quick,
         seed=seed,
-        perception_mode="all three" if name == "perception" else perception,
+        perception_mode=("all three" if perception is None else f"oracle and {perception}")
+        if name == "perception"
+        else perception,
         wall_s=sum(r.get("wall_s", 0.0) for r in results),
         episodes_stored=len(jobs),
         episodes_total=n_jobs,
@@ -842,7 +845,7 @@ def _system_bench_command(name: str, doc: str) -> None:
             seed,
             backend,
             stored,
-            perception=_check_perception(perception),
+            perception=perception,
         )
 
     _cmd.__doc__ = doc

@@ -91,3 +91,48 @@ def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
     ref = renderer.reference(np.random.default_rng(1))
     assert seg.input_hw == [96, 128] and seg(frame, ref).shape == (480, 640)
     np.testing.assert_array_equal(seg(frame, ref), ft(frame, ref))
+
+
+def test_tiny_training_with_edge_labels_adds_an_edge_channel(tmp_path, model):
+    """Where a dataset labels sheet ends (``edges/``), the model gets a third output channel
+    and a tuned threshold; fine-tuning it on frames without edge labels keeps the channel."""
+    if find_spec("torch") is None or find_spec("segmentation_models_pytorch") is None:
+        pytest.skip("needs the train extra (torch, segmentation-models-pytorch)")
+    import cv2
+
+    from rotipbot.perception.learned import train_segmentation
+    from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_set
+
+    cfg = SegmentationSetConfig(base_images=6, augmentations=2, scenes=(("flat", 1.0),))
+    write_segmentation_set(model, load_optics(), tmp_path / "plain", cfg)
+    write_segmentation_set(model, load_optics(), tmp_path / "edges", cfg)
+    for split in ("train", "val"):
+        (tmp_path / "edges" / split / "edges").mkdir()
+        for p in (tmp_path / "edges" / split / "masks").glob("*.png"):
+            band = np.zeros((480, 640), np.uint8)
+            band[:, 300:306] = 255  # a straight "end" through every contact
+            cv2.imwrite(str(p.parent.parent / "edges" / p.name), band & cv2.imread(str(p), 0))
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        rep = pool.submit(
+            train_segmentation,
+            [tmp_path / "plain", tmp_path / "edges"],
+            tmp_path / "m.onnx",
+            input_hw=(96, 128),
+            epochs=2,
+            batch_size=4,
+        ).result()
+        ft = pool.submit(
+            train_segmentation, tmp_path / "plain", tmp_path / "ft.onnx", epochs=1, init=tmp_path / "m.onnx"
+        ).result()
+    n_edges = len(list((tmp_path / "edges" / "train" / "edges").glob("*.png")))
+    assert rep["classes"] == ["background", "contact", "edge"] and rep["edge_labels"] == n_edges
+    assert 0.0 < rep["edge_threshold"] < 1.0
+    assert ft["classes"] == rep["classes"] and ft["edge_threshold"] == rep["edge_threshold"]
+    seg = OnnxSegmenter(tmp_path / "m.onnx")
+    renderer = TactileRenderer(model, load_optics())
+    frame = renderer.render(
+        scenes.press(model, [0.0, 0.0, -1.0], 0.0015, scenes.flat()).depth, rng=np.random.default_rng(0)
+    ).image
+    mask, edges = seg.predict(frame, renderer.reference(np.random.default_rng(1)))
+    assert seg.finds_edges and mask.shape == (480, 640) and edges.shape == (96, 128)
+    assert np.all((edges >= 0) & (edges <= 1))

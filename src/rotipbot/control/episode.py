@@ -222,7 +222,7 @@ class Episode:
         for _ in range(n):
             fs.append(np.asarray(self.rig.wrench.read(), np.float64)[:3])
             self.rig.clock.sleep(0.002)
-        return self.rig.arm.pose()[:3, :3] @ np.mean(fs, axis=0)
+        return np.asarray(self.rig.arm.pose()[:3, :3] @ np.mean(fs, axis=0), np.float64)
 
     # ---- phase 1: vision (Sec. IV-A) ---------------------------------------------------
     def vision(self, views: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:

@@ -501,17 +501,17 @@ def plot_contact(result: dict[str, Any], path: Path) -> Path:
 
 
 # ---- learned perception in the loop ----------------------------------------------------------
-def perception_jobs(
-    quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION
-) -> list[tuple[str, Any]]:
-    """The same episodes with each perception (``perception`` is ignored: all of them run):
-    the oracle, the shipped models, and the learned contact with the oracle's edges (which
-    tells a segmentation failure from a detection one). Target 10 from 15 sheets, 0 deg."""
+def perception_jobs(quick: bool, seed: int = 0, perception: str | None = None) -> list[tuple[str, Any]]:
+    """The same episodes with each perception: the oracle, the shipped models, and the
+    learned contact with the oracle's edges (which tells a segmentation failure from a
+    detection one); ``perception``: only the oracle and that one. Target 10 from 15 sheets,
+    0 deg."""
     reps, (n, target) = (1, (8, 5)) if quick else (10, (15, 10))
+    which = PERCEPTIONS if perception is None else tuple(dict.fromkeys(("oracle", perception)))
     return [
         ("episode", EpisodeConfig(material=m, n_sheets=n, target=target, perception=p, seed=seed + r))
         for r in range(reps)
-        for p in PERCEPTIONS
+        for p in which
         for m in ("printer", "coated", "plastic")
     ]
 

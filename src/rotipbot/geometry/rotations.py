@@ -13,7 +13,7 @@ _PARALLEL_TOL = 1e-9
 
 def rotation_about(axis: str, angle_rad: float) -> NDArray[np.float64]:
     """Elementary rotation about 'x', 'y' or 'z'."""
-    return Rotation.from_euler(axis, angle_rad).as_matrix()
+    return np.asarray(Rotation.from_euler(axis, angle_rad).as_matrix(), np.float64)
 
 
 def align(n1: ArrayLike, n2: ArrayLike) -> NDArray[np.float64]:
@@ -33,9 +33,9 @@ def align(n1: ArrayLike, n2: ArrayLike) -> NDArray[np.float64]:
         if c > 0:
             return np.eye(3)
         perp = np.cross(a, np.eye(3)[np.argmin(np.abs(a))])
-        return Rotation.from_rotvec(np.pi * perp / np.linalg.norm(perp)).as_matrix()
+        return np.asarray(Rotation.from_rotvec(np.pi * perp / np.linalg.norm(perp)).as_matrix(), np.float64)
     theta = np.arctan2(s, c)
-    return Rotation.from_rotvec(theta * axis / s).as_matrix()
+    return np.asarray(Rotation.from_rotvec(theta * axis / s).as_matrix(), np.float64)
 
 
 def angle_between(a: ArrayLike, b: ArrayLike) -> float:

@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -195,9 +195,10 @@ def check_cell(cell: CellFile, wait_s: float = 0.5) -> list[dict[str, str]]:
     """Connect each device in the safe order, read it once, release it: what works."""
     built = build_devices(cell)
     rows: list[dict[str, str]] = []
-    connected: list[Device] = []
+    connected: list[Any] = []  # each role's device, read through its own interface
     try:
         for name, dev in built.devices.items():
+            dev = cast(Any, dev)
             try:
                 dev.connect()
                 connected.append(dev)

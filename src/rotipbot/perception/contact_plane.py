@@ -47,7 +47,7 @@ def check_mask(
         )
     if m.dtype != np.bool_ and not np.issubdtype(m.dtype, np.integer):
         raise MaskError(f"contact mask must be bool or integer, got dtype {m.dtype}")
-    out = (m != 0).astype(np.uint8)
+    out: NDArray[np.uint8] = (m != 0).astype(np.uint8)
     area = int(out.sum())
     if area == 0:
         raise MaskError("contact mask is empty: nothing touches the sensor")
@@ -71,7 +71,7 @@ def boundary_pixels(
         return np.empty((0, 2))
     if largest_only:
         contours = [max(contours, key=cv2.contourArea)]
-    px = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float64)
+    px: NDArray[np.float64] = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float64)
     h, w = mask01.shape
     inside = (px[:, 0] > 0) & (px[:, 0] < w - 1) & (px[:, 1] > 0) & (px[:, 1] < h - 1)
     px = px[inside]
@@ -96,6 +96,7 @@ def estimate_contact_plane(
         raise PlaneFitError(
             f"the contact boundary has {n_distinct} distinct points on the membrane (at least {MIN_BOUNDARY_POINTS} fix a plane)"
         )
+    assert bp is not None  # n_distinct > 0
     pts = bp.points[bp.valid]
     r = model.membrane.radius
     spread = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False) / np.sqrt(len(pts))

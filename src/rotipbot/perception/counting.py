@@ -132,7 +132,7 @@ class EdgeCounter:
             return True
         gap = self.frame - t.last_frame
         across = np.linalg.norm((c - t.centre) - along * self._d)
-        return (
+        return bool(
             self.refind
             and gap > 1
             and self.step > 0

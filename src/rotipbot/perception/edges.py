@@ -112,7 +112,7 @@ def letterbox(image: NDArray[np.uint8], size: int) -> tuple[NDArray[np.float32],
 
 
 def decode(
-    raw: NDArray[np.float32], scale: float, pad: tuple[int, int], conf: float, iou: float
+    raw: NDArray[np.float32], scale: float, pad: tuple[float, float], conf: float, iou: float
 ) -> list[Detection]:
     """YOLO11 head output (1, 4 + classes, anchors) -> boxes after per-class NMS."""
     p = raw[0].T
@@ -182,11 +182,12 @@ class OnnxEdgeDetector:
                 raise ValueError("this detector looks at a window around the contact: pass centre=(u, v)")
             win, (x0, y0) = crop_window(img, centre, int(self.card["crop"]))
             x, r, pad = letterbox(win, self.size)
-            pad = (pad[0] - x0 * r, pad[1] - y0 * r)  # map back to the full image
+            shift = (pad[0] - x0 * r, pad[1] - y0 * r)  # map back to the full image
         else:
             x, r, pad = letterbox(img, self.size)
+            shift = (float(pad[0]), float(pad[1]))
         raw = self.session.run(None, {self.input_name: x})[0]
-        return decode(raw, r, pad, self.conf if conf is None else conf, self.iou)
+        return decode(raw, r, shift, self.conf if conf is None else conf, self.iou)
 
 
 class ContactEdgeDetector:
@@ -218,6 +219,13 @@ def load_detector(
             "the edge detector needs the contact segmenter: train one with `rotipbot train segmentation`"
         )
     return ContactEdgeDetector(det, OnnxSegmenter(seg), reference)
+
+
+def _read_rgb(path: Path) -> NDArray[np.uint8]:
+    img = cv2.imread(str(path))
+    if img is None:
+        raise RotipbotError(f"cannot read image {path}")
+    return np.asarray(img[:, :, ::-1], np.uint8).copy()
 
 
 def _offline_env(workdir: Path) -> None:
@@ -290,12 +298,7 @@ def yolo_from_onnx(onnx_path: Path, out: Path, calibration_images: list[Path]) -
             )
             for n, c in convs.items()
         ]
-        batch = torch.cat(
-            [
-                torch.from_numpy(letterbox(cv2.imread(str(p))[:, :, ::-1].copy(), 320)[0])
-                for p in calibration_images
-            ]
-        )
+        batch = torch.cat([torch.from_numpy(letterbox(_read_rgb(p), 320)[0]) for p in calibration_images])
         model.eval()
         model(batch)
         for h in hooks:
@@ -377,7 +380,7 @@ def train_edges(
         YOLO(str(best)).export(format="onnx", imgsz=imgsz, simplify=False, dynamic=False, opset=17)
     )
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(out, lambda p: shutil.copy(exported, p))
+    write_atomic(out, lambda p: None if shutil.copy(exported, p) else None)
     card = {
         "architecture": "YOLO11n (ultralytics, from yolo11n.yaml, no pretrained weights)",
         "classes": list(CLASSES),

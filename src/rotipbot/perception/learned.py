@@ -161,7 +161,12 @@ def read_split(
             raise RotipbotError(
                 f"{folder}: {p.name} lacks its mask or its no-contact frame (references/); rewrite it with `rotipbot data segmentation`"
             )
-        yield p.name, img[:, :, ::-1].copy(), None if ref is None else ref[:, :, ::-1].copy(), m > 127
+        yield (
+            p.name,
+            np.asarray(img[:, :, ::-1], np.uint8).copy(),
+            None if ref is None else np.asarray(ref[:, :, ::-1], np.uint8).copy(),
+            m > 127,
+        )
 
 
 def load_split(
@@ -271,10 +276,10 @@ def train_segmentation(
     base: dict[str, Any] | None = None
     if init is not None:
         init_card = Path(init).with_suffix(".json")
-        weights = Path(init).with_suffix(".npz")
-        if not init_card.is_file() or not weights.is_file():
+        weights_file = Path(init).with_suffix(".npz")
+        if not init_card.is_file() or not weights_file.is_file():
             raise ModelNotFoundError(
-                f"cannot fine-tune {init}: it needs its card ({init_card.name}) and weights ({weights.name})"
+                f"cannot fine-tune {init}: it needs its card ({init_card.name}) and weights ({weights_file.name})"
             )
         base = read_card(init_card)
         arch, (input_mode, input_hw) = base["smp"], _card_input(base)
@@ -285,7 +290,8 @@ def train_segmentation(
     parts = [load_split(d / "train", input_mode, input_hw, limit) for d in folders]
     x, y, e = (np.concatenate([p[k] for p in parts]) for k in range(3))
     labelled = np.isfinite(e[:, 0, 0])
-    classes = 3 if labelled.any() else 2
+    # a model that finds edges keeps finding them when fine-tuned on frames without edge labels
+    classes = 3 if labelled.any() or (base is not None and "edge" in base.get("classes", ())) else 2
     model = _build(arch, classes)
     if classes == 3:  # start from "no edge anywhere" (a prior of 2 %), not from a coin toss per pixel
         with torch.no_grad():
@@ -318,7 +324,7 @@ def train_segmentation(
     losses = []
     t0 = time.perf_counter()
     steps = [(e, i) for e in range(epochs) for i in range(0, len(x), batch_size)]
-    order = None
+    order = rng.permutation(len(x))
     schedule = (
         torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, len(steps)))
         if optimizer == "adam"
@@ -373,12 +379,14 @@ def train_segmentation(
         ]
         vx, ve = (np.concatenate([v[k] for v in vals]) for k in (0, 2)) if vals else (x, e)
         keep = np.isfinite(ve[:, 0, 0])
-        edge_threshold = _edge_threshold(model, vx[keep], ve[keep])
+        edge_threshold = (
+            _edge_threshold(model, vx[keep], ve[keep]) if keep.any() else (base or {}).get("edge_threshold")
+        )
     probe = torch.from_numpy(x[:1])
     with torch.no_grad():
         ref = model(probe).numpy()
     used = _used_weights(model, probe)
-    write_atomic(out.with_suffix(".npz"), lambda p: np.savez_compressed(p, **used))
+    write_atomic(out.with_suffix(".npz"), lambda p: np.savez_compressed(p, **used))  # type: ignore[arg-type]
     import onnxruntime as ort
 
     got = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).run(

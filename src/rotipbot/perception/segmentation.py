@@ -8,6 +8,7 @@ the shading most at its rim, little at its centre).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -16,7 +17,7 @@ from numpy.typing import NDArray
 from rotipbot.exceptions import InvalidInputError
 
 
-def check_image(image: NDArray, shape: tuple[int, int]) -> NDArray[np.uint8]:
+def check_image(image: NDArray[Any], shape: tuple[int, int]) -> NDArray[np.uint8]:
     """A HxWx3 uint8 tactile frame of the sensor's size, or an error saying what is wrong."""
     img = np.asarray(image)
     if img.dtype != np.uint8:

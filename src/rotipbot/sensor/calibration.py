@@ -132,8 +132,8 @@ def check_plausible(model: RoTipModel, where: str = "calibration") -> None:
         raise CalibrationError(
             f"{where}: intrinsics.distortion {list(i.distortion)} is implausible (|coefficient| <= 50)"
         )
-    u, v = np.meshgrid(np.linspace(0, i.width - 1, 17), np.linspace(0, i.height - 1, 13))
-    px = np.column_stack([u.ravel(), v.ravel()])
+    gu, gv = np.meshgrid(np.linspace(0, i.width - 1, 17), np.linspace(0, i.height - 1, 13))
+    px = np.column_stack([gu.ravel(), gv.ravel()])
     bp = model.backproject(px)
     if bp.valid.mean() < 0.1:
         raise CalibrationError(

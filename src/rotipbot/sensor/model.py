@@ -54,9 +54,8 @@ class Intrinsics:
     def normalise(self, pixels: NDArray[np.float64]) -> NDArray[np.float64]:
         """Pixels (N, 2) -> normalised image coordinates (x_i, y_i) (paper's K^-1 step)."""
         if self.distorted:
-            return cv2.undistortPoints(pixels.reshape(-1, 1, 2), self.K, np.array(self.distortion)).reshape(
-                -1, 2
-            )
+            out = cv2.undistortPoints(pixels.reshape(-1, 1, 2), self.K, np.array(self.distortion))
+            return np.asarray(out, np.float64).reshape(-1, 2)
         return np.column_stack([(pixels[:, 0] - self.cx) / self.fx, (pixels[:, 1] - self.cy) / self.fy])
 
     def denormalise(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -64,7 +63,7 @@ class Intrinsics:
         if self.distorted:
             pts = np.column_stack([xy, np.ones(len(xy))])
             px, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), self.K, np.array(self.distortion))
-            return px.reshape(-1, 2)
+            return np.asarray(px, np.float64).reshape(-1, 2)
         return np.column_stack([self.fx * xy[:, 0] + self.cx, self.fy * xy[:, 1] + self.cy])
 
 
@@ -97,7 +96,7 @@ class Membrane:
     @property
     def top(self) -> NDArray[np.float64]:
         """The fingertip's apex, where a vertical press is centred."""
-        return self.centre + np.array([0.0, 0.0, self.radius])
+        return np.asarray(self.centre + np.array([0.0, 0.0, self.radius]), np.float64)
 
 
 @dataclass(frozen=True)
@@ -124,7 +123,7 @@ class RoTipModel:
 
     def with_offset(self, offset: ArrayLike) -> RoTipModel:
         o = finite_array(offset, "offset", (3,))
-        return replace(self, membrane=replace(self.membrane, offset=tuple(float(v) for v in o)))
+        return replace(self, membrane=replace(self.membrane, offset=(float(o[0]), float(o[1]), float(o[2]))))
 
     def backproject(self, pixels: ArrayLike) -> Backprojection:
         """Intersect each pixel's ray k (x_i, y_i, 1), k > 0, with the membrane (Eq. 3-4).

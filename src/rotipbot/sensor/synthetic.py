@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -61,14 +62,17 @@ def perturb_mask(
 ) -> NDArray[np.bool_]:
     """A realistic segmentation of ``mask``: jittered boundary, spurious blobs, partial occlusion."""
     h, w = mask.shape
-    out = mask.astype(np.uint8)
+    out: NDArray[np.uint8] = mask.astype(np.uint8)
     if imp.jitter_px > 0:
         coarse = rng.normal(0.0, imp.jitter_px / 2.0, size=(2, 7, 9)).astype(np.float32)
         dx = cv2.resize(coarse[0], (w, h), interpolation=cv2.INTER_CUBIC)
         dy = cv2.resize(coarse[1], (w, h), interpolation=cv2.INTER_CUBIC)
         gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-        out = cv2.remap(
-            out, gx + dx, gy + dy, interpolation=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
+        out = np.asarray(
+            cv2.remap(
+                out, gx + dx, gy + dy, interpolation=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
+            ),
+            np.uint8,
         )
     lo, hi = imp.occlusion
     frac = rng.uniform(lo, hi)
@@ -103,8 +107,11 @@ def checkerboard_view(
     cols, rows = pattern[0] + 1, pattern[1] + 1
     tex = ((np.add.outer(np.arange(rows), np.arange(cols)) % 2) * 255).astype(np.uint8)
     tex = np.kron(tex, np.ones((px_per_square, px_per_square), np.uint8))
-    tex = cv2.copyMakeBorder(
-        tex, px_per_square, px_per_square, px_per_square, px_per_square, cv2.BORDER_CONSTANT, value=255
+    tex = np.asarray(
+        cv2.copyMakeBorder(
+            tex, px_per_square, px_per_square, px_per_square, px_per_square, cv2.BORDER_CONSTANT, value=255
+        ),
+        np.uint8,
     )
     s = square / px_per_square  # metres per texture pixel
     offset = 2 * px_per_square  # texture pixel of the first inner corner
@@ -114,7 +121,7 @@ def checkerboard_view(
     img = cv2.warpPerspective(
         tex, H, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=128
     )
-    return img
+    return np.asarray(img, np.uint8)
 
 
 @dataclass(frozen=True)
@@ -165,7 +172,7 @@ def write_calibration_set(cs: CalibrationSet, truth: RoTipModel, out: Path) -> P
     (out / "offsets").mkdir(parents=True, exist_ok=True)
     for i, img in enumerate(cs.checkerboards):
         cv2.imwrite(str(out / "checkerboard" / f"view_{i:02d}.png"), img)
-    manifest: dict[str, list] = {"vertical": [], "tilted": []}
+    manifest: dict[str, list[Any]] = {"vertical": [], "tilted": []}  # mask names; masks with normals
     for i, m in enumerate(cs.vertical):
         name = f"vertical_{i:02d}.png"
         cv2.imwrite(str(out / "offsets" / name), m.astype(np.uint8) * 255)

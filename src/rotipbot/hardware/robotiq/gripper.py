@@ -100,6 +100,7 @@ class RobotiqGripper(Gripper):
                 timeout=c.timeout_s,
                 retries=1,
             )
+        assert c.host is not None  # the config names a serial port or a host
         return ModbusTcpClient(c.host, port=c.tcp_port, timeout=c.timeout_s, retries=1)
 
     @property

@@ -110,7 +110,7 @@ class RoTipCamera(TactileSensor):
         if self.is_connected:
             return
         self._cap = self._open()
-        free = []
+        free: list[NDArray[np.uint8]] = []
         t_end = self.clock.now() + self.config.open_timeout_s
         while len(free) < self.config.reference_frames:
             img = self._grab()

@@ -156,7 +156,7 @@ class URArm(Arm):
                         self._mode = None
                 else:
                     self._c.speedL(list(map(float, twist)), c.acceleration_m_s2, dt)
-            elif mode == "pose" and target is not None:
+            elif mode == "pose" and target is not None and self._setpoint is not None:
                 self._setpoint = self._step(self._setpoint, target, dt)
                 self._c.servoL(matrix_to_pose(self._setpoint), 0.0, 0.0, dt, c.lookahead_s, c.gain)
             self._c.kickWatchdog()
@@ -237,7 +237,7 @@ class URArm(Arm):
         if v.shape != (6,) or not np.all(np.isfinite(v)):
             raise InvalidInputError(f"twist must be 6 finite numbers (v, w), got {v!r}")
         c = self.config
-        lin, ang = np.linalg.norm(v[:3]), np.linalg.norm(v[3:])
+        lin, ang = float(np.linalg.norm(v[:3])), float(np.linalg.norm(v[3:]))
         v = np.concatenate(
             [
                 v[:3] * min(1.0, c.max_speed_m_s / lin) if lin else v[:3],
