@@ -538,6 +538,29 @@ def bench_segmentation(
     console.print(f"paper: {result['paper']}; wrote {json_path} and {png_path}")
 
 
+def _edge_finder(path: Path | None, model, optics):
+    """Sheet-end centres of a rendered frame as the perception in the loop finds them: the
+    shipped segmenter's edge channel, or (``path``, or a segmenter without one) a YOLO11
+    detector behind it."""
+    from rotipbot.perception.edges import edge_centres
+    from rotipbot.perception.learned import OnnxSegmenter, shipped_model
+    from rotipbot.tactile import TactileRenderer
+
+    seg_path = shipped_model()
+    seg = _run(OnnxSegmenter, seg_path) if seg_path is not None else None
+    if path is None and seg is not None and seg.finds_edges:
+        reference = TactileRenderer(model, optics).reference(np.random.default_rng(0))
+        threshold = float(seg.card["edge_threshold"])
+
+        def find(img):
+            mask, prob = seg.predict(img, reference)
+            return edge_centres(prob, mask, threshold)
+
+        return find
+    det = _detector(path, model, optics)
+    return lambda img: np.array([d.centre for d in det(img)], np.float64).reshape(-1, 2)
+
+
 def _detector(path: Path | None, model, optics):
     """The detector behind the shipped segmenter, which compares with the rendered sensor's no-contact frame."""
     from rotipbot.perception.edges import load_detector
@@ -677,7 +700,12 @@ def bench_sheet_ends(
 def bench_counting(
     out: OutDir = Path("results/counting"),
     calibration: CalibrationOpt = DEFAULT_SENSOR,
-    model: Annotated[Path | None, typer.Option(help="ONNX detector; default: the shipped one.")] = None,
+    model: Annotated[
+        Path | None,
+        typer.Option(
+            help="A YOLO11 edge detector (ONNX) to count with; default: the shipped perception (the segmenter's sheet ends)."
+        ),
+    ] = None,
     sequences: Annotated[
         int, typer.Option(help="Complete feedings (1-4 sheets) per material and speed.")
     ] = 20,
@@ -692,7 +720,7 @@ def bench_counting(
     result = run_counting_bench(
         m,
         optics,
-        _detector(model, m, optics),
+        _edge_finder(model, m, optics),
         sequences=sequences,
         seed=seed,
         progress=_progress("feeding + counting"),

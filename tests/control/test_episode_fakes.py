@@ -331,3 +331,23 @@ def test_without_counting_the_feed_lasts_the_fixed_time(model):
     stop = next(e for e in ep.log.events if e["what"] == "stopped")
     speed = math.radians(90) * model.membrane.radius
     assert stop["feed_s"] == pytest.approx(2 * 0.015 / speed, abs=2 / 30)  # t_feed = N l_c / v_feed
+
+
+def test_a_touch_that_vanishes_while_pressing_on_aborts_the_adjustment(model):
+    """A segmenter that finds the first touch and then loses it (a light contact near its
+    threshold) leaves nothing to align to: the adjustment ends by name, not in a crash."""
+    world, ep = make_episode(model, target=1)
+
+    class Flaky(StubPerception):
+        seen = False
+
+        def contact(self, frame):
+            mask = super().contact(frame)
+            if self.seen:
+                return np.zeros_like(mask)
+            self.seen = bool(mask.sum() > 0)
+            return mask
+
+    ep.perception = Flaky(ep.perception.sensors)
+    out = run_from_vision_estimate(world, ep)
+    assert out["aborted"] == ("adjust", "contact lost while pressing on: neither tip touches")

@@ -168,3 +168,22 @@ def test_benches_run_repetition_by_repetition():
         assert seeds == sorted(seeds) and len(set(seeds)) > 1, make.__name__
         first = [j for j, s in zip(jobs, seeds) if s == seeds[0]]
         assert len(jobs) == len(first) * len(set(seeds)), f"{make.__name__}: every repetition runs every cell"
+
+
+def test_learned_episodes_are_keyed_by_the_models_they_ran_with(tmp_path, monkeypatch):
+    """A stored learned episode answers only for the models it ran with: new shipped models
+    are new jobs, while oracle episodes (no models) keep their results."""
+    from rotipbot.experiments import system
+    from rotipbot.sim.episode import EpisodeConfig
+
+    learned, oracle = EpisodeConfig(perception="learned"), EpisodeConfig(perception="oracle")
+    before = (
+        system._result_path(tmp_path, ("episode", learned)),
+        system._result_path(tmp_path, ("episode", oracle)),
+    )
+    monkeypatch.setattr(system, "learned_models_digest", lambda: "another model")
+    after = (
+        system._result_path(tmp_path, ("episode", learned)),
+        system._result_path(tmp_path, ("episode", oracle)),
+    )
+    assert before[0] != after[0] and before[1] == after[1]

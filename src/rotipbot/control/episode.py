@@ -310,6 +310,8 @@ class Episode:
             self.event("adjust", "contact", tips=touching, iteration=k)
             if len(touching) == 2:
                 return self.rig.arm.pose()
+            if not touching:  # the first touch was lost while creeping on: nothing to align to
+                raise Abort("adjust", "contact lost while pressing on: neither tip touches")
             f = self.readings()[touching[0]]
             try:
                 plane = estimate_contact_plane(self.contact_mask(f), self.model, rng=self.rng)

@@ -160,7 +160,7 @@ def run_edges_bench(
     }
 
 
-def count_sequence(model: RoTipModel, seq: EdgeSequence, centres: list[list[tuple[float, float]]]) -> int:
+def count_sequence(model: RoTipModel, seq: EdgeSequence, centres: list[NDArray[np.float64]]) -> int:
     """Run the Sec. IV-C counter over one feeding sequence, given each frame's detected edge
     centres (pixels); the motor angle of each frame is known.
 
@@ -176,14 +176,15 @@ def count_sequence(model: RoTipModel, seq: EdgeSequence, centres: list[list[tupl
 def run_counting_bench(
     model: RoTipModel,
     optics: Optics,
-    detect: Callable[[NDArray[np.uint8]], list[Detection]],
+    find: Callable[[NDArray[np.uint8]], NDArray[np.float64]],
     sequences: int = 10,
     speeds: tuple[float, ...] = (90.0, 180.0, 270.0),
     seed: int = 2000,
     progress: Progress = lambda x: x,
 ) -> dict[str, Any]:
     """Complete feedings of 1-4 sheets; accuracy = share of sequences counted exactly, and
-    per sheet 1 - |counted - fed| / fed as the paper's SR."""
+    per sheet 1 - |counted - fed| / fed as the paper's SR. ``find``: a frame's sheet-end
+    centres (pixels), as the perception in the loop gives them."""
     rng = np.random.default_rng(seed)
     renderer = TactileRenderer(model, optics)
     jobs = [(m, s, q) for m in MATERIALS for s in speeds for q in range(sequences)]
@@ -192,7 +193,7 @@ def run_counting_bench(
         n = int(rng.integers(1, 5))
         seq = feeding_sequence(model, renderer, material, speed, n, rng)
         res[material][str(int(speed))].append(
-            (n, count_sequence(model, seq, [[d.centre for d in detect(img)] for img in seq.images]))
+            (n, count_sequence(model, seq, [find(img) for img in seq.images]))
         )
     out: dict[str, Any] = {}
     for material, by_speed in res.items():

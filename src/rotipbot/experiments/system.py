@@ -9,6 +9,7 @@ stopped early leaves every cell of its table with about the same number of episo
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -31,6 +32,8 @@ from rotipbot.control.episode import Strategy
 from rotipbot.exceptions import RotipbotError
 from rotipbot.experiments.figures import bar_figure, grouped_bars, pyplot, save_figure
 from rotipbot.experiments.provenance import environment
+from rotipbot.perception.edges import shipped_detector
+from rotipbot.perception.learned import shipped_model
 from rotipbot.sim.episode import (
     DEFAULT_PERCEPTION,
     PERCEPTIONS,
@@ -95,16 +98,25 @@ PAPER_TABLE_VI = {
 RESULTS_VERSION = 6
 
 
+@functools.lru_cache(maxsize=1)
+def learned_models_digest() -> str:
+    """What the shipped models compute, as a hash of their files: an episode run with other
+    models is another result, never one to resume from."""
+    h = hashlib.sha1()
+    for p in (shipped_model(), shipped_detector()):
+        h.update(p.read_bytes() if p is not None else b"-")
+    return h.hexdigest()[:16]
+
+
 def _key(kind: str, cfg: Any) -> str:
-    blob = json.dumps(
-        {
-            "kind": kind,
-            "cfg": cfg.to_dict() if hasattr(cfg, "to_dict") else list(cfg),
-            "version": RESULTS_VERSION,
-        },
-        sort_keys=True,
-        default=str,
-    )
+    doc = {
+        "kind": kind,
+        "cfg": cfg.to_dict() if hasattr(cfg, "to_dict") else list(cfg),
+        "version": RESULTS_VERSION,
+    }
+    if getattr(cfg, "perception", "oracle") != "oracle":
+        doc["models"] = learned_models_digest()
+    blob = json.dumps(doc, sort_keys=True, default=str)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 

@@ -219,7 +219,7 @@ def _build(smp_args: dict[str, Any], classes: int = 2) -> Any:
     return smp.create_model(**smp_args, encoder_weights=None, in_channels=3, classes=classes)
 
 
-EDGE_POS_WEIGHT = 10.0  # a sheet's end covers about 1 % of the frame: misses cost more than false marks
+EDGE_POS_WEIGHT = 5.0  # a sheet's end covers a few % of the contact: misses cost more than false marks
 EDGE_PRIOR_LOGIT = -4.0
 HEAD = "segmentation_head.0."  # smp's output convolution: one row per output channel
 
@@ -235,7 +235,7 @@ def _edge_threshold(model: Any, x: NDArray[np.float32], e: NDArray[np.float32]) 
         )
     p, t = p.numpy().ravel(), e.ravel() > 0.25
     best = (0.0, 0.5)
-    for th in np.arange(0.2, 0.95, 0.05):
+    for th in np.arange(0.05, 0.96, 0.05):
         pred = p > th
         tp = float(np.sum(pred & t))
         f1 = 2 * tp / max(1.0, float(pred.sum() + t.sum()))
@@ -319,7 +319,18 @@ def train_segmentation(
     else:
         raise RotipbotError(f"optimizer must be 'adam' or 'sgd-paper', got {optimizer!r}")
     loss_fn = torch.nn.CrossEntropyLoss()
-    edge_loss = torch.nn.BCEWithLogitsLoss(pos_weight=torch.tensor(EDGE_POS_WEIGHT))
+    edge_bce = torch.nn.BCEWithLogitsLoss(pos_weight=torch.tensor(EDGE_POS_WEIGHT), reduction="none")
+
+    def edge_loss(logit: Any, target: Any, contact: Any) -> Any:
+        """Cross-entropy inside the (widened) contact, where ends can be, plus a soft Dice
+        term: over the whole frame the thin ends are too rare for cross-entropy alone to
+        learn more than 'nowhere'."""
+        region = torch.nn.functional.max_pool2d(contact[:, None], 5, stride=1, padding=2)[:, 0] > 0
+        bce = (edge_bce(logit, target) * region).sum() / region.sum().clamp(min=1)
+        p = torch.sigmoid(logit) * region
+        dice = 1 - (2 * (p * target).sum() + 1) / (p.sum() + target.sum() + 1)
+        return bce + dice
+
     rng = np.random.default_rng(seed)
     losses = []
     t0 = time.perf_counter()
@@ -350,7 +361,7 @@ def train_segmentation(
         lab = labelled[idx]
         if classes == 3 and lab.any():
             sel = torch.from_numpy(np.flatnonzero(lab))
-            loss = loss + edge_loss(out_b[sel, 2], torch.from_numpy(e[idx][lab]))
+            loss = loss + edge_loss(out_b[sel, 2], torch.from_numpy(e[idx][lab]), share[sel])
         loss.backward()
         opt.step()
         if schedule is not None:
@@ -414,7 +425,9 @@ def train_segmentation(
         "batch_size": batch_size,
         "targets": "soft (area coverage)"
         + (
-            "; edges: weighted binary cross-entropy (pos_weight %g)" % EDGE_POS_WEIGHT if classes == 3 else ""
+            "; edges: cross-entropy inside the contact (pos_weight %g) + soft Dice" % EDGE_POS_WEIGHT
+            if classes == 3
+            else ""
         ),
         "seed": seed,
         "train_images": len(x),
