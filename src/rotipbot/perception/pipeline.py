@@ -9,6 +9,7 @@ simulator adds an oracle with the same interface, as the upper bound.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -17,7 +18,12 @@ from numpy.typing import NDArray
 from rotipbot.exceptions import ImplausibleFrameError
 from rotipbot.hardware.interfaces import TactileFrame
 from rotipbot.perception.edges import OnnxEdgeDetector, contact_centre, edge_centres
-from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, shipped_model
+from rotipbot.perception.learned import (
+    ModelNotFoundError,
+    OnnxSegmenter,
+    read_card,
+    shipped_model,
+)
 
 
 @runtime_checkable
@@ -64,15 +70,19 @@ def plausibility(
 
 class LearnedPerception:
     """The shipped (or given) ONNX models, run with onnxruntime on the frame and its
-    no-contact reference. A segmenter that also marks the sheets' ends gives contact and
-    edges in one pass (the edges of a frame come from the pass that segmented it); an
-    older contact-only segmenter is paired with the YOLO11 detector."""
+    no-contact reference: a contact segmenter on both tips' frames, and on the active tip's
+    a finder of the sheets' ends.
+
+    ``edges``: a segmenter with a sheet-end channel (its card lists ``edge``; a second pass
+    on the active tip's frames) or a YOLO11 detector (``.onnx``); by default the contact
+    segmenter itself when it has that channel (one pass per frame), else the shipped
+    detector."""
 
     name = "learned"
     loses_edges = True
 
     def __init__(
-        self, segmenter: str | os.PathLike[str] | None = None, detector: str | os.PathLike[str] | None = None
+        self, segmenter: str | os.PathLike[str] | None = None, edges: str | os.PathLike[str] | None = None
     ) -> None:
         seg = segmenter if segmenter is not None else shipped_model()
         if seg is None:
@@ -80,15 +90,23 @@ class LearnedPerception:
                 "no contact-segmentation model shipped: create one with `rotipbot train segmentation`"
             )
         self.segmenter = OnnxSegmenter(seg)
-        self.detector = (
-            OnnxEdgeDetector(detector) if detector is not None or not self.segmenter.finds_edges else None
-        )
+        self.ends: OnnxSegmenter | None = None
+        self.detector: OnnxEdgeDetector | None = None
+        if edges is None:
+            if self.segmenter.finds_edges:
+                self.ends = self.segmenter
+            else:
+                self.detector = OnnxEdgeDetector()
+        elif "edge" in read_card(Path(edges).with_suffix(".json")).get("classes", ()):
+            self.ends = OnnxSegmenter(edges)
+        else:
+            self.detector = OnnxEdgeDetector(edges)
         self._recent: list[tuple[NDArray[np.uint8], NDArray[np.float32] | None]] = []  # both tips' frames
 
     def contact(self, frame: TactileFrame) -> NDArray[np.bool_]:
         """The segmented contact; :class:`ImplausibleFrameError` for a frame unlike a tactile one."""
-        mask, edges = self.segmenter.predict(frame.image, frame.reference)
-        self._recent = [*self._recent[-3:], (frame.image, edges)]
+        mask, ends = self.segmenter.predict(frame.image, frame.reference)
+        self._recent = [*self._recent[-3:], (frame.image, ends)]
         why = plausibility(frame.image, frame.reference, mask)
         if why is not None:
             raise ImplausibleFrameError(why)
@@ -98,8 +116,11 @@ class LearnedPerception:
         if self.detector is not None:
             dets = self.detector(frame.image, contact_centre(contact))
             return np.array([d.centre for d in dets], np.float64).reshape(-1, 2)
-        prob = next((p for im, p in self._recent if im is frame.image), None)
+        assert self.ends is not None
+        prob = None
+        if self.ends is self.segmenter:  # the pass that segmented this frame marked its ends too
+            prob = next((p for im, p in self._recent if im is frame.image), None)
         if prob is None:
-            prob = self.segmenter.predict(frame.image, frame.reference)[1]
+            prob = self.ends.predict(frame.image, frame.reference)[1]
             assert prob is not None
-        return edge_centres(prob, contact, float(self.segmenter.card["edge_threshold"]))
+        return edge_centres(prob, contact, float(self.ends.card["edge_threshold"]))
