@@ -655,7 +655,7 @@ def bench_sheet_ends(
 
         finders[f"{seg.name}, contact and ends in one pass"] = one_pass
     det_path = detector or next((p for p in (BASELINE_EDGES, shipped_detector()) if p and p.is_file()), None)
-    contact_seg = next((s for s in segs), None)
+    contact_seg = segs[0] if segs else None
     if det_path is not None and contact_seg is not None:
         det = _run(OnnxEdgeDetector, det_path)
 

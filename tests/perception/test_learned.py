@@ -136,3 +136,20 @@ def test_tiny_training_with_edge_labels_adds_an_edge_channel(tmp_path, model):
     mask, edges = seg.predict(frame, renderer.reference(np.random.default_rng(1)))
     assert seg.finds_edges and mask.shape == (480, 640) and edges.shape == (96, 128)
     assert np.all((edges >= 0) & (edges <= 1))
+    # in the pipeline: one pass gives contact and ends; as the edge finder it runs a second pass
+    from rotipbot.hardware.interfaces import TactileFrame
+    from rotipbot.perception.pipeline import LearnedPerception
+
+    one = LearnedPerception(tmp_path / "m.onnx")
+    two = LearnedPerception(edges=tmp_path / "m.onnx")
+    assert one.ends is one.segmenter and one.detector is None
+    assert two.ends is not two.segmenter and not two.segmenter.finds_edges
+    f = TactileFrame(
+        image=frame,
+        timestamp=0.0,
+        spin=0.0,
+        T_E_C=np.eye(4),
+        reference=renderer.reference(np.random.default_rng(1)),
+    )
+    for p in (one, two):
+        assert p.edges(f, p.contact(f)).shape[1] == 2

@@ -1,7 +1,9 @@
-"""Edge detection (paper Table V) and tactile counting (Sec. V-C-2) on rendered feeding.
+"""Edge detection (paper Table V) and tactile counting (Sec. V-C-2) on rendered feeding,
+and sheet ends per frame of simulated feedings.
 
-Both benches render their own held-out sequences from a seed that no dataset is written
-with, so they measure the shipped detector on frames it has never seen.
+The first two render their own held-out sequences from a seed that no dataset is written
+with, so they measure the shipped detector on frames it has never seen; the third scores
+on a ``rotipbot data feeding`` set's validation split (episodes no model trained on).
 """
 
 from __future__ import annotations

@@ -265,7 +265,8 @@ def train_segmentation(
     instead; its architecture and input are kept and, for a few real frames (fewer than 200,
     too few to re-estimate them), its batch-norm statistics frozen. Where the data labels
     the sheets' ends (``edges/``), the model learns them as a third output channel
-    (weighted binary cross-entropy) beside the contact; ``data``: one folder or several."""
+    (cross-entropy inside the contact plus a soft Dice term) beside the contact; ``data``:
+    one folder or several."""
     try:
         import torch
     except ImportError as exc:
@@ -335,7 +336,7 @@ def train_segmentation(
     losses = []
     t0 = time.perf_counter()
     steps = [(e, i) for e in range(epochs) for i in range(0, len(x), batch_size)]
-    order = rng.permutation(len(x))
+    order = np.arange(len(x))  # drawn afresh at each epoch's start
     schedule = (
         torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, len(steps)))
         if optimizer == "adam"

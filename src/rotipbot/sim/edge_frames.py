@@ -171,6 +171,8 @@ def _feeding_episode(
         own if cfg.randomisation is None else draw_optics(own, rng, cfg.randomisation)
         for _ in range(cfg.looks - 1)
     ]
+    kept = recorded[:: cfg.every]
+    kept = [kept[i] for i in np.linspace(0, len(kept) - 1, min(len(kept), cfg.max_frames)).astype(int)]
     written = 0
     for li, optics in enumerate(looks):
         renderer = TactileRenderer(model, optics)
@@ -178,8 +180,6 @@ def _feeding_episode(
         look = (
             None if li == 0 or cfg.randomisation is None else Appearance.draw((h, w), rng, cfg.randomisation)
         )
-        kept = recorded[:: cfg.every]
-        kept = [kept[i] for i in np.linspace(0, len(kept) - 1, min(len(kept), cfg.max_frames)).astype(int)]
         for f, (depth, ids, rate) in enumerate(kept):
             frame = renderer.render(depth, spin_rate=rate, rng=rng)
             edges = edge_map(cv2.resize(ids, (w, h), interpolation=cv2.INTER_NEAREST), frame.mask)
