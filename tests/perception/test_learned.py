@@ -51,10 +51,37 @@ def test_shipped_model_segments_rendered_contacts(model, rng):
         seg(renderer.reference(rng), None)
 
 
-def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
+def _needs_training_extra() -> None:
     if find_spec("torch") is None or find_spec("segmentation_models_pytorch") is None:
         pytest.skip("needs the train extra (torch, segmentation-models-pytorch)")
+
+
+def _train_then_finetune(tmp_path, data, ft_data, epochs: int, ft_epochs: int):
+    """A tiny model (96x128) trained on ``data``, then fine-tuned from it on ``ft_data``; torch
+    in a fresh process: it crashes in one that has already opened MuJoCo's EGL context."""
     from rotipbot.perception.learned import train_segmentation
+
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        rep = pool.submit(
+            train_segmentation, data, tmp_path / "m.onnx", input_hw=(96, 128), epochs=epochs, batch_size=4
+        ).result()
+        ft = pool.submit(
+            train_segmentation, ft_data, tmp_path / "ft.onnx", epochs=ft_epochs, init=tmp_path / "m.onnx"
+        ).result()
+    return rep, ft
+
+
+def _flat_press(model):
+    """A rendered flat press, its sensor's no-contact frame and the renderer."""
+    renderer = TactileRenderer(model, load_optics())
+    frame = renderer.render(
+        scenes.press(model, [0.0, 0.0, -1.0], 0.0015, scenes.flat()).depth, rng=np.random.default_rng(0)
+    ).image
+    return frame, renderer.reference(np.random.default_rng(1)), renderer
+
+
+def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
+    _needs_training_extra()
     from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_set
 
     write_segmentation_set(
@@ -63,20 +90,8 @@ def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
         tmp_path / "data",
         SegmentationSetConfig(base_images=6, augmentations=2, scenes=(("flat", 1.0),)),
     )
-    # torch in a fresh process: it crashes in one that has already opened MuJoCo's EGL context
-    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-        rep = pool.submit(
-            train_segmentation,
-            tmp_path / "data",
-            tmp_path / "m.onnx",
-            input_hw=(96, 128),
-            epochs=4,
-            batch_size=4,
-        ).result()
-        # fine-tuning with no steps gives back the model it started from
-        same = pool.submit(
-            train_segmentation, tmp_path / "data", tmp_path / "ft.onnx", epochs=0, init=tmp_path / "m.onnx"
-        ).result()
+    # fine-tuning with no steps gives back the model it started from
+    rep, same = _train_then_finetune(tmp_path, tmp_path / "data", tmp_path / "data", epochs=4, ft_epochs=0)
     assert rep["losses"][-1] < rep["losses"][0]
     assert rep["onnx_max_abs_diff"] < 1e-3 and (tmp_path / "m.npz").is_file()
     assert same["init"]["batch_norm"] == "frozen" and same["input_hw"] == [96, 128]
@@ -84,11 +99,7 @@ def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
         OnnxSegmenter(tmp_path / "m.onnx"),
         OnnxSegmenter(tmp_path / "ft.onnx"),
     )  # onnxruntime loads them and agrees with the cards
-    renderer = TactileRenderer(model, load_optics())
-    frame = renderer.render(
-        scenes.press(model, [0.0, 0.0, -1.0], 0.0015, scenes.flat()).depth, rng=np.random.default_rng(0)
-    ).image
-    ref = renderer.reference(np.random.default_rng(1))
+    frame, ref, _ = _flat_press(model)
     assert seg.input_hw == [96, 128] and seg(frame, ref).shape == (480, 640)
     np.testing.assert_array_equal(seg(frame, ref), ft(frame, ref))
 
@@ -96,11 +107,9 @@ def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
 def test_tiny_training_with_edge_labels_adds_an_edge_channel(tmp_path, model):
     """Where a dataset labels sheet ends (``edges/``), the model gets a third output channel
     and a tuned threshold; fine-tuning it on frames without edge labels keeps the channel."""
-    if find_spec("torch") is None or find_spec("segmentation_models_pytorch") is None:
-        pytest.skip("needs the train extra (torch, segmentation-models-pytorch)")
+    _needs_training_extra()
     import cv2
 
-    from rotipbot.perception.learned import train_segmentation
     from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_set
 
     cfg = SegmentationSetConfig(base_images=6, augmentations=2, scenes=(("flat", 1.0),))
@@ -112,28 +121,16 @@ def test_tiny_training_with_edge_labels_adds_an_edge_channel(tmp_path, model):
             band = np.zeros((480, 640), np.uint8)
             band[:, 300:306] = 255  # a straight "end" through every contact
             cv2.imwrite(str(p.parent.parent / "edges" / p.name), band & cv2.imread(str(p), 0))
-    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-        rep = pool.submit(
-            train_segmentation,
-            [tmp_path / "plain", tmp_path / "edges"],
-            tmp_path / "m.onnx",
-            input_hw=(96, 128),
-            epochs=2,
-            batch_size=4,
-        ).result()
-        ft = pool.submit(
-            train_segmentation, tmp_path / "plain", tmp_path / "ft.onnx", epochs=1, init=tmp_path / "m.onnx"
-        ).result()
+    rep, ft = _train_then_finetune(
+        tmp_path, [tmp_path / "plain", tmp_path / "edges"], tmp_path / "plain", epochs=2, ft_epochs=1
+    )
     n_edges = len(list((tmp_path / "edges" / "train" / "edges").glob("*.png")))
     assert rep["classes"] == ["background", "contact", "edge"] and rep["edge_labels"] == n_edges
     assert 0.0 < rep["edge_threshold"] < 1.0
     assert ft["classes"] == rep["classes"] and ft["edge_threshold"] == rep["edge_threshold"]
     seg = OnnxSegmenter(tmp_path / "m.onnx")
-    renderer = TactileRenderer(model, load_optics())
-    frame = renderer.render(
-        scenes.press(model, [0.0, 0.0, -1.0], 0.0015, scenes.flat()).depth, rng=np.random.default_rng(0)
-    ).image
-    mask, edges = seg.predict(frame, renderer.reference(np.random.default_rng(1)))
+    frame, ref, _ = _flat_press(model)
+    mask, edges = seg.predict(frame, ref)
     assert seg.finds_edges and mask.shape == (480, 640) and edges.shape == (96, 128)
     assert np.all((edges >= 0) & (edges <= 1))
     # in the pipeline: one pass gives contact and ends; as the edge finder it runs a second pass
@@ -144,12 +141,6 @@ def test_tiny_training_with_edge_labels_adds_an_edge_channel(tmp_path, model):
     two = LearnedPerception(edges=tmp_path / "m.onnx")
     assert one.ends is one.segmenter and one.detector is None
     assert two.ends is not two.segmenter and not two.segmenter.finds_edges
-    f = TactileFrame(
-        image=frame,
-        timestamp=0.0,
-        spin=0.0,
-        T_E_C=np.eye(4),
-        reference=renderer.reference(np.random.default_rng(1)),
-    )
+    f = TactileFrame(image=frame, timestamp=0.0, spin=0.0, T_E_C=np.eye(4), reference=ref)
     for p in (one, two):
         assert p.edges(f, p.contact(f)).shape[1] == 2
