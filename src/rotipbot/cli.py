@@ -349,6 +349,13 @@ def train_segmentation_cmd(
             help="Fine-tune this model (.onnx with its card and .npz weights; 'shipped': the package's) instead of training from scratch."
         ),
     ] = None,
+    crop: Annotated[
+        int | None,
+        typer.Option(
+            help="Look at a window of this many sensor pixels around the contact (seen at --input-hw, which must be "
+            "square and divide it) instead of the whole frame: for sheet-end finders behind the contact segmenter."
+        ),
+    ] = None,
     seed: int = 0,
 ) -> None:
     """Contact (and sheet-end) segmentation (default: U-Net / MobileNetV2 on the relative change), exported to ONNX."""
@@ -386,6 +393,7 @@ def train_segmentation_cmd(
         seed,
         limit=limit,
         init=start,
+        crop=crop,
         progress=_progress("training"),
     )
     console.print(
@@ -538,27 +546,21 @@ def bench_segmentation(
     console.print(f"paper: {result['paper']}; wrote {json_path} and {png_path}")
 
 
-def _edge_finder(path: Path | None, model, optics):
-    """Sheet-end centres of a rendered frame as the perception in the loop finds them: the
-    shipped segmenter's edge channel, or (``path``, or a segmenter without one) a YOLO11
-    detector behind it."""
-    from rotipbot.perception.edges import edge_centres
-    from rotipbot.perception.learned import OnnxSegmenter, shipped_model
-    from rotipbot.tactile import TactileRenderer
+def _edge_finder(edges: Path | None = None, segmenter: Path | None = None):
+    """The perception in the loop (:class:`LearnedPerception`: the shipped or given contact
+    segmenter and sheet-end finder) as ``(frame, its no-contact frame) -> sheet-end centres``,
+    and its description."""
+    from rotipbot.hardware.interfaces import TactileFrame
+    from rotipbot.perception.pipeline import LearnedPerception
 
-    seg_path = shipped_model()
-    seg = _run(OnnxSegmenter, seg_path) if seg_path is not None else None
-    if path is None and seg is not None and seg.finds_edges:
-        reference = TactileRenderer(model, optics).reference(np.random.default_rng(0))
-        threshold = float(seg.card["edge_threshold"])
+    perception = _run(LearnedPerception, segmenter, edges)
+    pose = np.eye(4)
 
-        def find(img):
-            mask, prob = seg.predict(img, reference)
-            return edge_centres(prob, mask, threshold)
+    def find(img, ref):
+        frame = TactileFrame(img, 0.0, 0.0, pose, ref)
+        return perception.edges(frame, perception.contact(frame))
 
-        return find
-    det = _detector(path, model, optics)
-    return lambda img: np.array([d.centre for d in det(img)], np.float64).reshape(-1, 2)
+    return find, perception.finder
 
 
 def _detector(path: Path | None, model, optics):
@@ -623,53 +625,30 @@ def bench_sheet_ends(
     data_dir: Annotated[Path, typer.Option("--data", help="Dataset from `rotipbot data feeding`.")] = Path(
         "results/data/feeding"
     ),
-    model: Annotated[
+    edges: Annotated[
         list[Path] | None,
         typer.Option(
-            help="Segmenters that mark sheet ends, to compare; default: the shipped one if it does."
+            help="Sheet-end finders to compare, each behind the contact segmenter: a segmenter with an edge channel "
+            "(whole frame or a window around the contact) or a YOLO11 detector; repeat for several; default: the "
+            "shipped perception's, and models/baselines/edges.onnx where this checkout has it."
         ),
     ] = None,
-    detector: Annotated[
-        Path | None,
-        typer.Option(
-            help="Also the YOLO11 detector (default: models/baselines/edges.onnx or the shipped one)."
-        ),
+    segmenter: Annotated[
+        Path | None, typer.Option(help="Contact segmenter in front of them; default: the shipped one.")
     ] = None,
     limit: int | None = None,
 ) -> None:
     """Sheet ends per held-out frame of simulated feeding: recall, precision and ms per frame of each finder."""
     from rotipbot._atomic import write_json
     from rotipbot.experiments.edges import plot_sheet_ends, run_sheet_end_bench
-    from rotipbot.perception.edges import OnnxEdgeDetector, contact_centre, edge_centres, shipped_detector
-    from rotipbot.perception.learned import OnnxSegmenter, shipped_model
 
-    segs = [_run(OnnxSegmenter, m) for m in (model or [m for m in [shipped_model()] if m is not None])]
+    paths: list[Path | None] = (
+        list(edges) if edges else [None, *([BASELINE_EDGES] if BASELINE_EDGES.is_file() else [])]
+    )
     finders = {}
-    for seg in segs:
-        if not seg.finds_edges:
-            continue
-
-        def one_pass(img, ref, seg=seg):
-            mask, prob = seg.predict(img, ref)
-            return edge_centres(prob, mask, float(seg.card["edge_threshold"]))
-
-        finders[f"{seg.name}, contact and ends in one pass"] = one_pass
-    det_path = detector or next((p for p in (BASELINE_EDGES, shipped_detector()) if p and p.is_file()), None)
-    contact_seg = segs[0] if segs else None
-    if det_path is not None and contact_seg is not None:
-        det = _run(OnnxEdgeDetector, det_path)
-
-        def yolo(img, ref):
-            c = det(img, contact_centre(contact_seg(img, ref)))
-            return np.array([d.centre for d in c], np.float64).reshape(-1, 2)
-
-        finders[f"YOLO11n ({det_path.name}) behind the contact segmenter"] = yolo
-    if not finders:
-        _fail(
-            RotipbotError(
-                "nothing to compare: give --model with a segmenter that marks sheet ends, or --detector"
-            )
-        )
+    for path in paths:
+        find, label = _edge_finder(path, segmenter)
+        finders[label] = find
     result = _run(run_sheet_end_bench, data_dir, finders, limit, progress=_progress("finders"))
     json_path, png_path = (
         write_json(out / "sheet_ends.json", result),
@@ -696,6 +675,15 @@ def bench_sheet_ends(
     console.print(f"wrote {json_path}, {png_path}")
 
 
+def _counting_finder(edges: Path | None, model, optics):
+    """The perception in the loop on rendered frames, against the rendered sensor's no-contact frame."""
+    from rotipbot.tactile import TactileRenderer
+
+    find = _edge_finder(edges)[0]
+    reference = TactileRenderer(model, optics).reference(np.random.default_rng(0))
+    return lambda img: find(img, reference)
+
+
 @bench.command("counting")
 def bench_counting(
     out: OutDir = Path("results/counting"),
@@ -703,7 +691,7 @@ def bench_counting(
     model: Annotated[
         Path | None,
         typer.Option(
-            help="A YOLO11 edge detector (ONNX) to count with; default: the shipped perception (the segmenter's sheet ends)."
+            help="A sheet-end finder to count with, behind the shipped contact segmenter (a segmenter with an edge channel or a YOLO11 detector); default: the shipped perception's."
         ),
     ] = None,
     sequences: Annotated[
@@ -720,7 +708,7 @@ def bench_counting(
     result = run_counting_bench(
         m,
         optics,
-        _edge_finder(model, m, optics),
+        _counting_finder(model, m, optics),
         sequences=sequences,
         seed=seed,
         progress=_progress("feeding + counting"),

@@ -5,29 +5,11 @@ from rotipbot.perception.edges import (
     CROP,
     ContactEdgeDetector,
     OnnxEdgeDetector,
-    contact_centre,
-    crop_window,
     decode,
     letterbox,
     shipped_detector,
 )
 from rotipbot.perception.learned import ModelNotFoundError, OnnxSegmenter, shipped_model
-
-
-def test_crop_window_copies_the_region_and_pads_outside():
-    img = np.arange(480 * 640 * 3, dtype=np.uint32).reshape(480, 640, 3).astype(np.uint8)
-    win, (x0, y0) = crop_window(img, (10.0, 200.0), 320)
-    assert (x0, y0) == (-150, 40) and win.shape == (320, 320, 3)
-    assert np.all(win[:, :150] == 114)  # left of the image
-    assert np.array_equal(win[:, 150:], img[40:360, 0:170])
-
-
-def test_contact_centre_of_a_disc_and_of_nothing():
-    mask = np.zeros((480, 640), bool)
-    v, u = np.mgrid[0:480, 0:640]
-    mask[(u - 400) ** 2 + (v - 100) ** 2 < 30**2] = True
-    assert contact_centre(mask) == pytest.approx((400.0, 100.0), abs=0.01)
-    assert contact_centre(np.zeros((480, 640), bool)) == (319.5, 239.5)
 
 
 def test_decode_maps_a_window_detection_back_to_the_image():

@@ -56,7 +56,7 @@ def _needs_training_extra() -> None:
         pytest.skip("needs the train extra (torch, segmentation-models-pytorch)")
 
 
-def _train_then_finetune(tmp_path, data, ft_data, epochs: int, ft_epochs: int):
+def _train_then_finetune(tmp_path, data, ft_data, epochs: int, ft_epochs: int, **ft_options):
     """A tiny model (96x128) trained on ``data``, then fine-tuned from it on ``ft_data``; torch
     in a fresh process: it crashes in one that has already opened MuJoCo's EGL context."""
     from rotipbot.perception.learned import train_segmentation
@@ -66,7 +66,12 @@ def _train_then_finetune(tmp_path, data, ft_data, epochs: int, ft_epochs: int):
             train_segmentation, data, tmp_path / "m.onnx", input_hw=(96, 128), epochs=epochs, batch_size=4
         ).result()
         ft = pool.submit(
-            train_segmentation, ft_data, tmp_path / "ft.onnx", epochs=ft_epochs, init=tmp_path / "m.onnx"
+            train_segmentation,
+            ft_data,
+            tmp_path / "ft.onnx",
+            epochs=ft_epochs,
+            init=tmp_path / "m.onnx",
+            **ft_options,
         ).result()
     return rep, ft
 
@@ -106,7 +111,8 @@ def test_tiny_training_run_lowers_loss_and_exports(tmp_path, model):
 
 def test_tiny_training_with_edge_labels_adds_an_edge_channel(tmp_path, model):
     """Where a dataset labels sheet ends (``edges/``), the model gets a third output channel
-    and a tuned threshold; fine-tuning it on frames without edge labels keeps the channel."""
+    and a tuned threshold; fine-tuning it to look at a window around the contact keeps the
+    channel and gives its ends on the frame's grid at the window's scale."""
     _needs_training_extra()
     import cv2
 
@@ -122,12 +128,19 @@ def test_tiny_training_with_edge_labels_adds_an_edge_channel(tmp_path, model):
             band[:, 300:306] = 255  # a straight "end" through every contact
             cv2.imwrite(str(p.parent.parent / "edges" / p.name), band & cv2.imread(str(p), 0))
     rep, ft = _train_then_finetune(
-        tmp_path, [tmp_path / "plain", tmp_path / "edges"], tmp_path / "plain", epochs=2, ft_epochs=1
+        tmp_path,
+        [tmp_path / "plain", tmp_path / "edges"],
+        tmp_path / "edges",
+        epochs=2,
+        ft_epochs=1,
+        crop=192,
+        input_hw=(96, 96),
     )
     n_edges = len(list((tmp_path / "edges" / "train" / "edges").glob("*.png")))
     assert rep["classes"] == ["background", "contact", "edge"] and rep["edge_labels"] == n_edges
     assert 0.0 < rep["edge_threshold"] < 1.0
-    assert ft["classes"] == rep["classes"] and ft["edge_threshold"] == rep["edge_threshold"]
+    assert ft["classes"] == rep["classes"] and 0.0 < ft["edge_threshold"] < 1.0
+    assert ft["crop"] == 192 and ft["input_hw"] == [96, 96]
     seg = OnnxSegmenter(tmp_path / "m.onnx")
     frame, ref, _ = _flat_press(model)
     mask, edges = seg.predict(frame, ref)
@@ -139,8 +152,17 @@ def test_tiny_training_with_edge_labels_adds_an_edge_channel(tmp_path, model):
 
     one = LearnedPerception(tmp_path / "m.onnx")
     two = LearnedPerception(edges=tmp_path / "m.onnx")
+    window = LearnedPerception(edges=tmp_path / "ft.onnx")
     assert one.ends is one.segmenter and one.detector is None
     assert two.ends is not two.segmenter and not two.segmenter.finds_edges
     f = TactileFrame(image=frame, timestamp=0.0, spin=0.0, T_E_C=np.eye(4), reference=ref)
-    for p in (one, two):
+    for p in (one, two, window):
         assert p.edges(f, p.contact(f)).shape[1] == 2
+    win = OnnxSegmenter(tmp_path / "ft.onnx")
+    with pytest.raises(InvalidInputError, match="window around the contact"):
+        win.predict(frame, ref)
+    _, ends = win.predict(frame, ref, centre=(100.0, 60.0))  # the window's corner is (4, -36)
+    assert ends.shape == (240, 320) and np.all(ends[:, 98:] == 0) and np.all(ends[78:] == 0)
+    assert np.all(ends[:78, 2:98] > 0)
+    with pytest.raises(ModelNotFoundError, match="cannot find the contact itself"):
+        LearnedPerception(tmp_path / "ft.onnx")

@@ -28,6 +28,7 @@ from rotipbot.perception.learned import (
     shipped_model,
 )
 from rotipbot.perception.segmentation import check_image
+from rotipbot.perception.window import contact_centre, crop_window
 
 CLASSES = ("edge", "corner")
 
@@ -73,30 +74,6 @@ def edge_centres(
 
 
 CROP = 320  # px: the window around the contact the detector sees, at the sensor's full resolution
-
-
-def contact_centre(mask: NDArray[np.bool_]) -> tuple[float, float]:
-    """Centroid (u, v) of a contact mask; the image centre where nothing touches."""
-    v, u = np.nonzero(mask)
-    if not len(u):
-        return ((mask.shape[1] - 1) / 2, (mask.shape[0] - 1) / 2)
-    return (float(u.mean()), float(v.mean()))
-
-
-def crop_window(
-    image: NDArray[np.uint8], centre: tuple[float, float], size: int = CROP
-) -> tuple[NDArray[np.uint8], tuple[int, int]]:
-    """``size`` x ``size`` window centred on ``centre`` (grey where it leaves the image) and its
-    top-left corner: thin sheets' edges are a pixel or two wide, so the detector looks at the
-    contact at full resolution instead of at a downscaled frame."""
-    h, w = image.shape[:2]
-    x0 = int(round(centre[0] - size / 2))
-    y0 = int(round(centre[1] - size / 2))
-    out = np.full((size, size, 3), 114, np.uint8)
-    sx0, sy0, sx1, sy1 = max(0, x0), max(0, y0), min(w, x0 + size), min(h, y0 + size)
-    if sx1 > sx0 and sy1 > sy0:
-        out[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = image[sy0:sy1, sx0:sx1]
-    return out, (x0, y0)
 
 
 def letterbox(image: NDArray[np.uint8], size: int) -> tuple[NDArray[np.float32], float, tuple[int, int]]:

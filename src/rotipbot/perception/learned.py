@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from rotipbot._atomic import write_atomic, write_json
 from rotipbot.exceptions import InvalidInputError, RotipbotError
 from rotipbot.perception.segmentation import check_image
+from rotipbot.perception.window import contact_centre, crop_window, paste_window, window_origin
 
 MEAN = np.array([0.485, 0.456, 0.406], np.float32) * 255
 STD = np.array([0.229, 0.224, 0.225], np.float32) * 255
@@ -61,11 +62,31 @@ def shipped_model() -> Path | None:
     return p if p.is_file() else None
 
 
+def window_step(crop: int, hw: Sequence[int]) -> int:
+    """Sensor pixels per network pixel of a model that looks at a ``crop`` window, or an
+    error for a window the network does not tile evenly."""
+    if int(hw[0]) != int(hw[1]) or crop % int(hw[0]):
+        raise RotipbotError(f"a {crop} px window needs a square network input that divides it, got {hw}")
+    return crop // int(hw[0])
+
+
 def preprocess(
-    image: NDArray[np.uint8], reference: NDArray[np.uint8] | None, input_mode: str, hw: Sequence[int]
+    image: NDArray[np.uint8],
+    reference: NDArray[np.uint8] | None,
+    input_mode: str,
+    hw: Sequence[int],
+    crop: int | None = None,
+    centre: tuple[float, float] | None = None,
 ) -> NDArray[np.float32]:
     """The network's input (1, 3, h, w) from a frame and, for ``relative`` models, the
-    sensor's no-contact frame."""
+    sensor's no-contact frame; for a model that looks at a ``crop`` window, the window
+    around ``centre`` (where the contact is)."""
+    if crop is not None:
+        if centre is None:
+            raise InvalidInputError("this model looks at a window around the contact: give its centre (u, v)")
+        step = window_step(crop, hw)
+        image = crop_window(image, centre, crop, step)[0]
+        reference = None if reference is None else crop_window(reference, centre, crop, step)[0]
     size = (int(hw[1]), int(hw[0]))
     x = cv2.resize(image, size, interpolation=cv2.INTER_AREA).astype(np.float32)
     if input_mode == "rgb":
@@ -112,7 +133,14 @@ class OnnxSegmenter:
         self.session = ort.InferenceSession(str(p), opts, providers=["CPUExecutionProvider"])
         self.input_mode, self.input_hw = _card_input(self.card)
         self.shape = tuple(self.card["image_shape"])
-        self.name = f"{self.card['architecture']} / {self.card['encoder']} @ {self.input_hw[1]}x{self.input_hw[0]} ({self.input_mode})"
+        self.crop: int | None = int(self.card["crop"]) if self.card.get("crop") else None
+        self.step = 1 if self.crop is None else window_step(self.crop, self.input_hw)
+        seen = (
+            f"a {self.crop} px window at {self.input_hw[1]}x{self.input_hw[0]}"
+            if self.crop
+            else f"{self.input_hw[1]}x{self.input_hw[0]}"
+        )
+        self.name = f"{self.card['architecture']} / {self.card['encoder']} @ {seen} ({self.input_mode})"
 
     @property
     def needs_reference(self) -> bool:
@@ -124,22 +152,39 @@ class OnnxSegmenter:
         return "edge" in self.card.get("classes", ())
 
     def predict(
-        self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None = None
+        self,
+        image: NDArray[np.uint8],
+        reference: NDArray[np.uint8] | None = None,
+        centre: tuple[float, float] | None = None,
     ) -> tuple[NDArray[np.bool_], NDArray[np.float32] | None]:
         """The contact mask at the sensor's resolution and, for a model that finds edges, the
-        probability of a sheet's end per network pixel (``input_hw``)."""
+        probability of a sheet's end per network pixel (``input_hw``; for a model that looks
+        at a window around the contact, ``centre``, the whole frame at the network's scale,
+        0 outside the window)."""
         img = check_image(image, self.shape)
         ref = None if reference is None else check_image(reference, self.shape)
-        logits = self.session.run(None, {"image": preprocess(img, ref, self.input_mode, self.input_hw)})[0][0]
-        prob = logits[1] - logits[0]
-        contact = cv2.resize(prob, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR) > 0
-        edges = 1.0 / (1.0 + np.exp(-logits[2])) if self.finds_edges else None
+        x = preprocess(img, ref, self.input_mode, self.input_hw, self.crop, centre)
+        logits = self.session.run(None, {"image": x})[0][0]
+        margin, edges = logits[1] - logits[0], None
+        if self.finds_edges:
+            edges = (1.0 / (1.0 + np.exp(-logits[2]))).astype(np.float32)
+        if self.crop is not None:
+            assert centre is not None
+            x0, y0 = window_origin(centre, self.crop, self.step)
+            grid = (self.shape[0] // self.step, self.shape[1] // self.step)
+            at = (x0 // self.step, y0 // self.step)
+            margin = paste_window(margin, at, grid, -1.0)
+            edges = None if edges is None else paste_window(edges, at, grid, 0.0)
+        contact = cv2.resize(margin, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR) > 0
         return contact, edges
 
     def __call__(
-        self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None = None
+        self,
+        image: NDArray[np.uint8],
+        reference: NDArray[np.uint8] | None = None,
+        centre: tuple[float, float] | None = None,
     ) -> NDArray[np.bool_]:
-        return self.predict(image, reference)[0]
+        return self.predict(image, reference, centre)[0]
 
 
 def read_split(
@@ -169,25 +214,49 @@ def read_split(
         )
 
 
+CENTRE_JITTER_PX = 12.0  # a window model meets the centroid of a segmented, not the true, contact
+
+
 def load_split(
-    folder: Path, input_mode: str, hw: Sequence[int], limit: int | None = None
+    folder: Path,
+    input_mode: str,
+    hw: Sequence[int],
+    limit: int | None = None,
+    crop: int | None = None,
+    rng: np.random.Generator | None = None,
 ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
     """Network inputs of a dataset split and, per low-resolution pixel, the share of it that
     is contact and the share that lies on a sheet's end (NaN for samples without edge
     labels, ``edges/``): the boundary the model learns then sits where the full-resolution
     one does (a nearest-neighbour mask moves it by up to a source pixel, and most errors
-    lie within a few pixels of the boundary)."""
+    lie within a few pixels of the boundary). For a ``crop`` model, the window around the
+    true contact's centroid, moved by up to ``CENTRE_JITTER_PX`` where ``rng`` is given."""
     h, w = int(hw[0]), int(hw[1])
     xs, ys, es = [], [], []
     for name, img, ref, m in read_split(folder, input_mode == "relative", limit):
-        xs.append(preprocess(img, ref, input_mode, hw)[0])
-        ys.append(cv2.resize(m.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA))
         edge_file = folder / "edges" / name
         e = cv2.imread(str(edge_file), cv2.IMREAD_GRAYSCALE) if edge_file.is_file() else None
+        e_full = None if e is None else (e > 127).astype(np.float32)
+        mask = m.astype(np.float32)
+        centre = None
+        if crop is not None:
+            u, v = contact_centre(m)
+            if rng is not None:
+                u, v = (
+                    u + rng.uniform(-CENTRE_JITTER_PX, CENTRE_JITTER_PX),
+                    v + rng.uniform(-CENTRE_JITTER_PX, CENTRE_JITTER_PX),
+                )
+            centre = (u, v)
+            step = window_step(crop, hw)
+            mask = crop_window(mask, centre, crop, step, fill=0.0)[0]
+            if e_full is not None:
+                e_full = crop_window(e_full, centre, crop, step, fill=0.0)[0]
+        xs.append(preprocess(img, ref, input_mode, hw, crop, centre)[0])
+        ys.append(cv2.resize(mask, (w, h), interpolation=cv2.INTER_AREA))
         es.append(
             np.full((h, w), np.nan, np.float32)
-            if e is None
-            else cv2.resize((e > 127).astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
+            if e_full is None
+            else cv2.resize(e_full, (w, h), interpolation=cv2.INTER_AREA)
         )
     return np.stack(xs), np.stack(ys), np.stack(es)
 
@@ -257,6 +326,7 @@ def train_segmentation(
     threads: int = 2,
     limit: int | None = None,
     init: Path | None = None,
+    crop: int | None = None,
     progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x,
 ) -> dict[str, Any]:
     """Train a segmentation-models-pytorch network (no pretrained weights: nothing is
@@ -266,7 +336,9 @@ def train_segmentation(
     too few to re-estimate them), its batch-norm statistics frozen. Where the data labels
     the sheets' ends (``edges/``), the model learns them as a third output channel
     (cross-entropy inside the contact plus a soft Dice term) beside the contact; ``data``:
-    one folder or several."""
+    one folder or several; ``crop``: the model looks at a window of this many sensor pixels
+    around the contact (the centroid of the contact the first segmenter found), seen at
+    ``input_hw``, so that the thin ends stay a few pixels wide."""
     try:
         import torch
     except ImportError as exc:
@@ -283,12 +355,20 @@ def train_segmentation(
                 f"cannot fine-tune {init}: it needs its card ({init_card.name}) and weights ({weights_file.name})"
             )
         base = read_card(init_card)
+        given_hw = input_hw
         arch, (input_mode, input_hw) = base["smp"], _card_input(base)
+        if crop is None and base.get("crop"):
+            crop = int(base["crop"])
+        elif crop is not None and not base.get("crop"):  # a frame model learning to look at windows
+            input_hw = given_hw
     arch = dict(arch or DEFAULT_ARCH)
     if input_mode not in INPUTS:
         raise RotipbotError(f"input must be one of {INPUTS}, got {input_mode!r}")
     folders = [Path(data)] if isinstance(data, (str, os.PathLike)) else [Path(d) for d in data]
-    parts = [load_split(d / "train", input_mode, input_hw, limit) for d in folders]
+    if crop is not None:
+        window_step(crop, input_hw)
+    jitter = np.random.default_rng(seed + 1)
+    parts = [load_split(d / "train", input_mode, input_hw, limit, crop, jitter) for d in folders]
     x, y, e = (np.concatenate([p[k] for p in parts]) for k in range(3))
     labelled = np.isfinite(e[:, 0, 0])
     # a model that finds edges keeps finding them when fine-tuned on frames without edge labels
@@ -387,7 +467,9 @@ def train_segmentation(
     edge_threshold = None
     if classes == 3:
         vals = [
-            load_split(d / "val", input_mode, input_hw) for d in folders if (d / "val" / "edges").is_dir()
+            load_split(d / "val", input_mode, input_hw, crop=crop)
+            for d in folders
+            if (d / "val" / "edges").is_dir()
         ]
         vx, ve = (np.concatenate([v[k] for v in vals]) for k in (0, 2)) if vals else (x, e)
         keep = np.isfinite(ve[:, 0, 0])
@@ -413,6 +495,7 @@ def train_segmentation(
         "input": input_mode,
         "input_hw": [h, w],
         "image_shape": [480, 640],
+        "crop": crop,
         "classes": ["background", "contact", "edge"][:classes],
         "edge_threshold": edge_threshold,
         "edge_labels": int(labelled.sum()),

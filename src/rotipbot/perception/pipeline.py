@@ -17,13 +17,14 @@ from numpy.typing import NDArray
 
 from rotipbot.exceptions import ImplausibleFrameError
 from rotipbot.hardware.interfaces import TactileFrame
-from rotipbot.perception.edges import OnnxEdgeDetector, contact_centre, edge_centres
+from rotipbot.perception.edges import OnnxEdgeDetector, edge_centres
 from rotipbot.perception.learned import (
     ModelNotFoundError,
     OnnxSegmenter,
     read_card,
     shipped_model,
 )
+from rotipbot.perception.window import contact_centre
 
 
 @runtime_checkable
@@ -74,7 +75,8 @@ class LearnedPerception:
     a finder of the sheets' ends.
 
     ``edges``: a segmenter with a sheet-end channel (its card lists ``edge``; a second pass
-    on the active tip's frames) or a YOLO11 detector (``.onnx``); by default the contact
+    on the active tip's frames, on the whole frame or on a window around the contact) or a
+    YOLO11 detector (``.onnx``); by default the contact
     segmenter itself when it has that channel (one pass per frame), else the shipped
     detector."""
 
@@ -90,6 +92,11 @@ class LearnedPerception:
                 "no contact-segmentation model shipped: create one with `rotipbot train segmentation`"
             )
         self.segmenter = OnnxSegmenter(seg)
+        if self.segmenter.crop is not None:
+            raise ModelNotFoundError(
+                f"{seg} looks at a window around the contact, so it cannot find the contact itself: "
+                "give it as the sheet-end finder (edges=...) behind a whole-frame segmenter"
+            )
         self.ends: OnnxSegmenter | None = None
         self.detector: OnnxEdgeDetector | None = None
         if edges is None:
@@ -101,6 +108,13 @@ class LearnedPerception:
             self.ends = OnnxSegmenter(edges)
         else:
             self.detector = OnnxEdgeDetector(edges)
+        if self.ends is self.segmenter:
+            self.finder = f"{self.segmenter.name}, contact and ends in one pass"
+        elif self.ends is not None:
+            self.finder = f"{self.ends.name}, a second pass behind the contact segmenter"
+        else:
+            name = Path(edges).name if edges is not None else "the shipped edges.onnx"
+            self.finder = f"YOLO11n ({name}) behind the contact segmenter"
         self._recent: list[tuple[NDArray[np.uint8], NDArray[np.float32] | None]] = []  # both tips' frames
 
     def contact(self, frame: TactileFrame) -> NDArray[np.bool_]:
@@ -121,6 +135,6 @@ class LearnedPerception:
         if self.ends is self.segmenter:  # the pass that segmented this frame marked its ends too
             prob = next((p for im, p in self._recent if im is frame.image), None)
         if prob is None:
-            prob = self.ends.predict(frame.image, frame.reference)[1]
+            prob = self.ends.predict(frame.image, frame.reference, contact_centre(contact))[1]
             assert prob is not None
         return edge_centres(prob, contact, float(self.ends.card["edge_threshold"]))

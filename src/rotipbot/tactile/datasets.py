@@ -25,7 +25,8 @@ from numpy.typing import NDArray
 from rotipbot._atomic import write_json
 from rotipbot.geometry import rotation_about
 from rotipbot.materials import get_material
-from rotipbot.perception.edges import CROP, contact_centre, crop_window
+from rotipbot.perception.edges import CROP
+from rotipbot.perception.window import contact_centre, crop_window
 from rotipbot.sensor.model import RoTipModel
 from rotipbot.tactile import scenes
 from rotipbot.tactile.optics import Optics
