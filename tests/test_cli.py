@@ -70,7 +70,7 @@ def test_sim_rejects_unknown_material(tmp_path):
 
 
 def test_each_system_bench_offers_the_same_options_and_runs_its_own_bench(monkeypatch):
-    import rotipbot.cli as cli
+    import rotipbot.cli.bench_system as cli
 
     calls = []
     monkeypatch.setattr(cli, "_system_bench", lambda name, *a, **kw: calls.append(name) or {})

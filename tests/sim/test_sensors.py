@@ -92,11 +92,14 @@ def test_a_tip_feels_only_the_sheets_it_can_touch(make_rig):
     """In the reduced stack a fed sheet collides with the active tip only while it is the
     last one fed; older ones can pass through the tip. Those must not indent its membrane
     (they did, and the counter saw their ends cross its line again): while four sheets are
-    fed, every frame of the active tip shows only the sheets it can touch."""
+    fed, every frame of the active tip shows only the sheets it can touch. Where one sheet's
+    end lies on the next, the membrane steps down by a sheet's thickness (the strips may sink
+    into each other in the contact solver; the sensor must not see that)."""
     from rotipbot.sim.scenarios import PressRoll, press, roll
 
     rig = make_rig(n_sheets=5)
     seen: set[int] = set()
+    steps: list[float] = []
 
     def check(r):
         s = r.tactile["active"]
@@ -109,7 +112,17 @@ def test_a_tip_feels_only_the_sheets_it_can_touch(make_rig):
         ids = set(np.unique(truth.object_id[truth.depth > 0]).tolist()) - {-2}
         assert ids <= set(r.cell.sheets_touching("active")), (r.cell.fed, ids)
         seen.update(ids)
+        o, d = truth.object_id, truth.depth
+        for oo, dd in ((o, d), (o.T, d.T)):  # along rows, then along columns
+            i, j = np.nonzero((oo[:, 1:-2] >= 0) & (oo[:, 2:-1] >= 0) & (oo[:, 1:-2] != oo[:, 2:-1]))
+            j = j + 1  # the step lies between pixels j and j + 1; the surface's slope from either side
+            slope = 0.5 * ((dd[i, j] - dd[i, j - 1]) + (dd[i, j + 2] - dd[i, j + 1]))
+            steps.extend(np.abs(dd[i, j + 1] - dd[i, j] - slope).tolist())
 
     press(rig, PressRoll())
     roll(rig, PressRoll(roll_time=6.0), on_step=check, until=lambda r: len(r.cell.fed) >= 4)
     assert len(rig.cell.fed) >= 4 and seen >= {1, 2, 3, 4}  # the fed sheets were felt while touchable
+    h = rig.cell.material.thickness
+    # one sheet's thickness where a sheet ends on another (9 in 10 of the steps; the rest are
+    # where a fed sheet's end meets the next on a bend, which its own slope distorts)
+    assert len(steps) > 100 and np.percentile(steps, 10) > 0.6 * h

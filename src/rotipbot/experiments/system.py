@@ -95,7 +95,7 @@ PAPER_TABLE_VI = {
 
 # Part of every stored result's key: bump it when a change alters what an episode does, so
 # that a resumed bench never mixes results of the old code with the new.
-RESULTS_VERSION = 6
+RESULTS_VERSION = 7
 
 
 @functools.lru_cache(maxsize=1)
@@ -103,7 +103,7 @@ def learned_models_digest() -> str:
     """What the shipped models compute, as a hash of their files: an episode run with other
     models is another result, never one to resume from."""
     h = hashlib.sha1()
-    for p in (shipped_model(), shipped_detector()):
+    for p in (shipped_model(), shipped_model("ends"), shipped_detector()):
         h.update(p.read_bytes() if p is not None else b"-")
     return h.hexdigest()[:16]
 

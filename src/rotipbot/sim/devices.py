@@ -471,12 +471,16 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         surface[on_block] = cell.block_top()
         owner[on_block] = -2
         lay, mid = cell.layout, cell.cfg.segment / 2
-        for i, poly in sheets:
+        below = surface.copy()  # the top of what lies under each point so far, sheets bottom first
+        for i, poly in sorted(sheets):
             inside = (q[:, 0] >= poly[0, 0]) & (q[:, 0] <= poly[-1, 0])
             # the width travels with the material: a corner's V-shaped edges move with the sheet
             w = np.interp(q[:, 0], joints[i][:-1, 0] + mid, lay.widths)
             inside &= lateral <= w / 2
-            z = np.interp(q[:, 0], poly[:, 0], poly[:, 2]) + h / 2
+            # a sheet lies on the ones beneath it (the contact solver lets strips sink into each
+            # other by part of a thickness): its end is a step of one thickness onto the next
+            z = np.maximum(np.interp(q[:, 0], poly[:, 0], poly[:, 2]) + h / 2, below + h)
+            below[inside] = z[inside]
             top = inside & (z > surface)
             surface[top] = z[top]
             owner[top] = i

@@ -1,0 +1,3 @@
+from rotipbot.cli import main
+
+main()

@@ -1,0 +1,91 @@
+"""`rotipbot bench` for the simulator itself: its speed and the squeeze forces (Fig. 7)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from rotipbot.cli.common import (
+    OutDir,
+    _progress,
+    _run,
+    _table,
+    bench,
+    console,
+)
+
+
+@bench.command("sim-speed")
+def bench_sim_speed(
+    out: OutDir = Path("results/sim-speed"),
+    seed: Annotated[int, typer.Option(help="Seed of the stack placement.")] = 0,
+) -> None:
+    """Real-time factor for 1/5/10/15-sheet stacks, a 10-sheet episode, reduced-vs-full fidelity."""
+    from rotipbot.experiments.sim_speed import (
+        SimSpeedConfig,
+        run_sim_speed,
+        write_sim_speed,
+    )
+
+    result = _run(run_sim_speed, SimSpeedConfig(seed=seed), progress=_progress("simulating"))
+    json_path, png_path = write_sim_speed(result, out)
+    table = _table("Simulation speed while feeding", "sheets", "real-time factor")
+    for n, rtf in result["real_time_factor"].items():
+        table.add_row(n, f"{rtf:.2f}")
+    console.print(table)
+    fid = result["fidelity"]
+    times = result["episode_feed_times_s"]
+    console.print(
+        f"10-sheet feeding episode: {result['episode_sheets_fed']} sheets fed in {result['episode_sim_s']:.1f} s of rolling "
+        f"({np.mean(times) if times else float('nan'):.2f} s per sheet), {result['episode_wall_s']:.1f} s wall (target <= 60 s)"
+    )
+    console.print(
+        f"fidelity ({fid['scenario']}): the same sheets move in {fid['same_sheets_move']} of {fid['placements']}, "
+        f"feed {fid['feed_mm_reduced']:.2f} +- {fid['feed_mm_std_reduced']:.2f} vs "
+        f"{fid['feed_mm_full']:.2f} +- {fid['feed_mm_std_full']:.2f} mm, mean forces within "
+        f"{100 * max(fid['force_rel_diff'].values()):.0f} % -> {'PASS' if fid['within_20_percent'] else 'FAIL'} (20 % criterion)"
+    )
+    console.print(f"wrote {json_path} and {png_path}")
+
+
+@bench.command("squeeze")
+def bench_squeeze(
+    out: OutDir = Path("results/squeeze"),
+    seed: Annotated[int, typer.Option(help="Seed of the stack placement.")] = 0,
+) -> None:
+    """Squeezing force by location and sheets fed in 5 s (paper Figs. 7-8, Appendix C)."""
+    from rotipbot.experiments.squeeze import (
+        LABELS,
+        SqueezeConfig,
+        run_squeeze,
+        write_squeeze,
+    )
+
+    result = _run(run_squeeze, SqueezeConfig(seed=seed), progress=_progress("squeezing"))
+    json_path, png_path = write_squeeze(result, out)
+    table = _table(
+        "Squeezing one sheet: force on the active tip (N), and sheets fed in 5 s",
+        "location",
+        "peak (sim)",
+        "mean (sim)",
+        "paper peak",
+        "sheets fed",
+    )
+    for loc in result["max_force_n"]:
+        table.add_row(
+            LABELS[loc],
+            f"{result['max_force_n'][loc]:.3f}",
+            f"{result['mean_force_n'][loc]:.3f}",
+            f"{result['paper_max_force_n'][loc]:.3f}",
+            str(result["sheets_fed"][loc]),
+        )
+    console.print(table)
+    console.print(
+        f"paper ordering {' > '.join(result['paper_force_order'])}: peak "
+        f"{'reproduced' if result['ordering_reproduced'] else 'NOT reproduced'}, "
+        f"mean {'reproduced' if result['mean_ordering_reproduced'] else 'NOT reproduced'}"
+    )
+    console.print(f"wrote {json_path} and {png_path}")

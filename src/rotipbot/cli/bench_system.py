@@ -1,0 +1,173 @@
+"""`rotipbot bench` for whole episodes: Tables II, III, IV, VI, the fabrics and the perception in the loop."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rotipbot.cli.common import (
+    DEFAULT_WORKERS,
+    Backend,
+    OutDir,
+    PerceptionOpt,
+    Quick,
+    Stored,
+    Workers,
+    _check_perception,
+    _progress,
+    _run,
+    bench,
+    console,
+)
+from rotipbot.exceptions import InvalidInputError
+
+
+def _system_bench(
+    name: str,
+    out: Path,
+    quick: bool,
+    workers: int,
+    seed: int,
+    backend: str = "local",
+    stored: bool = False,
+    missing_ok: bool = False,
+    perception: str | None = None,
+) -> dict | None:
+    """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
+    ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
+    error, or with ``missing_ok`` None)."""
+    from rotipbot._atomic import write_atomic, write_json
+    from rotipbot.experiments import system
+
+    if name != "perception" or perception is not None:  # the perception bench runs all three by default
+        perception = _check_perception(perception)
+    jobs = getattr(system, f"{name}_jobs")(quick, seed, perception)
+    n_jobs = len(jobs)
+    if stored:
+        jobs = system.stored_jobs(jobs, out)
+        if not jobs:
+            if missing_ok:
+                console.print(f"{name}: no stored episodes in {out / 'episodes'}, left out of the report")
+                return None
+            raise InvalidInputError(f"no stored episodes of bench {name} in {out / 'episodes'}")
+    results = system.run_jobs(
+        jobs, out, workers, progress=_progress(f"{name}: {len(jobs)} episodes"), backend=backend
+    )
+    summary = getattr(system, f"summarise_{name}")(jobs, results)
+    if name == "perception" and not stored:
+        from rotipbot.experiments.perception_cost import perception_cost
+
+        summary["cost"] = perception_cost()
+    from rotipbot.experiments.provenance import environment
+
+    summary.update(
+        environment=environment(),
+        quick=quick,
+        seed=seed,
+        perception_mode=("all three" if perception is None else f"oracle and {perception}")
+        if name == "perception"
+        else perception,
+        wall_s=sum(r.get("wall_s", 0.0) for r in results),
+        episodes_stored=len(jobs),
+        episodes_total=n_jobs,
+    )
+    write_json(out / f"{name}.json", summary)
+    getattr(system, f"plot_{name}")(summary, out / f"{name}.png")
+    report = system.markdown_report({name: summary})
+    write_atomic(out / f"{name}.md", lambda p: p.write_text(report))
+    console.print(report)
+    console.print(f"wrote {out / (name + '.json')}, {out / (name + '.md')} and {out / (name + '.png')}")
+    return summary
+
+
+def _system_bench_command(name: str, doc: str) -> None:
+    """One ``bench <name>`` command per system bench; the name is bound here, not exposed as an option."""
+
+    def _cmd(
+        out: OutDir = Path(f"results/{name}"),
+        quick: Quick = False,
+        workers: Workers = DEFAULT_WORKERS,
+        backend: Backend = "local",
+        seed: int = 0,
+        stored: Stored = False,
+        perception: PerceptionOpt = None,
+    ) -> None:
+        _run(
+            _system_bench,
+            name,
+            out,
+            quick,
+            workers,
+            seed,
+            backend,
+            stored,
+            perception=perception,
+        )
+
+    _cmd.__doc__ = doc
+    bench.command(name)(_cmd)
+
+
+for _name, _doc in (
+    ("contact", "Two-finger contact by method, 5 deg vision noise (paper Table II)."),
+    ("feeding", "Feed time per sheet with and without continuous adjustment (Table III, Fig. 12)."),
+    ("grasp", "SR and PPM per material and stand tilt, RoTipBot vs baselines (Table IV)."),
+    ("ablation", "RoTipBot, TAS, S, rigid tips, TacRot-like tip (Table VI)."),
+    (
+        "fabrics",
+        "Single- and multi-layer fabric grasps and the two failure cases: high-friction layers, wrinkled paper (Sec. V-D-3).",
+    ),
+    (
+        "perception",
+        "The same episodes with the simulator's ground-truth perception and with the shipped models in the loop.",
+    ),
+):
+    _system_bench_command(_name, _doc)
+
+
+@bench.command("all")
+def bench_all(
+    out: OutDir = Path("results/all"),
+    quick: Quick = False,
+    workers: Workers = DEFAULT_WORKERS,
+    backend: Backend = "local",
+    seed: int = 0,
+    stored: Stored = False,
+    perception: PerceptionOpt = None,
+) -> None:
+    """Every system bench, then one Markdown report beside the paper's numbers (``--stored``:
+    the report of what the benches under OUT have stored so far, running nothing)."""
+    import time
+
+    from rotipbot._atomic import write_atomic
+    from rotipbot.experiments.system import markdown_report
+
+    t0 = time.perf_counter()
+    perception = _check_perception(perception)
+    runs = {
+        n: _run(
+            _system_bench,
+            n,
+            out / n,
+            quick,
+            workers,
+            seed,
+            backend,
+            stored,
+            missing_ok=True,
+            perception=perception,
+        )
+        for n in ("contact", "feeding", "grasp", "ablation", "fabrics")
+    }
+    sections = {n: r for n, r in runs.items() if r is not None}
+    figures = "".join(f"![{n}]({n}/{n}.png)\n" for n in sections)
+    done = (
+        "Summarised from the stored episodes, nothing run"
+        if stored
+        else f"Total wall time: {time.perf_counter() - t0:.0f} s"
+    )
+    report = (
+        markdown_report(sections)
+        + f"\n{done} ({'--quick' if quick else 'full'}, {workers} worker(s)).\n\n## Figures\n\n{figures}"
+    )
+    write_atomic(out / "report.md", lambda p: p.write_text(report))
+    console.print(f"wrote {out / 'report.md'}")

@@ -1,0 +1,414 @@
+"""`rotipbot bench` for the tactile perception: contact plane, segmentation, edges, sheet ends, counting."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from rotipbot.cli.common import (
+    BASELINE_EDGES,
+    BASELINE_RGB,
+    CalibrationOpt,
+    OutDir,
+    _fail,
+    _progress,
+    _run,
+    _table,
+    bench,
+    console,
+)
+from rotipbot.exceptions import RotipbotError
+from rotipbot.sensor.calibration import (
+    DEFAULT_SENSOR,
+    load_calibration,
+)
+
+
+@bench.command("plane")
+def bench_plane(
+    out: OutDir = Path("results/plane"),
+    calibration: CalibrationOpt = DEFAULT_SENSOR,
+    seed: Annotated[int, typer.Option(help="Seed of masks, imperfections and RANSAC.")] = 0,
+    source: Annotated[
+        str, typer.Option(help="geometry: degraded contact masks; images: rendered tactile images, segmented")
+    ] = "geometry",
+    segmenter: Annotated[
+        str, typer.Option(help="for images: learned (the shipped model) or classical")
+    ] = "learned",
+    by_modality: Annotated[
+        bool,
+        typer.Option(
+            "--by-modality",
+            help="Also compare tactile, vision (ArUco + depth) and wrist force in the simulated cell.",
+        ),
+    ] = False,
+) -> None:
+    """Plane-estimation sweep, -45..45 deg (paper Sec. V-B-1, Fig. 9)."""
+    from rotipbot.experiments.plane import (
+        PlaneSweepConfig,
+        run_plane_sweep,
+        write_plane_results,
+    )
+    from rotipbot.tactile.optics import load_optics
+
+    if source not in ("geometry", "images"):
+        _fail(ValueError(f"--source must be geometry or images, got {source!r}"))
+    if segmenter not in ("learned", "classical"):
+        _fail(ValueError(f"--segmenter must be learned or classical, got {segmenter!r}"))
+    model = _run(load_calibration, calibration)
+    optics = _run(load_optics, calibration) if source == "images" else None
+    seg, seg_name = None, "classical (background difference)"
+    if source == "images" and segmenter == "learned":
+        from rotipbot.perception.learned import OnnxSegmenter, shipped_model
+
+        path = shipped_model()
+        if path is None:
+            _fail(
+                RotipbotError(
+                    "no shipped segmentation model: train one (`rotipbot train segmentation`) or use --segmenter classical"
+                )
+            )
+        seg = _run(OnnxSegmenter, path)
+        seg_name = f"{seg.name} (shipped)"
+    result = _run(
+        run_plane_sweep,
+        model,
+        PlaneSweepConfig(seed=seed),
+        progress=_progress("plane sweep"),
+        optics=optics,
+        segmenter=seg,
+        segmenter_name=seg_name,
+    )
+    if by_modality:
+        from rotipbot.experiments.plane import run_by_modality
+
+        result["by_modality"] = _run(
+            run_by_modality, seed=seed, progress=_progress("tactile vs vision vs force (simulated cell)")
+        )
+    json_path, png_path = write_plane_results(result, out)
+    table = _table(
+        f"Tactile contact-plane estimation from {source} (91 poses, -45..45 deg)"
+        + (f", {result['segmenter']}" if source == "images" else ""),
+        "",
+        "ours",
+        "paper",
+    )
+    table.add_row("mean error (deg)", f"{result['mean_error_deg']:.3f}", "1.51")
+    table.add_row("max error (deg)", f"{result['max_error_deg']:.3f}", "-")
+    table.add_row(
+        "frames / s" if source == "images" else "masks / s", f"{result['frames_per_second']:.0f}", "-"
+    )
+    if source == "images":
+        table.add_row("rendered frames / s", f"{result['render_frames_per_second']:.0f}", "-")
+    console.print(table)
+    if by_modality:
+        mt = _table(
+            "Plane normal by modality, simulated cell (mean / max error, deg)",
+            "modality",
+            "ours",
+            "paper mean",
+        )
+        for m, r in result["by_modality"]["modalities"].items():
+            ours = (
+                "-"
+                if r["mean_error_deg"] is None
+                else f"{r['mean_error_deg']:.2f} / {r['max_error_deg']:.2f} ({r['trials']} trials)"
+            )
+            mt.add_row(m, ours, f"{r['paper_mean_deg']}")
+        console.print(mt)
+    console.print(f"wrote {json_path} and {png_path}")
+
+
+@bench.command("segmentation")
+def bench_segmentation(
+    out: OutDir = Path("results/segmentation"),
+    data_dir: Annotated[
+        Path, typer.Option("--data", help="Dataset from `rotipbot data segmentation`.")
+    ] = Path("results/data/segmentation"),
+    model: Annotated[
+        list[Path] | None,
+        typer.Option(
+            help="ONNX model(s) to compare; default: the shipped one and, in a checkout, the RGB-only baseline."
+        ),
+    ] = None,
+    limit: int | None = None,
+    real: Annotated[
+        bool,
+        typer.Option(
+            "--real",
+            help="Real frames of two GelSight sensors (taxim's calibration packs) instead of rendered ones.",
+        ),
+    ] = False,
+    cache: Annotated[Path, typer.Option(help="Where --real keeps the taxim wheel and its packs.")] = Path(
+        "results/cache/taxim"
+    ),
+    download: Annotated[
+        bool, typer.Option(help="Let --real fetch the taxim wheel with pip when the cache lacks it.")
+    ] = True,
+    adapt: Annotated[
+        int,
+        typer.Option(
+            help="--real: fine-tune the shipped model on at most this many frames per sensor (0: no adaptation row; needs the train extra)."
+        ),
+    ] = 10,
+    adapt_epochs: int = 15,
+    seed: int = 0,
+) -> None:
+    """Contact segmentation: held-out mIoU and frames/s of each segmenter (Appendix A, Table VII), or with --real on real frames."""
+    from rotipbot.perception.learned import OnnxSegmenter, shipped_model
+
+    models = model or [m for m in [shipped_model(), BASELINE_RGB] if m is not None and m.is_file()]
+    segs = [_run(OnnxSegmenter, m) for m in models]
+    if real:
+        from rotipbot._atomic import write_json
+        from rotipbot.experiments.real_frames import (
+            fetch_taxim,
+            plot_real,
+            run_real_bench,
+        )
+        from rotipbot.perception.segmentation import ClassicalSegmenter
+
+        packs = _run(fetch_taxim, cache, download)
+        named = {
+            **{s.name + (" (shipped)" if m == shipped_model() else ""): s for s, m in zip(segs, models)},
+            "classical (background difference)": ClassicalSegmenter(),
+        }
+        init = shipped_model() if adapt > 0 else None
+        result = _run(
+            run_real_bench, packs, named, init, adapt, adapt_epochs, seed, progress=_progress("sensors")
+        )
+        json_path, png_path = (
+            write_json(out / "segmentation_real.json", result),
+            plot_real(result, out / "segmentation_real.png"),
+        )
+        table = _table(
+            f"Contact segmentation on real frames ({result['metric']})", "segmenter", *result["sensors"]
+        )
+        for row in dict.fromkeys(r for v in result["sensors"].values() for r in v["rows"]):
+            cells = [v["rows"].get(row, {}) for v in result["sensors"].values()]
+            table.add_row(
+                row,
+                *[
+                    (
+                        "skipped"
+                        if "skipped" in c
+                        else f"{c['mean_iou']:.3f} (min {c['min_iou']:.2f}, {c['frames']} frames)"
+                    )
+                    if c
+                    else "-"
+                    for c in cells
+                ],
+            )
+        console.print(table)
+        for v in result["sensors"].values():
+            for row, c in v["rows"].items():
+                if "skipped" in c:
+                    console.print(f"[yellow]{row}: {c['skipped']}[/]")
+        console.print(f"wrote {json_path} and {png_path}")
+        return
+    from rotipbot.experiments.segmentation import (
+        run_segmentation_bench,
+        write_segmentation,
+    )
+
+    result = _run(run_segmentation_bench, data_dir, segs, limit)
+    json_path, png_path = write_segmentation(result, out)
+    table = _table(
+        f"Contact segmentation, {result['val_images']} held-out images", "segmenter", "mIoU (%)", "frames/s"
+    )
+    for r in result["rows"]:
+        table.add_row(r["segmenter"], f"{100 * r['miou']:.2f}", f"{r['frames_per_second']:.0f}")
+    console.print(table)
+    console.print(f"paper: {result['paper']}; wrote {json_path} and {png_path}")
+
+
+def _edge_finder(edges: Path | None = None, segmenter: Path | None = None):
+    """The perception in the loop (:class:`LearnedPerception`: the shipped or given contact
+    segmenter and sheet-end finder) as ``(frame, its no-contact frame) -> sheet-end centres``,
+    and its description."""
+    from rotipbot.hardware.interfaces import TactileFrame
+    from rotipbot.perception.pipeline import LearnedPerception
+
+    perception = _run(LearnedPerception, segmenter, edges)
+    pose = np.eye(4)
+
+    def find(img, ref):
+        frame = TactileFrame(img, 0.0, 0.0, pose, ref)
+        return perception.edges(frame, perception.contact(frame))
+
+    return find, perception.finder
+
+
+def _detector(path: Path | None, model, optics):
+    """The detector behind the shipped segmenter, which compares with the rendered sensor's no-contact frame."""
+    from rotipbot.perception.edges import load_detector
+    from rotipbot.tactile import TactileRenderer
+
+    return _run(load_detector, path, TactileRenderer(model, optics).reference(np.random.default_rng(0)))
+
+
+@bench.command("edges")
+def bench_edges(
+    out: OutDir = Path("results/edges"),
+    calibration: CalibrationOpt = DEFAULT_SENSOR,
+    model: Annotated[Path | None, typer.Option(help="ONNX detector; default: the shipped one.")] = None,
+    sequences: Annotated[
+        int, typer.Option(help="Held-out sequences per material and speed (12 frames each).")
+    ] = 8,
+    seed: int = 1000,
+) -> None:
+    """Sheet edge/corner detection per material: recall, AP50, AP50-95 (paper Table V)."""
+    from rotipbot._atomic import write_json
+    from rotipbot.experiments.edges import plot_edges, run_edges_bench
+    from rotipbot.tactile import load_optics
+
+    m, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
+    result = run_edges_bench(
+        m,
+        optics,
+        _detector(model, m, optics),
+        sequences=sequences,
+        seed=seed,
+        progress=_progress("rendering + detecting"),
+    )
+    json_path, png_path = write_json(out / "edges.json", result), plot_edges(result, out / "edges.png")
+    table = _table(
+        "Edge detection on held-out feeding frames (paper in brackets)",
+        "material",
+        "frames",
+        "recall",
+        "AP50",
+        "AP50-95",
+    )
+    for mat, r in result["materials"].items():
+        p = r["paper"]
+        table.add_row(
+            mat,
+            str(r["frames"]),
+            f"{r['recall']:.3f} ({p['recall']})",
+            f"{r['ap50']:.3f} ({p['ap50']})",
+            f"{r['ap50_95']:.3f} ({p['ap50_95']})",
+        )
+        for cls, c in [*r["classes"].items(), ("edge or corner (one class)", r["boundary"])]:
+            table.add_row(f"  {cls}", "", f"{c['recall']:.3f}", f"{c['ap50']:.3f}", f"{c['ap50_95']:.3f}")
+    console.print(table)
+    console.print(f"wrote {json_path} and {png_path}")
+
+
+@bench.command("sheet-ends")
+def bench_sheet_ends(
+    out: OutDir = Path("results/sheet-ends"),
+    data_dir: Annotated[Path, typer.Option("--data", help="Dataset from `rotipbot data feeding`.")] = Path(
+        "results/data/feeding"
+    ),
+    edges: Annotated[
+        list[Path] | None,
+        typer.Option(
+            help="Sheet-end finders to compare, each behind the contact segmenter: a segmenter with an edge channel "
+            "(whole frame or a window around the contact) or a YOLO11 detector; repeat for several; default: the "
+            "shipped perception's, and models/baselines/edges.onnx where this checkout has it."
+        ),
+    ] = None,
+    segmenter: Annotated[
+        Path | None, typer.Option(help="Contact segmenter in front of them; default: the shipped one.")
+    ] = None,
+    limit: int | None = None,
+) -> None:
+    """Sheet ends per held-out frame of simulated feeding: recall, precision and ms per frame of each finder."""
+    from rotipbot._atomic import write_json
+    from rotipbot.experiments.edges import plot_sheet_ends, run_sheet_end_bench
+
+    paths: list[Path | None] = (
+        list(edges) if edges else [None, *([BASELINE_EDGES] if BASELINE_EDGES.is_file() else [])]
+    )
+    finders = {}
+    for path in paths:
+        find, label = _edge_finder(path, segmenter)
+        finders[label] = find
+    result = _run(run_sheet_end_bench, data_dir, finders, limit, progress=_progress("finders"))
+    json_path, png_path = (
+        write_json(out / "sheet_ends.json", result),
+        plot_sheet_ends(result, out / "sheet_ends.png"),
+    )
+    table = _table(
+        f"Sheet ends on {result['frames']} held-out frames",
+        "finder",
+        "recall",
+        "precision",
+        "ms/frame",
+        "per material (recall/precision)",
+    )
+    for label, r in result["finders"].items():
+        per = ", ".join(f"{m} {v['recall']:.2f}/{v['precision']:.2f}" for m, v in r["materials"].items())
+        table.add_row(
+            label,
+            f"{r['all']['recall']:.2f}",
+            f"{r['all']['precision']:.2f}",
+            f"{r['ms_per_frame']:.1f}",
+            per,
+        )
+    console.print(table)
+    console.print(f"wrote {json_path}, {png_path}")
+
+
+def _counting_finder(edges: Path | None, model, optics):
+    """The perception in the loop on rendered frames, against the rendered sensor's no-contact frame."""
+    from rotipbot.tactile import TactileRenderer
+
+    find = _edge_finder(edges)[0]
+    reference = TactileRenderer(model, optics).reference(np.random.default_rng(0))
+    return lambda img: find(img, reference)
+
+
+@bench.command("counting")
+def bench_counting(
+    out: OutDir = Path("results/counting"),
+    calibration: CalibrationOpt = DEFAULT_SENSOR,
+    model: Annotated[
+        Path | None,
+        typer.Option(
+            help="A sheet-end finder to count with, behind the shipped contact segmenter (a segmenter with "
+            "an edge channel or a YOLO11 detector); default: the shipped perception's."
+        ),
+    ] = None,
+    sequences: Annotated[
+        int, typer.Option(help="Complete feedings (1-4 sheets) per material and speed.")
+    ] = 20,
+    seed: int = 2000,
+) -> None:
+    """Tactile counting accuracy per material at the paper's speed (90 deg/s), 2x and 3x (Sec. V-C-2)."""
+    from rotipbot._atomic import write_json
+    from rotipbot.experiments.edges import plot_counting, run_counting_bench
+    from rotipbot.tactile import load_optics
+
+    m, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
+    result = run_counting_bench(
+        m,
+        optics,
+        _counting_finder(model, m, optics),
+        sequences=sequences,
+        seed=seed,
+        progress=_progress("feeding + counting"),
+    )
+    json_path, png_path = (
+        write_json(out / "counting.json", result),
+        plot_counting(result, out / "counting.png"),
+    )
+    speeds = [str(int(s)) for s in result["speeds_deg_s"]]
+    table = _table(
+        "Tactile counting: sequences counted exactly (per-sheet accuracy)",
+        "material",
+        *[f"{s} deg/s" for s in speeds],
+        "paper (90 deg/s)",
+    )
+    for mat, by in result["materials"].items():
+        table.add_row(
+            mat,
+            *[f"{100 * by[s]['accuracy']:.0f} % ({100 * by[s]['sheet_accuracy']:.0f} %)" for s in speeds],
+            f"{100 * result['paper'][mat]:.0f} %",
+        )
+    console.print(table)
+    console.print(f"wrote {json_path} and {png_path}")
