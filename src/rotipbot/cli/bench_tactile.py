@@ -327,7 +327,7 @@ def bench_sheet_ends(
     finders = {}
     for path in paths:
         find, label = _edge_finder(path, segmenter)
-        finders[label] = find
+        finders[f"{path or 'shipped'}: {label}"] = find  # two models of one kind stay apart
     result = _run(run_sheet_end_bench, data_dir, finders, limit, progress=_progress("finders"))
     json_path, png_path = (
         write_json(out / "sheet_ends.json", result),

@@ -69,6 +69,13 @@ def plausibility(
     return None
 
 
+def _segments_ends(card: dict[str, object]) -> bool:
+    """Whether a model card is a segmenter's that marks sheet ends (a YOLO detector's card
+    lists an ``edge`` class too, but boxes it)."""
+    classes = card.get("classes")
+    return "input_hw" in card and isinstance(classes, list) and "edge" in classes
+
+
 class LearnedPerception:
     """The shipped (or given) ONNX models, run with onnxruntime on the frame and its
     no-contact reference: a contact segmenter on both tips' frames, and on the active tip's
@@ -107,7 +114,7 @@ class LearnedPerception:
                 self.ends = OnnxSegmenter(shipped_ends)
             else:
                 self.detector = OnnxEdgeDetector()
-        elif "edge" in read_card(Path(edges).with_suffix(".json")).get("classes", ()):
+        elif _segments_ends(read_card(Path(edges).with_suffix(".json"))):
             self.ends = OnnxSegmenter(edges)
         else:
             self.detector = OnnxEdgeDetector(edges)
