@@ -84,7 +84,8 @@ def test_each_system_bench_offers_the_same_options_and_runs_its_own_bench(monkey
 def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     """A look at a long bench in progress: two of the quick contact bench's 16 trials are
     stored; --stored summarises those two and runs nothing."""
-    from rotipbot.experiments.system import contact_jobs, run_jobs
+    from rotipbot.experiments.system.contact import contact_jobs
+    from rotipbot.experiments.system.runner import run_jobs
 
     out = tmp_path / "contact"
     run_jobs([j for j in contact_jobs(quick=True) if j[1][0] == "vision"][:2], out)

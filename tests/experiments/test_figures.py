@@ -2,8 +2,8 @@ import cv2
 import numpy as np
 import pytest
 
-from rotipbot.experiments import system
 from rotipbot.experiments.figures import grouped_bars, pyplot
+from rotipbot.experiments.system import BENCHES
 
 
 def test_grouped_bars_draw_each_value_and_its_reference():
@@ -48,12 +48,13 @@ def _res(grasped, target):
 
 @pytest.mark.parametrize("name", ["contact", "grasp", "ablation", "fabrics", "perception"])
 def test_every_system_bench_writes_its_figure(tmp_path, name):
-    jobs = getattr(system, f"{name}_jobs")(True)
+    bench = BENCHES[name]
+    jobs = bench.jobs(True)
     results = [
         _res(c.target - (k % 2), c.target) if kind == "episode" else _res(1, 1)
         for k, (kind, c) in enumerate(jobs)
     ]
-    summary = getattr(system, f"summarise_{name}")(jobs, results)
-    path = getattr(system, f"plot_{name}")(summary, tmp_path / f"{name}.png")
+    summary = bench.summarise(jobs, results)
+    path = bench.plot(summary, tmp_path / f"{name}.png")
     img = cv2.imread(str(path))
     assert img is not None and img.shape[0] > 300 and img.shape[1] > 500

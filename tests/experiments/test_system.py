@@ -5,7 +5,8 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from rotipbot.experiments.system import contact_jobs, run_jobs, stored_jobs  # noqa: E402
+from rotipbot.experiments.system.contact import contact_jobs  # noqa: E402
+from rotipbot.experiments.system.runner import run_jobs, stored_jobs  # noqa: E402
 
 JOBS = [("contact", ("vision", 3, 5.0)), ("contact", ("vision+force+tactile", 3, 5.0))]
 
@@ -56,7 +57,7 @@ def test_quick_contact_bench_has_every_method():
 
 
 def test_perception_bench_pairs_the_same_episodes_and_scores_them():
-    from rotipbot.experiments.system import perception_jobs, summarise_perception
+    from rotipbot.experiments.system.perception import perception_jobs, summarise_perception
     from rotipbot.sim.episode import PERCEPTIONS
 
     jobs = perception_jobs(quick=True)
@@ -92,13 +93,8 @@ def test_perception_bench_pairs_the_same_episodes_and_scores_them():
 
 def test_summaries_say_why_an_sr_is_below_one():
     """Exact grasps and counts that ran ahead of the sheets fed, from the episodes' ground truth."""
-    from rotipbot.experiments.system import (
-        ABLATIONS,
-        ablation_jobs,
-        grasp_jobs,
-        summarise_ablation,
-        summarise_grasp,
-    )
+    from rotipbot.experiments.system.ablation import ABLATIONS, ablation_jobs, summarise_ablation
+    from rotipbot.experiments.system.grasp import grasp_jobs, summarise_grasp
 
     def result(counted, grasped, aborted=None, target=8):
         return {
@@ -153,16 +149,9 @@ def test_summaries_say_why_an_sr_is_below_one():
 
 def test_benches_run_repetition_by_repetition():
     """A bench stopped early has run every cell of its table about equally often."""
-    from rotipbot.experiments import system
+    from rotipbot.experiments.system import BENCHES
 
-    for make in (
-        system.grasp_jobs,
-        system.ablation_jobs,
-        system.feeding_jobs,
-        system.fabrics_jobs,
-        system.perception_jobs,
-        system.contact_jobs,
-    ):
+    for make in (bench.jobs for bench in BENCHES.values()):
         jobs = make(quick=False)
         seeds = [cfg[1] if kind == "contact" else cfg.seed for kind, cfg in jobs]
         assert seeds == sorted(seeds) and len(set(seeds)) > 1, make.__name__
@@ -173,17 +162,17 @@ def test_benches_run_repetition_by_repetition():
 def test_learned_episodes_are_keyed_by_the_models_they_ran_with(tmp_path, monkeypatch):
     """A stored learned episode answers only for the models it ran with: new shipped models
     are new jobs, while oracle episodes (no models) keep their results."""
-    from rotipbot.experiments import system
+    from rotipbot.experiments.system import runner
     from rotipbot.sim.episode import EpisodeConfig
 
     learned, oracle = EpisodeConfig(perception="learned"), EpisodeConfig(perception="oracle")
     before = (
-        system._result_path(tmp_path, ("episode", learned)),
-        system._result_path(tmp_path, ("episode", oracle)),
+        runner._result_path(tmp_path, ("episode", learned)),
+        runner._result_path(tmp_path, ("episode", oracle)),
     )
-    monkeypatch.setattr(system, "learned_models_digest", lambda: "another model")
+    monkeypatch.setattr(runner, "learned_models_digest", lambda: "another model")
     after = (
-        system._result_path(tmp_path, ("episode", learned)),
-        system._result_path(tmp_path, ("episode", oracle)),
+        runner._result_path(tmp_path, ("episode", learned)),
+        runner._result_path(tmp_path, ("episode", oracle)),
     )
     assert before[0] != after[0] and before[1] == after[1]

@@ -36,23 +36,26 @@ def _system_bench(
     ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
     error, or with ``missing_ok`` None)."""
     from rotipbot._atomic import write_atomic, write_json
-    from rotipbot.experiments import system
+    from rotipbot.experiments.system import BENCHES
+    from rotipbot.experiments.system.report import markdown_report
+    from rotipbot.experiments.system.runner import run_jobs, stored_jobs
 
     if name != "perception" or perception is not None:  # the perception bench runs all three by default
         perception = _check_perception(perception)
-    jobs = getattr(system, f"{name}_jobs")(quick, seed, perception)
+    bench_ = BENCHES[name]
+    jobs = bench_.jobs(quick, seed, perception)
     n_jobs = len(jobs)
     if stored:
-        jobs = system.stored_jobs(jobs, out)
+        jobs = stored_jobs(jobs, out)
         if not jobs:
             if missing_ok:
                 console.print(f"{name}: no stored episodes in {out / 'episodes'}, left out of the report")
                 return None
             raise InvalidInputError(f"no stored episodes of bench {name} in {out / 'episodes'}")
-    results = system.run_jobs(
+    results = run_jobs(
         jobs, out, workers, progress=_progress(f"{name}: {len(jobs)} episodes"), backend=backend
     )
-    summary = getattr(system, f"summarise_{name}")(jobs, results)
+    summary = bench_.summarise(jobs, results)
     if name == "perception" and not stored:
         from rotipbot.experiments.perception_cost import perception_cost
 
@@ -71,8 +74,8 @@ def _system_bench(
         episodes_total=n_jobs,
     )
     write_json(out / f"{name}.json", summary)
-    getattr(system, f"plot_{name}")(summary, out / f"{name}.png")
-    report = system.markdown_report({name: summary})
+    bench_.plot(summary, out / f"{name}.png")
+    report = markdown_report({name: summary})
     write_atomic(out / f"{name}.md", lambda p: p.write_text(report))
     console.print(report)
     console.print(f"wrote {out / (name + '.json')}, {out / (name + '.md')} and {out / (name + '.png')}")
@@ -139,7 +142,7 @@ def bench_all(
     import time
 
     from rotipbot._atomic import write_atomic
-    from rotipbot.experiments.system import markdown_report
+    from rotipbot.experiments.system.report import markdown_report
 
     t0 = time.perf_counter()
     perception = _check_perception(perception)

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from rotipbot.exceptions import RotipbotError
 from rotipbot.experiments.figures import pyplot, save_figure
+from rotipbot.experiments.paper import PAPER_COUNTING, PAPER_SPEED_DEG_S, PAPER_TABLE_V
 from rotipbot.perception.counting import along_feed, feed_counter, feed_direction_C
 from rotipbot.perception.edges import CLASSES, Detection, OnnxEdgeDetector, edge_centres
 from rotipbot.perception.learned import read_split
@@ -35,13 +36,6 @@ from rotipbot.tactile.render import Box, TactileRenderer
 
 Progress = Callable[[Iterable[Any]], Iterable[Any]]
 MATERIALS = ("printer", "coated", "plastic")
-PAPER_TABLE_V = {
-    "printer": {"recall": 0.919, "ap50": 0.945, "ap50_95": 0.553},
-    "coated": {"recall": 0.878, "ap50": 0.941, "ap50_95": 0.497},
-    "plastic": {"recall": 0.954, "ap50": 0.981, "ap50_95": 0.573},
-}
-PAPER_COUNTING = {"printer": 0.97, "coated": 0.94, "plastic": 0.98}  # Sec. V-C-2, at the paper's speed
-PAPER_SPEED_DEG_S = 90.0
 IOU_THRESHOLDS = np.linspace(0.5, 0.95, 10)
 
 

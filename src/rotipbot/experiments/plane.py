@@ -19,6 +19,7 @@ import numpy as np
 
 from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
+from rotipbot.experiments.paper import PAPER_MEAN_ERROR_DEG
 from rotipbot.geometry import angle_between, rotation_about, se3
 from rotipbot.perception import estimate_contact_plane
 from rotipbot.perception.segmentation import ClassicalSegmenter
@@ -28,8 +29,6 @@ from rotipbot.sensor.synthetic import MaskImperfections, perturb_mask, plane_pre
 from rotipbot.tactile import scenes
 from rotipbot.tactile.optics import Optics
 from rotipbot.tactile.render import TactileRenderer
-
-PAPER_MEAN_ERROR_DEG = {"tactile": 1.51, "vision": 7.82, "force": 11.14}
 
 
 @dataclass(frozen=True)
@@ -187,9 +186,6 @@ def write_plane_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
     return write_json(out / "plane.json", result), plot_plane_sweep(result, out / "plane.png")
 
 
-PAPER_BY_MODALITY = {"tactile": 1.51, "vision": 7.82, "force": 11.14}  # mean error (deg), Sec. V-B-1
-
-
 def run_by_modality(
     trials: int = 12, max_tilt_deg: float = 45.0, seed: int = 0, progress=lambda x: x
 ) -> dict[str, Any]:
@@ -200,12 +196,12 @@ def run_by_modality(
     tilts = rng.uniform(0.0, max_tilt_deg, trials)
     rows = [plane_by_modality_trial(float(t), seed + i) for i, t in progress(list(enumerate(tilts)))]
     summary = {}
-    for m in PAPER_BY_MODALITY:
+    for m in PAPER_MEAN_ERROR_DEG:
         errs = [r[m] for r in rows if m in r]
         summary[m] = {
             "mean_error_deg": float(np.mean(errs)) if errs else None,
             "max_error_deg": float(np.max(errs)) if errs else None,
             "trials": len(errs),
-            "paper_mean_deg": PAPER_BY_MODALITY[m],
+            "paper_mean_deg": PAPER_MEAN_ERROR_DEG[m],
         }
     return {"modalities": summary, "trials": rows}

@@ -11,10 +11,9 @@ import numpy as np
 
 from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
+from rotipbot.experiments.paper import PAPER_TABLE_VII
 from rotipbot.perception.learned import OnnxSegmenter, miou, read_split
 from rotipbot.perception.segmentation import ClassicalSegmenter
-
-PAPER_TABLE_VII = "DeepLabV3+ on an RTX-3090: best 96.92 % mIoU (ResNet-50 @ 256) at 174 Hz"
 
 
 def _val(data: Path, limit: int | None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:

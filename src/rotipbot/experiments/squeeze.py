@@ -19,10 +19,10 @@ import numpy as np
 
 from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
+from rotipbot.experiments.paper import PAPER_MAX_FORCE_N
 from rotipbot.sim.cell import HALF_SPACING, CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 
-PAPER_MAX_FORCE_N = {"centre": 1.246, "edge": 0.753, "corner_edge": 0.731, "corner": 0.419}
 LABELS = {
     "centre": "centre",
     "edge": "edge",

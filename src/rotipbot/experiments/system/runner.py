@@ -1,0 +1,153 @@
+"""Running a bench's episodes: each job seeded and stored as one JSON file under ``DIR/episodes``,
+so a bench run again skips what is already there (an interrupted bench resumes); ``workers > 1``
+spreads episodes over local processes (or a Ray cluster) with identical results. Every job list
+runs repetition by repetition (all cells of seed 0, then of seed 1, ...), so a bench stopped
+early leaves every cell of its table with about the same number of episodes."""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import time
+import warnings
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from rotipbot._atomic import write_json
+from rotipbot.exceptions import RotipbotError
+from rotipbot.experiments.provenance import environment
+from rotipbot.perception.edges import shipped_detector
+from rotipbot.perception.learned import shipped_model
+from rotipbot.sim.episode import (
+    run_contact_trial,
+    run_sim_episode,
+)
+
+Progress = Callable[[Iterable[Any]], Iterable[Any]]
+
+
+# Part of every stored result's key: bump it when a change alters what an episode does, so
+# that a resumed bench never mixes results of the old code with the new.
+RESULTS_VERSION = 7
+
+
+@functools.lru_cache(maxsize=1)
+def learned_models_digest() -> str:
+    """What the shipped models compute, as a hash of their files: an episode run with other
+    models is another result, never one to resume from."""
+    h = hashlib.sha1()
+    for p in (shipped_model(), shipped_model("ends"), shipped_detector()):
+        h.update(p.read_bytes() if p is not None else b"-")
+    return h.hexdigest()[:16]
+
+
+def _key(kind: str, cfg: Any) -> str:
+    doc = {
+        "kind": kind,
+        "cfg": cfg.to_dict() if hasattr(cfg, "to_dict") else list(cfg),
+        "version": RESULTS_VERSION,
+    }
+    if getattr(cfg, "perception", "oracle") != "oracle":
+        doc["models"] = learned_models_digest()
+    blob = json.dumps(doc, sort_keys=True, default=str)
+    return hashlib.sha1(blob.encode()).hexdigest()[:16]
+
+
+def _run_one(job: tuple[str, Any]) -> dict[str, Any]:
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    kind, cfg = job
+    t0 = time.perf_counter()
+    res = run_sim_episode(cfg) if kind == "episode" else run_contact_trial(*cfg)
+    res.setdefault("wall_s", time.perf_counter() - t0)  # episodes time themselves; trials are timed here
+    res["environment"] = environment()
+    res["job"] = _key(*job)  # which job this result answers: a foreign or renamed file is caught
+    return res
+
+
+def _result_path(out: Path, job: tuple[str, Any]) -> Path:
+    """Where ``run_jobs`` keeps a job's result."""
+    return out / "episodes" / f"{_key(*job)}.json"
+
+
+def read_stored(path: Path, key: str) -> dict[str, Any] | None:
+    """A stored result, or None when there is none; a corrupt, truncated or foreign file is
+    moved aside to ``episodes/corrupt/`` with a warning naming it, so its job runs again."""
+    if not path.is_file():
+        return None
+    try:
+        res = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(res, dict) or res.get("job", key) != key:
+            raise ValueError("not this job's result")
+        return res
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        aside = path.parent / "corrupt" / path.name
+        aside.parent.mkdir(exist_ok=True)
+        os.replace(path, aside)
+        warnings.warn(
+            f"{path}: unreadable stored result ({exc}); moved to {aside}, its episode runs again",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
+
+
+def stored_jobs(jobs: list[tuple[str, Any]], out: Path) -> list[tuple[str, Any]]:
+    """The jobs whose results ``run_jobs`` has already written to ``out/episodes`` (readable ones)."""
+    return [j for j in jobs if read_stored(_result_path(out, j), _key(*j)) is not None]
+
+
+def run_jobs(
+    jobs: list[tuple[str, Any]],
+    out: Path,
+    workers: int = 1,
+    progress: Progress = lambda x: x,
+    backend: str = "local",
+) -> list[dict[str, Any]]:
+    """Every job's result, from ``out/episodes`` where it exists, else run: in this process,
+    in ``workers`` local processes, or (``backend="ray"``) as Ray tasks on the cluster that
+    ``RAY_ADDRESS`` names (a local one when unset). Each result is written as it arrives."""
+    (out / "episodes").mkdir(parents=True, exist_ok=True)
+    paths = [_result_path(out, j) for j in jobs]
+    results: list[dict[str, Any] | None] = [read_stored(p, _key(*j)) for p, j in zip(paths, jobs)]
+    todo = [i for i, r in enumerate(results) if r is None]
+
+    def keep(i: int, res: dict[str, Any]) -> None:
+        write_json(paths[i], res)
+        results[i] = res
+
+    if backend == "ray":
+        for i, res in zip(todo, progress(_ray_map([jobs[i] for i in todo]))):
+            keep(i, res)
+    elif backend != "local":
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    elif workers > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            # written as each finishes, not in job order: an interrupt loses only the running ones
+            futures = {pool.submit(_run_one, jobs[i]): i for i in todo}
+            done = as_completed(futures)
+            for _ in progress(range(len(futures))):
+                fut = next(done)
+                keep(futures[fut], fut.result())
+    else:
+        for i in progress(todo):
+            keep(i, _run_one(jobs[i]))
+    return [r for r in results if r is not None]
+
+
+def _ray_map(jobs: list[tuple[str, Any]]) -> Iterable[dict[str, Any]]:
+    """Results of ``_run_one`` over ``jobs`` as Ray tasks, in order."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise RotipbotError("--backend ray needs the extra: pip install -e '.[cluster]'") from exc
+    if not ray.is_initialized():
+        ray.init(address=os.environ.get("RAY_ADDRESS"), ignore_reinit_error=True, log_to_driver=False)
+    task = ray.remote(num_cpus=1)(_run_one)
+    refs = [task.remote(j) for j in jobs]
+    for ref in refs:
+        yield ray.get(ref)
