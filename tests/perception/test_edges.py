@@ -76,18 +76,11 @@ def test_edge_centres_map_each_marked_stretch_to_sensor_pixels():
 
 
 def test_the_perception_takes_each_kind_of_sheet_end_finder_for_what_it_is():
-    """A YOLO detector's card lists an ``edge`` class too: it is still run as a detector; the
-    shipped sheet-end segmenter, where there is one, is the default finder behind the
-    contact segmenter (a second pass), with the detector kept as the fallback."""
+    """A YOLO detector's card lists an ``edge`` class too: it is still run as a detector, as
+    by default behind a contact segmenter without an edge channel."""
     from rotipbot.perception.pipeline import LearnedPerception
 
     if shipped_detector() is None or shipped_model() is None:
         pytest.skip("this checkout ships no models")
-    p = LearnedPerception(edges=shipped_detector())
-    assert p.detector is not None and p.ends is None and "YOLO11n" in p.finder
-    default = LearnedPerception()
-    if shipped_model("ends") is None:
-        assert default.detector is not None
-    else:
-        assert default.detector is None and default.ends is not None and default.ends.finds_edges
-        assert default.ends is not default.segmenter and "second pass" in default.finder
+    for p in (LearnedPerception(edges=shipped_detector()), LearnedPerception()):
+        assert p.detector is not None and p.ends is None and "YOLO11n" in p.finder

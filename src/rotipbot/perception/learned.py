@@ -56,10 +56,9 @@ def read_card(path: Path) -> dict[str, Any]:
     return card
 
 
-def shipped_model(name: str = "segmentation") -> Path | None:
-    """A model shipped with the package (``segmentation``: the contact segmenter; ``ends``:
-    the sheet-end segmenter behind it), if this checkout has it."""
-    p = Path(__file__).parent / "models" / f"{name}.onnx"
+def shipped_model() -> Path | None:
+    """The segmentation model shipped with the package, if this checkout has one."""
+    p = Path(__file__).parent / "models" / "segmentation.onnx"
     return p if p.is_file() else None
 
 

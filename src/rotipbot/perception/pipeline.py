@@ -85,7 +85,6 @@ class LearnedPerception:
     on the active tip's frames, on the whole frame or on a window around the contact) or a
     YOLO11 detector (``.onnx``); by default the contact
     segmenter itself when it has that channel (one pass per frame), else the shipped
-    sheet-end segmenter (``ends.onnx``, a window around the contact), else the shipped
     detector."""
 
     name = "learned"
@@ -110,8 +109,6 @@ class LearnedPerception:
         if edges is None:
             if self.segmenter.finds_edges:
                 self.ends = self.segmenter
-            elif (shipped_ends := shipped_model("ends")) is not None:
-                self.ends = OnnxSegmenter(shipped_ends)
             else:
                 self.detector = OnnxEdgeDetector()
         elif _segments_ends(read_card(Path(edges).with_suffix(".json"))):

@@ -41,7 +41,7 @@ def learned_models_digest() -> str:
     """What the shipped models compute, as a hash of their files: an episode run with other
     models is another result, never one to resume from."""
     h = hashlib.sha1()
-    for p in (shipped_model(), shipped_model("ends"), shipped_detector()):
+    for p in (shipped_model(), shipped_detector()):
         h.update(p.read_bytes() if p is not None else b"-")
     return h.hexdigest()[:16]
 
