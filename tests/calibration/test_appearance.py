@@ -10,6 +10,7 @@ from rotipbot.tactile import TactileRenderer, load_optics, scenes
 from rotipbot.tactile.optics import Led, save_optics
 
 
+@pytest.mark.slow
 def test_fit_recovers_the_optics_the_frames_were_rendered_with(model, tmp_path):
     base = load_optics()
     truth = replace(

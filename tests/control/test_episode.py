@@ -27,6 +27,7 @@ def test_algorithm_1_reaches_two_finger_contact_from_a_tilted_start():
     assert not run_contact_trial("vision", seed=1)["two_finger"]
 
 
+@pytest.mark.slow
 def test_continuous_adjustment_keeps_both_tips_in_contact_as_sheets_accumulate():
     """5 plastic sheets with CA: the strategy aborts on lost contact, so finishing means both
     tips stayed on; each counted sheet applied (beta, dx, dz) for that many layers."""
@@ -45,6 +46,7 @@ def test_counting_survives_dropped_tactile_frames():
     assert r["aborted"] is None and r["counted"] == 2 and r["grasped"] >= 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("material, feeds", [("cotton", True), ("cotton-high-friction", False)])
 def test_a_fabric_layer_separates_only_if_the_tip_grips_it_harder_than_the_layer_below(material, feeds):
     """Coulomb (paper Appendix B, Sec. V-D-3): the tip drags the top layer only while its
@@ -63,6 +65,7 @@ def test_a_fabric_layer_separates_only_if_the_tip_grips_it_harder_than_the_layer
         assert r["aborted"]["phase"] == "feed" and r["counted"] == 0 and r["fed_at_s"] == []
 
 
+@pytest.mark.slow
 def test_wrinkled_paper_does_not_buckle_into_the_gap():
     """The paper's second failure case: wrinkles along the feed direction make the page 55x
     stiffer in bending; the tip slips on it and nothing is fed."""
@@ -89,6 +92,7 @@ def test_faults_end_in_a_clean_abort_with_the_reason(fault, value, phase):
     assert r["success_rate"] == 0.0 or r["grasped"] < 2
 
 
+@pytest.mark.slow
 def test_episode_log_is_a_readable_mcap_file(tmp_path):
     pytest.importorskip("mcap")
     from mcap.reader import make_reader

@@ -1,8 +1,10 @@
 import numpy as np
+import pytest
 
 from rotipbot.sim.edge_frames import SimEdgeSetConfig, write_sim_edge_set
 
 
+@pytest.mark.slow
 def test_simulated_feeding_frames_are_labelled_from_the_sheet_ids(tmp_path):
     """Each recorded frame is a detector window whose labels are the boxes of the sheets the
     simulator puts under the active tip; feeding a sheet past the tip must label its edge."""
@@ -20,6 +22,7 @@ def test_simulated_feeding_frames_are_labelled_from_the_sheet_ids(tmp_path):
     assert set(rows[:, 0]) <= {0.0, 1.0} and np.all((rows[:, 1:] >= 0) & (rows[:, 1:] <= 1))
 
 
+@pytest.mark.slow
 def test_feeding_set_labels_contact_and_sheet_ends_and_resumes(tmp_path, monkeypatch):
     """Every sample has its frame, its sensor's reference, the contact and the sheets' ends;
     the ends lie inside the (slightly widened) contact, the fed sheet's end is labelled in
