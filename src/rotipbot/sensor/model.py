@@ -9,6 +9,7 @@ the hemisphere's base. All lengths in metres.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -173,3 +174,11 @@ class RoTipModel:
         h, w = self.image_shape
         v, u = np.mgrid[0:h, 0:w]
         return np.column_stack([u.ravel(), v.ravel()]).astype(np.float64)
+
+
+@lru_cache(maxsize=8)
+def membrane_map(model: RoTipModel) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Membrane point of every pixel, (H, W, 3), and where it exists; cached per sensor."""
+    bp = model.backproject(model.pixel_grid())
+    h, w = model.image_shape
+    return bp.points.reshape(h, w, 3), bp.valid.reshape(h, w)

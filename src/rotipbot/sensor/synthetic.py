@@ -7,7 +7,6 @@ benchmarks, calibration tests and the `rotipbot calibrate synthetic` example set
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -19,17 +18,9 @@ from rotipbot._atomic import write_json
 from rotipbot.geometry import rotation_about, se3
 from rotipbot.geometry.checks import finite_array, unit_vector
 from rotipbot.sensor.calibration import save_calibration
-from rotipbot.sensor.model import RoTipModel
+from rotipbot.sensor.model import RoTipModel, membrane_map
 
 CHECKER_PATTERN = (7, 8)  # inner corners, as in the paper's Appendix D
-
-
-@lru_cache(maxsize=8)
-def membrane_map(model: RoTipModel) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Membrane point of every pixel, (H, W, 3), and where it exists; cached per sensor."""
-    bp = model.backproject(model.pixel_grid())
-    h, w = model.image_shape
-    return bp.points.reshape(h, w, 3), bp.valid.reshape(h, w)
 
 
 def plane_press_mask(model: RoTipModel, normal_C: ArrayLike, depth: float) -> NDArray[np.bool_]:

@@ -32,7 +32,7 @@ from rotipbot.hardware.interfaces import (
     TipMotorState,
     WrenchSensor,
 )
-from rotipbot.sensor.synthetic import membrane_map
+from rotipbot.sensor.model import membrane_map
 from rotipbot.sim.cell import (
     GRIP_FORCE_RANGE,
     GRIP_OVERDRIVE,

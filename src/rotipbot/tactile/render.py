@@ -20,8 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rotipbot.exceptions import InvalidInputError
-from rotipbot.sensor.model import RoTipModel
-from rotipbot.sensor.synthetic import membrane_map
+from rotipbot.sensor.model import RoTipModel, membrane_map
 from rotipbot.tactile.optics import Optics
 
 

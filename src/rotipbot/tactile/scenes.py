@@ -18,8 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from rotipbot.geometry import align, rotation_about
 from rotipbot.geometry.checks import unit_vector
-from rotipbot.sensor.model import RoTipModel
-from rotipbot.sensor.synthetic import membrane_map
+from rotipbot.sensor.model import RoTipModel, membrane_map
 
 HeightField = Callable[
     [NDArray[np.float64], NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.int16]]
