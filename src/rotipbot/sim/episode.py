@@ -204,10 +204,11 @@ def run_sim_episode(
     holder["rig"] = rig
     cell = rig.cell
     if log_path is not None:
-        from rotipbot.sim.mcap_log import McapLog, episode_logger
+        from rotipbot.hardware.mcap_log import McapLog, RigLogger
 
         mcap = McapLog(log_path)
-        cell.add_hook(episode_logger(mcap, rig))
+        logger = RigLogger(mcap, rig)
+        cell.add_hook(lambda c: logger(c.time))
         rig.camera = _LoggedCamera(rig.camera, mcap, rig.clock)
     if cfg.drop_tactile:
         rig.tactile = {

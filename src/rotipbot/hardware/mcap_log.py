@@ -13,9 +13,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from rotipbot.exceptions import RotipbotError
+from rotipbot.hardware.rig import Rig
 
 SCHEMAS: dict[str, dict[str, Any]] = {
     "foxglove.PoseInFrame": {
@@ -78,7 +80,7 @@ class McapLog:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self._f = open(path, "wb")
-        self._w = Writer(self._f)
+        self._w: Any = Writer(self._f)  # mcap ships no annotations for it
         self._w.start(profile="", library="rotipbot")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -100,7 +102,7 @@ class McapLog:
             self._channel(topic, schema), log_time=ns, publish_time=ns, data=json.dumps(msg).encode()
         )
 
-    def pose(self, topic: str, t: float, T: np.ndarray, frame: str = "world") -> None:
+    def pose(self, topic: str, t: float, T: NDArray[np.float64], frame: str = "world") -> None:
         q = Rotation.from_matrix(T[:3, :3]).as_quat()  # x, y, z, w
         self.write(
             topic,
@@ -116,7 +118,7 @@ class McapLog:
             "foxglove.PoseInFrame",
         )
 
-    def depth_image(self, topic: str, t: float, depth_m: np.ndarray) -> None:
+    def depth_image(self, topic: str, t: float, depth_m: NDArray[np.floating[Any]]) -> None:
         img = np.clip(depth_m * 1e6, 0, 65535).astype("<u2")  # micrometres
         self.write(
             topic,
@@ -133,7 +135,7 @@ class McapLog:
             "foxglove.RawImage",
         )
 
-    def png(self, topic: str, t: float, rgb: np.ndarray) -> None:
+    def png(self, topic: str, t: float, rgb: NDArray[np.uint8]) -> None:
         import cv2
 
         data = cv2.imencode(".png", rgb[:, :, ::-1])[1].tobytes()
@@ -162,18 +164,23 @@ class McapLog:
         self._f.close()
 
 
-def episode_logger(log: McapLog, rig: Any, rate_hz: float = 30.0):
-    """A per-step hook that logs the rig's streams at ``rate_hz``: arm pose and commanded
-    target, wrist wrench, gripper, tip angles and speeds, both tips' tactile images."""
-    state = {"next": 0.0}
+class RigLogger:
+    """Logs a rig's streams at ``rate_hz`` whenever it is called with the rig's clock time:
+    arm pose (and its commanded target where the arm exposes one), wrist wrench, gripper, tip
+    angles and speeds, both tips' tactile images. The simulator calls it every physics step;
+    a real cell's control loop calls it every cycle."""
 
-    def hook(cell: Any) -> None:
-        if cell.time + 1e-9 < state["next"]:
+    def __init__(self, log: McapLog, rig: Rig, rate_hz: float = 30.0) -> None:
+        self.log, self.rig, self.period = log, rig, 1.0 / rate_hz
+        self._next = 0.0
+
+    def __call__(self, t: float) -> None:
+        if t + 1e-9 < self._next:
             return
-        state["next"] += 1.0 / rate_hz
-        t = cell.time
+        self._next += self.period
+        rig, log = self.rig, self.log
         log.pose("/arm/pose", t, rig.arm.pose())
-        target = rig.arm.target
+        target = getattr(rig.arm, "target", None)  # the simulated arm's commanded pose
         if target is not None:
             log.pose("/arm/command", t, target)
         log.write("/wrench", t, {"force_torque": [float(x) for x in rig.wrench.read()]})
@@ -189,5 +196,3 @@ def episode_logger(log: McapLog, rig: Any, rate_hz: float = 30.0):
             f = rig.tactile[name].read()
             if f is not None:
                 log.png(f"/tactile/{name}/image", f.timestamp, f.image)
-
-    return hook
