@@ -176,3 +176,23 @@ def test_learned_episodes_are_keyed_by_the_models_they_ran_with(tmp_path, monkey
         runner._result_path(tmp_path, ("episode", oracle)),
     )
     assert before[0] != after[0] and before[1] == after[1]
+
+
+def test_a_learned_episode_with_another_sheet_end_finder_is_another_job(tmp_path):
+    """``EpisodeConfig.edges`` names the finder's file; its bytes are part of the job's key, and
+    it is refused where no learned edges are used."""
+    from rotipbot.exceptions import InvalidInputError
+    from rotipbot.experiments.system import runner
+    from rotipbot.sim.episode import EpisodeConfig
+
+    model = tmp_path / "ends.onnx"
+    model.write_bytes(b"one model")
+    shipped = runner._result_path(tmp_path, ("episode", EpisodeConfig(perception="learned")))
+    first = runner._result_path(tmp_path, ("episode", EpisodeConfig(perception="learned", edges=str(model))))
+    model.write_bytes(b"retrained")
+    second = runner._result_path(tmp_path, ("episode", EpisodeConfig(perception="learned", edges=str(model))))
+    assert len({shipped, first, second}) == 3
+    with pytest.raises(InvalidInputError, match="for learned perception"):
+        EpisodeConfig(perception="oracle", edges=str(model))
+    with pytest.raises(InvalidInputError, match="no sheet-end model"):
+        EpisodeConfig(perception="learned", edges=str(tmp_path / "missing.onnx"))

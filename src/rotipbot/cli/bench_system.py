@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
+from typing import Annotated
+
+import typer
 
 from rotipbot.cli.common import (
     DEFAULT_WORKERS,
@@ -31,6 +35,7 @@ def _system_bench(
     stored: bool = False,
     missing_ok: bool = False,
     perception: str | None = None,
+    edges: Path | None = None,
 ) -> dict | None:
     """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
     ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
@@ -44,6 +49,11 @@ def _system_bench(
         perception = _check_perception(perception)
     bench_ = BENCHES[name]
     jobs = bench_.jobs(quick, seed, perception)
+    if edges is not None:  # learned episodes find sheet ends with this model instead
+        jobs = [
+            (k, replace(c, edges=str(edges))) if k == "episode" and c.perception == "learned" else (k, c)
+            for k, c in jobs
+        ]
     n_jobs = len(jobs)
     if stored:
         jobs = stored_jobs(jobs, out)
@@ -82,6 +92,17 @@ def _system_bench(
     return summary
 
 
+EdgesOpt = Annotated[
+    Path | None,
+    typer.Option(
+        help="A sheet-end finder (.onnx: a segmenter with an edge channel or a YOLO11 detector) for the learned "
+        "episodes instead of the shipped detector.",
+        exists=True,
+        dir_okay=False,
+    ),
+]
+
+
 def _system_bench_command(name: str, doc: str) -> None:
     """One ``bench <name>`` command per system bench; the name is bound here, not exposed as an option."""
 
@@ -93,6 +114,7 @@ def _system_bench_command(name: str, doc: str) -> None:
         seed: int = 0,
         stored: Stored = False,
         perception: PerceptionOpt = None,
+        edges: EdgesOpt = None,
     ) -> None:
         _run(
             _system_bench,
@@ -104,6 +126,7 @@ def _system_bench_command(name: str, doc: str) -> None:
             backend,
             stored,
             perception=perception,
+            edges=edges,
         )
 
     _cmd.__doc__ = doc
@@ -136,6 +159,7 @@ def bench_all(
     seed: int = 0,
     stored: Stored = False,
     perception: PerceptionOpt = None,
+    edges: EdgesOpt = None,
 ) -> None:
     """Every system bench, then one Markdown report beside the paper's numbers (``--stored``:
     the report of what the benches under OUT have stored so far, running nothing)."""
@@ -158,6 +182,7 @@ def bench_all(
             stored,
             missing_ok=True,
             perception=perception,
+            edges=edges,
         )
         for n in ("contact", "feeding", "grasp", "ablation", "fabrics")
     }

@@ -48,6 +48,7 @@ class EpisodeConfig:
     # "learned": the shipped models on the rendered images; "oracle": the simulator's ground
     # truth (the upper bound); "learned-contact": learned contact, the oracle's edges
     perception: str = DEFAULT_PERCEPTION
+    edges: str | None = None  # learned perception's sheet-end finder (.onnx); None: the shipped one
     seed: int = 0
     occlude_marker: bool = False  # fault injection
     stall_tip: bool = False  # fault injection: the active tip's motor stops turning
@@ -67,21 +68,32 @@ class EpisodeConfig:
             )
         if not 1 <= self.target <= self.n_sheets:
             raise InvalidInputError(f"target must be 1..n_sheets ({self.n_sheets}), got {self.target}")
+        if self.edges is not None:
+            if self.perception != "learned":
+                raise InvalidInputError(
+                    f"edges (a sheet-end finder) is for learned perception, not {self.perception!r}"
+                )
+            if not Path(self.edges).is_file():
+                raise InvalidInputError(f"edges: no sheet-end model at {self.edges}")
         if not 0.0 <= self.drop_tactile <= 1.0:
             raise InvalidInputError(f"drop_tactile is a share of frames in [0, 1], got {self.drop_tactile}")
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        if d["edges"] is None:  # the shipped finder: stored episodes keep the keys they had before the field
+            del d["edges"]
+        return d
 
 
-def make_perception(name: str, rig: SimRig) -> TactilePerception:
+def make_perception(name: str, rig: SimRig, edges: str | None = None) -> TactilePerception:
     if name == "oracle":
         return OraclePerception(rig.tactile)
-    if "learned" not in _LEARNED:
-        _LEARNED["learned"] = LearnedPerception()
+    key = edges or "shipped"
+    if key not in _LEARNED:
+        _LEARNED[key] = LearnedPerception(edges=edges)
     if name == "learned-contact":
-        return MixedPerception(contact=_LEARNED["learned"], edges=OraclePerception(rig.tactile))
-    return _LEARNED["learned"]
+        return MixedPerception(contact=_LEARNED[key], edges=OraclePerception(rig.tactile))
+    return _LEARNED[key]
 
 
 class _Wrapped:
@@ -145,7 +157,7 @@ def build_episode(
     cell = rig.cell
     ep = Episode(
         rig,
-        make_perception(cfg.perception, rig),
+        make_perception(cfg.perception, rig, cfg.edges),
         cfg.strategy,
         cfg.target,
         on_event,

@@ -54,6 +54,8 @@ def _key(kind: str, cfg: Any) -> str:
     }
     if getattr(cfg, "perception", "oracle") != "oracle":
         doc["models"] = learned_models_digest()
+    if getattr(cfg, "edges", None):  # another sheet-end finder: its file is part of the job
+        doc["edges_model"] = hashlib.sha1(Path(cfg.edges).read_bytes()).hexdigest()[:16]
     blob = json.dumps(doc, sort_keys=True, default=str)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
