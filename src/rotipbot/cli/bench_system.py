@@ -69,7 +69,7 @@ def _system_bench(
     if name == "perception" and not stored:
         from rotipbot.experiments.perception_cost import perception_cost
 
-        summary["cost"] = perception_cost()
+        summary["cost"] = perception_cost(edges=None if edges is None else str(edges))
     from rotipbot.experiments.provenance import environment
 
     summary.update(
@@ -80,6 +80,7 @@ def _system_bench(
         if name == "perception"
         else perception,
         wall_s=sum(r.get("wall_s", 0.0) for r in results),
+        edges=None if edges is None else str(edges),
         episodes_stored=len(jobs),
         episodes_total=n_jobs,
     )

@@ -17,11 +17,13 @@ from rotipbot.sim.scenarios import PressRoll, SimRig, feed_velocity, press
 FRAME_BUDGET_MS = 1000.0 / 30.0  # both tips' frames arrive every 33 ms
 
 
-def perception_cost(frames: int = 60, material: str = "printer", seed: int = 0) -> dict[str, Any]:
+def perception_cost(
+    frames: int = 60, material: str = "printer", seed: int = 0, edges: str | None = None
+) -> dict[str, Any]:
     """Median milliseconds per pair of frames (both tips) of each stage, over ``frames``
-    frames of a simulated feeding at 90 deg/s."""
+    frames of a simulated feeding at 90 deg/s (``edges``: the sheet-end finder; None: the shipped one)."""
     rig = SimRig.create(CellConfig(material=material, n_sheets=8, seed=seed))
-    perception = LearnedPerception()
+    perception = LearnedPerception(edges=edges)
     try:
         press(rig, PressRoll())
         rig.motors["passive"].hold()
