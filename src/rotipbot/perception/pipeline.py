@@ -83,9 +83,8 @@ class LearnedPerception:
 
     ``edges``: a segmenter with a sheet-end channel (its card lists ``edge``; a second pass
     on the active tip's frames, on the whole frame or on a window around the contact) or a
-    YOLO11 detector (``.onnx``); by default the contact
-    segmenter itself when it has that channel (one pass per frame), else the shipped
-    detector."""
+    YOLO11 detector (``.onnx``); by default the contact segmenter itself when it has that
+    channel (one pass per frame), else the shipped detector."""
 
     name = "learned"
     loses_edges = True
