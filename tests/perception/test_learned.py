@@ -51,6 +51,17 @@ def test_shipped_model_segments_rendered_contacts(model, rng):
         seg(renderer.reference(rng), None)
 
 
+@pytest.mark.skipif(shipped_model() is None, reason="no shipped segmentation model in this checkout")
+@pytest.mark.parametrize("noise", [0.0, 0.5, 1.0])
+def test_a_free_tip_is_never_contact_however_quiet_its_camera(model, noise):
+    """A frame that is its own no-contact frame plus less noise than the renderer's (a
+    real camera's, or a compressed recording's) has nothing touching it."""
+    renderer = TactileRenderer(model, load_optics())
+    free = renderer.render(np.zeros(model.image_shape, np.float32)).image  # no camera noise
+    frame = np.clip(free + np.random.default_rng(0).normal(0, noise, free.shape), 0, 255).astype(np.uint8)
+    assert OnnxSegmenter(shipped_model())(frame, free).sum() == 0
+
+
 def _needs_training_extra() -> None:
     if find_spec("torch") is None or find_spec("segmentation_models_pytorch") is None:
         pytest.skip("needs the train extra (torch, segmentation-models-pytorch)")

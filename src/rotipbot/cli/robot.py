@@ -9,11 +9,14 @@ import typer
 from rich.markup import escape
 
 from rotipbot.cli.common import (
+    OutDir,
+    _fail,
     _run,
     _table,
     console,
     robot_app,
 )
+from rotipbot.exceptions import RotipbotError
 
 
 @robot_app.command("check")
@@ -36,3 +39,92 @@ def robot_check(
     console.print(table)
     if any(r["status"] != "ok" for r in rows):
         raise typer.Exit(code=1)
+
+
+@robot_app.command("run")
+def robot_run(
+    cell: Annotated[Path, typer.Option("--cell", help="Cell file (JSON); it must name look_poses.")],
+    out: OutDir = Path("results/robot-run"),
+    target: Annotated[int, typer.Option(min=1, help="Sheets to grasp.")] = 10,
+    material: Annotated[
+        str, typer.Option(help="What the stack is (its thickness sets the adjustment).")
+    ] = "printer",
+    dry_run: Annotated[
+        bool,
+        typer.Option(
+            "--dry-run", help="Sensors live; the arm, wrist and gripper the simulator's, in real time."
+        ),
+    ] = False,
+    log: Annotated[bool, typer.Option(help="Write every stream to run.mcap (Foxglove).")] = True,
+) -> None:
+    """Run one episode on a real cell, behind the safety supervisor; writes run.json.
+
+    Ctrl-C stops the arm, holds the tips and leaves the gripper holding. Exit code 0: the
+    episode ran to the lift; 1: it ended early (run.json says where and why); 130: Ctrl-C."""
+    from rotipbot._atomic import write_json
+    from rotipbot.control.episode import Episode, OperatorStop
+    from rotipbot.experiments.provenance import environment
+    from rotipbot.hardware.cell import build_devices, connected_rig, load_cell
+    from rotipbot.hardware.mcap_log import LoggingClock, McapLog, RigLogger
+    from rotipbot.materials import get_material
+    from rotipbot.perception.pipeline import LearnedPerception
+
+    c = _run(load_cell, cell)
+    thickness = _run(get_material, material).thickness
+    if not c.look_poses:
+        _fail(
+            ValueError(f"{cell}: name look_poses, the poses from which the wrist camera looks for the marker")
+        )
+    clock = None
+    devices: dict = {}
+    if dry_run:
+        from rotipbot.sim.dry_run import simulated_motion
+
+        sim, clock, devices = _run(simulated_motion, material)
+    built = _run(build_devices, c, clock).devices
+    devices = {**built, **devices}  # the dry run's stand-ins replace the real arm, wrist and gripper
+    perception = _run(LearnedPerception)
+    mcap = McapLog(out / "run.mcap") if log else None
+    result: dict = {}
+    code = 0
+    try:
+        with connected_rig(c, devices, clock) as rig:
+            if mcap is not None:
+                rig.clock = LoggingClock(rig.clock, RigLogger(mcap, rig))
+
+            def show(e: dict) -> None:
+                if mcap is not None:
+                    mcap.event(e["t"], e)
+                extra = {k: v for k, v in e.items() if k not in ("t", "phase", "what")}
+                console.print(
+                    f"{e['t']:8.2f}  {e['phase']:<8} {e['what']}  {escape(str(extra)) if extra else ''}"
+                )
+
+            ep = Episode(rig, perception, target=target, on_event=show)
+            try:
+                result = ep.run(list(c.look_poses), thickness)
+            except OperatorStop as stop:
+                result, code = stop.result, 130
+    except RotipbotError as exc:
+        _fail(exc)
+    finally:
+        if mcap is not None:
+            mcap.close()
+        if dry_run:
+            sim.close()
+    result.update(
+        cell=str(cell),
+        material=material,
+        dry_run=dry_run,
+        perception=perception.finder,
+        environment=environment(),
+    )
+    write_json(out / "run.json", result)
+    a = result.get("aborted")
+    if a:
+        console.print(f"[yellow]ended in {a['phase']}:[/] {escape(a['reason'])}")
+        code = code or 1
+    else:
+        console.print(f"[green]counted {result['counted']} sheets, grasped and lifted[/]")
+    console.print(f"wrote {out / 'run.json'}" + (f" and {out / 'run.mcap'}" if log else ""))
+    raise typer.Exit(code=code)

@@ -31,6 +31,7 @@ from rotipbot.exceptions import (
 from rotipbot.geometry import rotation_about, se3
 from rotipbot.hardware.interfaces import ProtectiveStopError, TactileFrame
 from rotipbot.hardware.rig import Rig
+from rotipbot.hardware.safety import safe_stop
 from rotipbot.perception.contact_plane import estimate_contact_plane
 from rotipbot.perception.counting import EdgeCounter, along_feed, feed_counter
 from rotipbot.perception.pipeline import TactilePerception
@@ -56,6 +57,15 @@ class Abort(RotipbotError):
     def __init__(self, phase: str, reason: str) -> None:
         super().__init__(f"{phase}: {reason}")
         self.phase, self.reason = phase, reason
+
+
+class OperatorStop(KeyboardInterrupt):
+    """Ctrl-C during an episode: the cell was stopped safely; ``result`` is the episode so
+    far. Still a KeyboardInterrupt, so a bench of many episodes stops too."""
+
+    def __init__(self, result: dict[str, Any]) -> None:
+        super().__init__("operator stop (Ctrl-C)")
+        self.result = result
 
 
 @dataclass(frozen=True)
@@ -149,6 +159,7 @@ class Episode:
         self.counter: EdgeCounter | None = None
         self.feed_started: float | None = None
         self._masks: list[tuple[TactileFrame, NDArray[np.bool_]]] = []
+        self.phase = "vision"  # the phase running now: where a stop raised by a device lands
 
     # ---- helpers -------------------------------------------------------------------------
     @property
@@ -161,6 +172,7 @@ class Episode:
             self.on_event(self.log.events[-1])
 
     def sleep(self, phase: str, dt: float = 0.01) -> None:
+        self.phase = phase
         try:
             self.rig.clock.sleep(dt)
         except ProtectiveStopError as exc:
@@ -349,6 +361,7 @@ class Episode:
         normal force: the wrist F/T gives the total, the tactile images each tip's share.
         The wrist is zeroed just off the surface in the tilted pose, as ``zeroFtSensor`` on
         a UR: what it then reads is the press alone, whatever its payload calibration."""
+        self.phase = "adjust"
         down = T_contact[:3, :3][:, 2]
         T_tilt = T_contact @ se3.make(rotation_about("x", math.radians(self.s.feed_angle_deg)))
         T = se3.make(p=-down * PRESS_BACKOFF) @ T_tilt
@@ -420,6 +433,7 @@ class Episode:
         return self.counter.update(along_feed(self.model, centres, R_W_C.T @ feed_dir_W))
 
     def feed(self, T_press: NDArray[np.float64], thickness: float) -> int:
+        self.phase = "feed"
         rig, s = self.rig, self.s
         spacing = rig.calibration.finger_spacing
         rig.motors["passive"].hold()
@@ -494,6 +508,7 @@ class Episode:
     # ---- phase 5/6: grasp and lift -------------------------------------------------------
     def grasp(self, speed: float = 0.01) -> None:
         """Close slowly until the fingers stop on what lies between them."""
+        self.phase = "grasp"
         rig = self.rig
         # open a little first, so that closing starts from a relaxed squeeze
         w = min(0.085, rig.gripper.read().width + 0.004)
@@ -511,6 +526,7 @@ class Episode:
 
     def lift(self, height: float = 0.03, speed: float = 0.015) -> None:
         """Lift slowly: the sheets' tails still lie on the stack and are dragged along."""
+        self.phase = "lift"
         try:
             self.rig.arm.send_twist(np.array([0.0, 0.0, speed, 0.0, 0.0, 0.0]))
             for _ in range(int(round(height / speed / 0.01))):
@@ -526,6 +542,14 @@ class Episode:
         """Vision -> Algorithm 1 (or straight, "S") -> tilt and press -> counted feeding with
         CA -> grasp -> lift. ``views``: end-effector poses from which to look for the marker;
         ``sheet_thickness``: of the handled material (m), for continuous adjustment."""
+        return self._run(lambda: self.vision(views), sheet_thickness)
+
+    def run_from_target(self, T_W_T: NDArray[np.float64], sheet_thickness: float) -> dict[str, Any]:
+        """The episode after vision, from a known target pose T_W^T (one taught by hand)."""
+        T = np.array(T_W_T, np.float64)
+        return self._run(lambda: T, sheet_thickness)
+
+    def _run(self, locate: Callable[[], NDArray[np.float64]], sheet_thickness: float) -> dict[str, Any]:
         if not (math.isfinite(sheet_thickness) and 0 < sheet_thickness < 0.005):
             raise InvalidInputError(f"sheet_thickness must be 0-5 mm (metres), got {sheet_thickness}")
         out: dict[str, Any] = {
@@ -537,7 +561,7 @@ class Episode:
         }
         t0 = self.t
         try:
-            T_W_T = self.vision(views)
+            T_W_T = locate()
             t_approach = self.t
             T_contact = (
                 self.tactile_adjustment(T_W_T) if self.s.tactile_adjustment else self.straight_approach(T_W_T)
@@ -551,8 +575,19 @@ class Episode:
             out["lifted"] = True
         except Abort as exc:
             out["aborted"] = {"phase": exc.phase, "reason": exc.reason}
+        except ProtectiveStopError as exc:  # a device or the safety supervisor stopped the cell
+            out["aborted"] = {"phase": self.phase, "reason": f"safety stop: {exc}"}
+        except KeyboardInterrupt as exc:
+            out["aborted"] = {"phase": self.phase, "reason": "operator stop (Ctrl-C)"}
+            self._finish(out, t0)
+            raise OperatorStop(out) from exc
+        return self._finish(out, t0)
+
+    def _finish(self, out: dict[str, Any], t0: float) -> dict[str, Any]:
+        if out["aborted"] is not None:
             if self.counter is not None:
                 out["counted"] = self.counter.count
+            out["aborted"]["unsafe"] = safe_stop(self.rig)  # empty: the cell was left safe
         out.update(robot_time_s=self.t - t0, count_at_s=self.log.count_at, events=self.log.events)
         return out
 

@@ -16,6 +16,7 @@ from rotipbot.hardware.interfaces import (
     TipMotor,
     TipMotorState,
     WallClock,
+    Wrapped,
     WrenchSensor,
 )
 from rotipbot.hardware.rig import Rig, RigCalibration, load_rig_calibration
@@ -39,5 +40,6 @@ __all__ = [
     "TactileSensor",
     "TipMotor",
     "TipMotorState",
+    "Wrapped",
     "WrenchSensor",
 ]

@@ -9,9 +9,14 @@
      "tactile": {"active": {"driver": "rotip-camera", "source": "/dev/v4l/by-id/..."},
                  "passive": {"driver": "rotip-camera", "source": "/dev/v4l/by-id/..."}},
      "arm": {"driver": "ur5e", "host": "192.168.1.10", "max_speed_m_s": 0.1},
-     "camera": {"driver": "realsense-d435", "serial": "123456789012"}}
+     "camera": {"driver": "realsense-d435", "serial": "123456789012"},
+     "look_poses": [[0.45, 0.0, 0.35, 3.1416, 0.0, 0.0]],
+     "safety": {"max_wrist_force_n": 60, "workspace_min": [-0.2, -0.6, 0.0]}}
 
-Paths are relative to the file. Drivers are imported only when a cell uses them, so a
+``look_poses``: end-effector poses (UR notation: metres and an axis-angle vector) from which
+the wrist camera looks for the stack's marker; ``safety``: the supervisor's limits
+(:class:`~rotipbot.hardware.safety.SafetyLimits`, its defaults where not given). Paths are
+relative to the file. Drivers are imported only when a cell uses them, so a
 missing vendor library is a message naming the extra to install, not an import error.
 """
 
@@ -20,7 +25,9 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, cast
@@ -29,8 +36,9 @@ import numpy as np
 
 from rotipbot.exceptions import CalibrationError, RotipbotError
 from rotipbot.geometry import rotation_about, se3
-from rotipbot.hardware.interfaces import Device
-from rotipbot.hardware.rig import FINGERS, RigCalibration, load_rig_calibration
+from rotipbot.hardware.interfaces import Clock, Device, WallClock
+from rotipbot.hardware.rig import FINGERS, Rig, RigCalibration, load_rig_calibration
+from rotipbot.hardware.safety import SafetyLimits, safe_stop, supervise
 from rotipbot.sensor import load_calibration
 
 FORMAT = "rotipbot-cell"
@@ -47,6 +55,8 @@ class CellFile:
     path: Path
     rig: RigCalibration
     devices: dict[str, Any]  # role -> settings (tactile: finger -> settings)
+    look_poses: tuple[np.ndarray, ...] = ()  # T_W^E from which to look for the marker
+    limits: SafetyLimits = SafetyLimits()
 
 
 def _settings(cls: type, doc: dict[str, Any], where: str) -> Any:
@@ -75,9 +85,12 @@ def load_cell(path: str | os.PathLike[str]) -> CellFile:
         raise CellFileError(
             f"{p}: version {doc.get('version')!r} is not supported (this rotipbot reads {VERSION})"
         )
-    unknown = sorted(set(doc) - {"format", "version", "rig_calibration", *ROLES})
+    known = {"format", "version", "rig_calibration", "look_poses", "safety", *ROLES}
+    unknown = sorted(set(doc) - known)
     if unknown:
-        raise CellFileError(f"{p}: unknown entries {unknown} (known: rig_calibration, {', '.join(ROLES)})")
+        raise CellFileError(
+            f"{p}: unknown entries {unknown} (known: {', '.join(sorted(known - {'format', 'version'}))})"
+        )
     if "rig_calibration" not in doc:
         raise CellFileError(f"{p}: missing rig_calibration (the rig.json measured on this cell)")
     rig = load_rig_calibration(p.parent / str(doc["rig_calibration"]))
@@ -93,7 +106,30 @@ def load_cell(path: str | os.PathLike[str]) -> CellFile:
             if not isinstance(e, dict) or not isinstance(e.get("driver"), str):
                 raise CellFileError(f"{p}: {role}{'.' + name if role == 'tactile' else ''} needs a 'driver'")
         devices[role] = entry
-    return CellFile(p, rig, devices)
+    return CellFile(
+        p, rig, devices, _look_poses(doc.get("look_poses", []), p), _limits(doc.get("safety", {}), p)
+    )
+
+
+def _look_poses(doc: Any, p: Path) -> tuple[np.ndarray, ...]:
+    from rotipbot.hardware.ur import pose_to_matrix  # UR notation, which the cell's users read
+
+    try:
+        v = np.asarray(doc, np.float64).reshape(-1, 6)
+    except (TypeError, ValueError):
+        raise CellFileError(
+            f"{p}: look_poses must be a list of [x, y, z, rx, ry, rz] poses, got {doc!r}"
+        ) from None
+    if not np.all(np.isfinite(v)):
+        raise CellFileError(f"{p}: look_poses must be finite")
+    return tuple(pose_to_matrix(x) for x in v)
+
+
+def _limits(doc: Any, p: Path) -> SafetyLimits:
+    if not isinstance(doc, dict):
+        raise CellFileError(f"{p}: safety must be an object of SafetyLimits settings")
+    limits = _settings(SafetyLimits, {**doc, "driver": None}, f"{p}: safety")
+    return cast(SafetyLimits, limits)
 
 
 def _source(cell: CellFile, value: str) -> str:
@@ -109,7 +145,9 @@ class CellDevices:
     devices: dict[str, Device] = field(default_factory=dict)
 
 
-def build_devices(cell: CellFile) -> CellDevices:
+def build_devices(cell: CellFile, clock: Clock | None = None) -> CellDevices:
+    """The drivers, not yet connected; ``clock`` stamps the tactile frames (wall time unless
+    a dry run puts them on the simulator's real-time clock)."""
     out = CellDevices()
     for role, entry in cell.devices.items():
         if role == "tactile":
@@ -161,7 +199,7 @@ def build_devices(cell: CellFile) -> CellDevices:
                 f"{cell.path}: tactile.{finger}",
             )
             out.devices[f"tactile.{finger}"] = RoTipCamera(
-                cfg, camera_pose(cell.rig, finger, out.devices.get(f"motor.{finger}"))
+                cfg, camera_pose(cell.rig, finger, out.devices.get(f"motor.{finger}")), clock=clock
             )
     return out
 
@@ -217,3 +255,57 @@ def check_cell(cell: CellFile, wait_s: float = 0.5) -> list[dict[str, str]]:
             except RotipbotError as exc:
                 rows.append({"device": type(dev).__name__, "status": "error", "detail": f"on release: {exc}"})
     return rows
+
+
+RIG_DEVICES = (
+    "arm",
+    "wrench",
+    "gripper",
+    "motor.active",
+    "motor.passive",
+    "tactile.active",
+    "tactile.passive",
+    "camera",
+)
+
+
+@contextmanager
+def connected_rig(cell: CellFile, devices: dict[str, Device], clock: Clock | None = None) -> Iterator[Rig]:
+    """Connect every device, yield the supervised rig, and on the way out (an error and
+    Ctrl-C included) stop the arm, hold the tips and disconnect in reverse order, the
+    gripper last to let go of nothing: it keeps what it holds."""
+    missing = [d for d in RIG_DEVICES if d not in devices]
+    if missing:
+        raise CellFileError(
+            f"{cell.path}: an episode needs every device; the cell has no {', '.join(missing)}"
+        )
+    connected: list[Device] = []
+    rig: Rig | None = None
+    try:
+        for name, dev in devices.items():
+            try:
+                dev.connect()
+            except RotipbotError as exc:
+                raise RotipbotError(f"{name}: {exc}") from exc
+            connected.append(dev)
+        d = cast(dict[str, Any], devices)
+        rig = Rig(
+            clock=clock or WallClock(),
+            arm=d["arm"],
+            gripper=d["gripper"],
+            motors={f: d[f"motor.{f}"] for f in FINGERS},
+            tactile={f: d[f"tactile.{f}"] for f in FINGERS},
+            camera=d["camera"],
+            wrench=d["wrench"],
+            calibration=cell.rig,
+        )
+        yield supervise(rig, cell.limits)
+    finally:
+        problems = safe_stop(rig) if rig is not None else []
+        for dev in reversed(connected):
+            try:
+                dev.disconnect()
+            except RotipbotError as exc:
+                problems.append(f"{type(dev).__name__} on release: {exc}")
+        if problems:
+            warnings.warn("the cell was not left fully safe: " + "; ".join(problems), stacklevel=2)

@@ -50,6 +50,24 @@ class Device(abc.ABC):
         self.disconnect()
 
 
+class Wrapped:
+    """A device around another one (a guard, a logger, a fault injector): its lifecycle is
+    the inner device's. Mix it in before the interface it implements."""
+
+    def __init__(self, inner: Device) -> None:
+        self.inner = inner
+
+    def connect(self) -> None:
+        self.inner.connect()
+
+    def disconnect(self) -> None:
+        self.inner.disconnect()
+
+    @property
+    def is_connected(self) -> bool:
+        return bool(self.inner.is_connected)
+
+
 @dataclass(frozen=True)
 class ArmState:
     pose: NDArray[np.float64]  # T_W^E

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from rotipbot.exceptions import RotipbotError
+from rotipbot.hardware.interfaces import Clock
 from rotipbot.hardware.rig import Rig
 
 SCHEMAS: dict[str, dict[str, Any]] = {
@@ -177,7 +179,8 @@ class RigLogger:
     def __call__(self, t: float) -> None:
         if t + 1e-9 < self._next:
             return
-        self._next += self.period
+        # keep the rate's phase; a clock far ahead (wall time, a pause) starts it afresh
+        self._next = self._next + self.period if t - self._next < self.period else t + self.period
         rig, log = self.rig, self.log
         log.pose("/arm/pose", t, rig.arm.pose())
         target = getattr(rig.arm, "target", None)  # the simulated arm's commanded pose
@@ -196,3 +199,18 @@ class RigLogger:
             f = rig.tactile[name].read()
             if f is not None:
                 log.png(f"/tactile/{name}/image", f.timestamp, f.image)
+
+
+class LoggingClock(Clock):
+    """A clock that calls ``tick(now)`` after every sleep: how a real cell's episode, which
+    sleeps in every control cycle, feeds a :class:`RigLogger` as the simulator's steps do."""
+
+    def __init__(self, clock: Clock, tick: Callable[[float], None]) -> None:
+        self.clock, self.tick = clock, tick
+
+    def now(self) -> float:
+        return self.clock.now()
+
+    def sleep(self, seconds: float) -> None:
+        self.clock.sleep(seconds)
+        self.tick(self.clock.now())

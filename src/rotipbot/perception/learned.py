@@ -62,6 +62,21 @@ def shipped_model() -> Path | None:
     return p if p.is_file() else None
 
 
+CHANGE_LEVEL = 3.0  # grey levels of smoothed change against the reference: below it nothing touched
+CHANGE_REACH_PX = 15  # a contact's faint rim lies this close to where the membrane visibly changed
+
+
+def changed(image: NDArray[np.uint8], reference: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    """Where the frame differs from the no-contact frame by more than camera noise (the
+    signed change smoothed over a few pixels, so noise averages out and shading does not),
+    widened by ``CHANGE_REACH_PX``. A segmenter must not call contact where nothing changed:
+    trained on frames with noise, one sees "contact" at the apex of a noiseless free tip."""
+    d = cv2.GaussianBlur(image.astype(np.float32) - reference.astype(np.float32), (0, 0), 3.0)
+    near = (np.abs(d).max(axis=2) > CHANGE_LEVEL).astype(np.uint8)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (CHANGE_REACH_PX, CHANGE_REACH_PX))
+    return cv2.dilate(near, k) > 0
+
+
 def window_step(crop: int, hw: Sequence[int]) -> int:
     """Sensor pixels per network pixel of a model that looks at a ``crop`` window, or an
     error for a window the network does not tile evenly."""
@@ -176,6 +191,8 @@ class OnnxSegmenter:
             margin = paste_window(margin, at, grid, -1.0)
             edges = None if edges is None else paste_window(edges, at, grid, 0.0)
         contact = cv2.resize(margin, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR) > 0
+        if ref is not None:
+            contact &= changed(img, ref)
         return contact, edges
 
     def __call__(

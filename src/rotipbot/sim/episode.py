@@ -21,6 +21,7 @@ from rotipbot.hardware.interfaces import (
     RGBDFrame,
     TactileFrame,
     TactileSensor,
+    Wrapped,
 )
 from rotipbot.materials import get_material
 from rotipbot.perception.pipeline import LearnedPerception, TactilePerception
@@ -96,24 +97,7 @@ def make_perception(name: str, rig: SimRig, edges: str | None = None) -> Tactile
     return _LEARNED[key]
 
 
-class _Wrapped:
-    """A device around another one: its lifecycle is the inner device's."""
-
-    def __init__(self, inner: Any) -> None:
-        self.inner = inner
-
-    def connect(self) -> None:
-        self.inner.connect()
-
-    def disconnect(self) -> None:
-        self.inner.disconnect()
-
-    @property
-    def is_connected(self) -> bool:
-        return bool(self.inner.is_connected)
-
-
-class _FaultyTactile(_Wrapped, TactileSensor):
+class _FaultyTactile(Wrapped, TactileSensor):
     """A tactile sensor whose frames get lost (a USB hiccup) once ``enabled``: ``read()``
     returns None for a share of the frames."""
 
@@ -126,7 +110,7 @@ class _FaultyTactile(_Wrapped, TactileSensor):
         return None if self.enabled and self.rng.random() < self.share else self.inner.read()
 
 
-class _LoggedCamera(_Wrapped, RGBDCamera):
+class _LoggedCamera(Wrapped, RGBDCamera):
     """The wrist camera, each frame also written to the episode log."""
 
     def __init__(self, camera: RGBDCamera, log: Any, clock: Any) -> None:
