@@ -75,6 +75,26 @@ def test_without_refinding_an_edge_lost_across_the_threshold_is_missed(rng):
     assert counter.count == 0
 
 
+@pytest.mark.parametrize("coast_hits, expected", [(2, 3), (0, 0)])
+def test_edges_seen_before_the_line_and_lost_beyond_it_count_when_they_coast_past(rng, coast_hits, expected):
+    """A detector that loses every edge from just before the threshold on (the blind zone
+    where the tip presses hardest) and never finds it again: an edge seen often enough,
+    carried on at its own speed, has rolled past the line and counts; without coasting
+    none counts."""
+    counter = EdgeCounter(step=6.0, max_missed=20, coast_hits=coast_hits)
+    for centres in synthetic_tracks(3, rng, drop=0.1):
+        counter.update([c for c in centres if c[0] - 319.5 < -30.0])
+    assert counter.count == expected
+
+
+def test_a_detection_seen_once_and_lost_does_not_coast_into_a_count():
+    counter = EdgeCounter(step=6.0, max_missed=20, coast_hits=2)
+    counter.update([[319.5 - 10.0, 239.5]])  # one false detection just before the line
+    for _ in range(15):
+        counter.update([])
+    assert counter.count == 0
+
+
 def test_along_feed_measures_membrane_points_from_the_tip_axis(offset_model):
     """The one pixel -> feed mapping, against the sensor model: membrane points at known
     distances along a feed direction from the axis, projected to pixels, come back."""

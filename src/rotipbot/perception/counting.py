@@ -28,6 +28,7 @@ class _Track:
     start_progress: float
     velocity: float  # along the feed, per frame
     held: bool = False
+    hits: int = 1  # frames in which the edge was detected
 
 
 @dataclass
@@ -48,6 +49,7 @@ class EdgeCounter:
     same_edge: float = 0.0  # a track crossing this close to a held one belongs to its sheet
     step: float = 0.0
     refind: bool = True  # a lost track may be found again ahead (for detectors with blind zones)
+    coast_hits: int = 0  # a track seen this often counts when it rolls past the line unseen (0: never)
     count: int = 0
     frame: int = -1
     tracks: list[_Track] = field(default_factory=list)
@@ -98,14 +100,17 @@ class EdgeCounter:
                 np.clip(0.5 * (t.velocity + seen), 0.0, 2 * self.step if self.step > 0 else np.inf)
             )
             t.centre, t.last_frame = c[j], self.frame
+            t.hits += 1
         for j in free:
             if j not in used_d:
                 self.tracks.append(_Track(c[j], self.frame, self._progress(c[j]), self.step))
         for t in self.tracks:
+            gap = self.frame - t.last_frame
+            seen = gap == 0 or (self.coast_hits > 0 and t.hits >= self.coast_hits)
             if (
                 not t.held
-                and t.last_frame == self.frame
-                and t.start_progress < self.threshold <= self._progress(t.centre)
+                and seen
+                and t.start_progress < self.threshold <= self._progress(t.centre) + t.velocity * gap
             ):
                 t.held = True
                 # a fragment of an edge held now or a few frames ago (its boxes split) is not a new sheet
@@ -167,18 +172,22 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     (``along_feed``; 1-D: b = 0), tuned on rendered feedings: one sheet's boxes lie within
     2.5 mm, sheets are fed one at a time. ``step``: metres fed per frame. ``refind=False``
     for a detector that never loses an edge inside the contact (the simulator's oracle),
-    where re-finding could only join two sheets' edges."""
+    where re-finding could only join two sheets' edges. A detector that does lose edges
+    (``refind``) tends to lose them for good over the last millimetres before the line,
+    where the tip presses hardest: there an edge seen twice is carried on at its own speed
+    for up to 20 frames and counts when it rolls past the line unseen."""
     return EdgeCounter(
         direction=(1.0, 0.0),
         origin=(0.0, 0.0),
         threshold=threshold,
         match_px=0.003,
         merge_px=0.0025,
-        max_missed=10,
+        max_missed=20 if refind else 10,
         same_edge=0.0035,
         back_px=0.001,
         step=step,
         refind=refind,
+        coast_hits=2 if refind else 0,
     )
 
 
