@@ -68,13 +68,20 @@ CHANGE_REACH_PX = 15  # a contact's faint rim lies this close to where the membr
 
 def changed(image: NDArray[np.uint8], reference: NDArray[np.uint8]) -> NDArray[np.bool_]:
     """Where the frame differs from the no-contact frame by more than camera noise (the
-    signed change smoothed over a few pixels, so noise averages out and shading does not),
-    widened by ``CHANGE_REACH_PX``. A segmenter must not call contact where nothing changed:
-    trained on frames with noise, one sees "contact" at the apex of a noiseless free tip."""
-    d = cv2.GaussianBlur(image.astype(np.float32) - reference.astype(np.float32), (0, 0), 3.0)
+    signed change averaged over a few pixels, so noise cancels and shading does not),
+    widened by ``CHANGE_REACH_PX``; computed at a quarter of the resolution, as the change
+    is smooth. A segmenter must not call contact where nothing changed: trained on frames
+    with noise, one sees "contact" at the apex of a noiseless free tip."""
+    h, w = image.shape[:2]
+    small = (w // 4, h // 4)
+    d = cv2.resize(image, small, interpolation=cv2.INTER_AREA).astype(np.float32) - cv2.resize(
+        reference, small, interpolation=cv2.INTER_AREA
+    ).astype(np.float32)
+    d = cv2.GaussianBlur(d, (0, 0), 0.75)
     near = (np.abs(d).max(axis=2) > CHANGE_LEVEL).astype(np.uint8)
-    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (CHANGE_REACH_PX, CHANGE_REACH_PX))
-    return cv2.dilate(near, k) > 0
+    r = max(1, CHANGE_REACH_PX // 4)
+    near = cv2.dilate(near, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    return cv2.resize(near, (w, h), interpolation=cv2.INTER_NEAREST) > 0
 
 
 def window_step(crop: int, hw: Sequence[int]) -> int:
