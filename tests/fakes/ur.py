@@ -1,7 +1,7 @@
 """The smallest stand-in for ur-rtde's two interfaces, with a first-order arm behind them:
 ``servoL`` set-points are tracked, ``speedL`` twists integrated, and a protective stop or a
 wrist force can be scripted. It checks the driver's logic (caps, dead-man, stops, frames);
-the RTDE wire protocol itself needs a controller or URSim."""
+``fakes.rtde`` puts ur-rtde's own receive interface and dashboard client on the wire."""
 
 from __future__ import annotations
 

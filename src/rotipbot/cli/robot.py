@@ -41,6 +41,22 @@ def robot_check(
         raise typer.Exit(code=1)
 
 
+@robot_app.command("unlock")
+def robot_unlock(
+    cell: Annotated[Path, typer.Option("--cell", help="Cell file (JSON) naming the arm.")],
+) -> None:
+    """Release the arm's protective stop, after you have checked the cell: the software never
+    does it by itself. An emergency stop needs the teach pendant."""
+    from rotipbot.hardware.cell import load_cell
+    from rotipbot.hardware.ur import unlock_protective_stop
+
+    c = _run(load_cell, cell)
+    arm = c.devices.get("arm")
+    if arm is None or arm.get("driver") != "ur5e":
+        _fail(ValueError(f"{cell}: names no ur5e arm to unlock"))
+    console.print(_run(unlock_protective_stop, str(arm.get("host", ""))))
+
+
 @robot_app.command("run")
 def robot_run(
     cell: Annotated[Path, typer.Option("--cell", help="Cell file (JSON); it must name look_poses.")],

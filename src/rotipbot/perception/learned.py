@@ -74,10 +74,9 @@ def changed(image: NDArray[np.uint8], reference: NDArray[np.uint8]) -> NDArray[n
     with noise, one sees "contact" at the apex of a noiseless free tip."""
     h, w = image.shape[:2]
     small = (w // 4, h // 4)
-    d = cv2.resize(image, small, interpolation=cv2.INTER_AREA).astype(np.float32) - cv2.resize(
-        reference, small, interpolation=cv2.INTER_AREA
-    ).astype(np.float32)
-    d = cv2.GaussianBlur(d, (0, 0), 0.75)
+    a = cv2.resize(image, small, interpolation=cv2.INTER_AREA).astype(np.float32)
+    b = cv2.resize(reference, small, interpolation=cv2.INTER_AREA).astype(np.float32)
+    d = cv2.GaussianBlur(a - b, (0, 0), 0.75)
     near = (np.abs(d).max(axis=2) > CHANGE_LEVEL).astype(np.uint8)
     r = max(1, CHANGE_REACH_PX // 4)
     near = cv2.dilate(near, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))

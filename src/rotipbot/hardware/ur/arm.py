@@ -118,6 +118,12 @@ class URArm(Arm):
                 raise ArmError(
                     f"cannot reach the UR at {self.config.host}: {exc} (remote control on? see docs/hardware.md)"
                 ) from exc
+        if not self._receiving():  # connecting again after a lost stream is the operator's act
+            try:
+                self._r.reconnect()
+            except RuntimeError as exc:
+                raise ArmError(f"cannot reach the UR's RTDE stream at {self.config.host}: {exc}") from exc
+        self.stopped = None  # judged afresh: a stop that still holds is found again now
         self._check_safety()
         self._c.setWatchdog(max(10.0, self.config.frequency_hz / 10))
         self._setpoint = pose_to_matrix(self._r.getActualTCPPose())
@@ -125,7 +131,14 @@ class URArm(Arm):
         self._thread = threading.Thread(target=self._run, name="ur-servo", daemon=True)
         self._thread.start()
 
+    def _receiving(self) -> bool:
+        is_connected = getattr(self._r, "isConnected", None)  # ur-rtde's; stand-ins may lack it
+        return bool(is_connected()) if is_connected is not None else True
+
     def _check_safety(self) -> None:
+        if not self._receiving():
+            self.stopped = self.stopped or "the controller's RTDE stream was lost"
+            return
         mode = int(self._r.getSafetyMode())
         if self._r.isProtectiveStopped() or mode in SAFETY_STOPS:
             self.stopped = SAFETY_STOPS.get(mode, "protective stop")
@@ -280,3 +293,37 @@ class URWrench(WrenchSensor):
         w = self.arm.tcp_wrench_base()
         R = self.arm.read().pose[:3, :3]
         return np.concatenate([R.T @ w[:3], R.T @ w[3:]])
+
+
+def unlock_protective_stop(
+    host: str, receive: Any = None, dashboard: Any = None, timeout_s: float = 5.0
+) -> str:
+    """Release a protective stop through the dashboard server, as an operator's explicit act
+    (``rotipbot robot unlock``) after checking the cell; never done by the driver itself.
+    An emergency stop, a violation or a fault needs the teach pendant and is refused."""
+    try:
+        if receive is None:
+            import rtde_receive
+
+            receive = rtde_receive.RTDEReceiveInterface(host)
+        if dashboard is None:
+            import dashboard_client
+
+            dashboard = dashboard_client.DashboardClient(host)
+            dashboard.connect()
+    except ImportError as exc:  # pragma: no cover
+        raise ArmError("unlocking needs ur-rtde: pip install 'rotipbot[hardware]'") from exc
+    except RuntimeError as exc:
+        raise ArmError(f"cannot reach the UR at {host}: {exc}") from exc
+    mode = int(receive.getSafetyMode())
+    if mode != 3 and not receive.isProtectiveStopped():
+        if mode in SAFETY_STOPS:
+            raise ArmError(f"the arm is in {SAFETY_STOPS[mode]}: recover on the teach pendant")
+        return "no protective stop to release"
+    dashboard.unlockProtectiveStop()
+    t_end = time.monotonic() + timeout_s
+    while receive.isProtectiveStopped() or int(receive.getSafetyMode()) == 3:
+        if time.monotonic() > t_end:
+            raise ArmError(f"the protective stop was not released within {timeout_s:.0f} s")
+        time.sleep(0.02)
+    return "protective stop released"
