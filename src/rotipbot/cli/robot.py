@@ -78,56 +78,42 @@ def robot_run(
     Ctrl-C stops the arm, holds the tips and leaves the gripper holding. Exit code 0: the
     episode ran to the lift; 1: it ended early (run.json says where and why); 130: Ctrl-C."""
     from rotipbot._atomic import write_json
-    from rotipbot.control.episode import Episode, OperatorStop
+    from rotipbot.control.run import run_on_cell
     from rotipbot.experiments.provenance import environment
-    from rotipbot.hardware.cell import build_devices, connected_rig, load_cell
-    from rotipbot.hardware.mcap_log import LoggingClock, McapLog, RigLogger
+    from rotipbot.hardware.cell import load_cell
     from rotipbot.materials import get_material
     from rotipbot.perception.pipeline import LearnedPerception
 
     c = _run(load_cell, cell)
     thickness = _run(get_material, material).thickness
-    if not c.look_poses:
-        _fail(
-            ValueError(f"{cell}: name look_poses, the poses from which the wrist camera looks for the marker")
-        )
-    clock = None
-    devices: dict = {}
+    perception = _run(LearnedPerception)
+    sim, clock, stand_ins = None, None, None
     if dry_run:
         from rotipbot.sim.dry_run import simulated_motion
 
-        sim, clock, devices = _run(simulated_motion, material)
-    built = _run(build_devices, c, clock).devices
-    devices = {**built, **devices}  # the dry run's stand-ins replace the real arm, wrist and gripper
-    perception = _run(LearnedPerception)
-    mcap = McapLog(out / "run.mcap") if log else None
-    result: dict = {}
-    code = 0
+        sim, clock, stand_ins = _run(simulated_motion, material)
+
+    def show(e: dict) -> None:
+        extra = {k: v for k, v in e.items() if k not in ("t", "phase", "what")}
+        console.print(f"{e['t']:8.2f}  {e['phase']:<8} {e['what']}  {escape(str(extra)) if extra else ''}")
+
     try:
-        with connected_rig(c, devices, clock) as rig:
-            if mcap is not None:
-                rig.clock = LoggingClock(rig.clock, RigLogger(mcap, rig))
-
-            def show(e: dict) -> None:
-                if mcap is not None:
-                    mcap.event(e["t"], e)
-                extra = {k: v for k, v in e.items() if k not in ("t", "phase", "what")}
-                console.print(
-                    f"{e['t']:8.2f}  {e['phase']:<8} {e['what']}  {escape(str(extra)) if extra else ''}"
-                )
-
-            ep = Episode(rig, perception, target=target, on_event=show)
-            try:
-                result = ep.run(list(c.look_poses), thickness)
-            except OperatorStop as stop:
-                result, code = stop.result, 130
+        result, stopped = run_on_cell(
+            c,
+            target,
+            thickness,
+            stand_ins=stand_ins,
+            clock=clock,
+            log_path=out / "run.mcap" if log else None,
+            on_event=show,
+            perception=perception,
+        )
     except RotipbotError as exc:
         _fail(exc)
     finally:
-        if mcap is not None:
-            mcap.close()
-        if dry_run:
+        if sim is not None:
             sim.close()
+    code = 130 if stopped else 0
     result.update(
         cell=str(cell),
         material=material,
