@@ -196,3 +196,28 @@ def test_a_learned_episode_with_another_sheet_end_finder_is_another_job(tmp_path
         EpisodeConfig(perception="oracle", edges=str(model))
     with pytest.raises(InvalidInputError, match="no sheet-end model"):
         EpisodeConfig(perception="learned", edges=str(tmp_path / "missing.onnx"))
+
+
+def test_the_perception_report_says_why_each_material_missed():
+    from rotipbot.experiments.system.report import markdown_report
+
+    row = {
+        "sr": 0.8,
+        "exact": 0.0,
+        "ppm": 20.0,
+        "episodes": 2,
+        "aborts": [{"phase": "feed", "reason": "only 4 of 5 sheets counted before the feed timeout"}],
+        "fed": [6, 8],
+        "counted": [5, 4],
+        "grasped": [6, 0],
+        "wall_per_robot_s": 10.0,
+        "press_error_N": [0.4],
+    }
+    good = {**row, "aborts": [], "fed": [5, 4], "counted": [5, 5], "grasped": [5, 4]}
+    text = markdown_report(
+        {"perception": {"perception": {"learned": {"coated": row, "printer": good}}, "target": 5}}
+    )
+    coated = next(line for line in text.splitlines() if line.startswith("| learned | coated"))
+    assert "5 sheet(s) fed but not counted" in coated and "feed timeout" in coated  # 1 + 4 behind
+    printer = next(line for line in text.splitlines() if line.startswith("| learned | printer"))
+    assert "1 count(s) without a sheet" in printer and "fed but not counted" not in printer

@@ -23,6 +23,16 @@ def _outcome_cells(r: dict[str, Any]) -> str:
     return f"{r['exact']:.2f} | {r['over']} | {r['under']} | {r['counted_ahead']} | {aborts}"
 
 
+def _count_misses(fed: list[int], counted: list[int]) -> list[str]:
+    """Where the count parted from the truth: sheets fed that were never counted (the tip fed
+    on), and counts without a sheet (phantoms)."""
+    behind = sum(max(0, f - c) for f, c in zip(fed, counted))
+    ahead = sum(max(0, c - f) for f, c in zip(fed, counted))
+    return ([f"{behind} sheet(s) fed but not counted"] if behind else []) + (
+        [f"{ahead} count(s) without a sheet"] if ahead else []
+    )
+
+
 def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
     lines = ["# RoTipBot in simulation: our numbers beside the paper's", ""]
     if "contact" in sections:
@@ -125,7 +135,10 @@ def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
         for m, by in sections["perception"]["perception"].items():
             for mat, c in by.items():
                 why = (
-                    "; ".join(f"{n} x {k}" for k, n in Counter(abort_kind(a) for a in c["aborts"]).items())
+                    "; ".join(
+                        [f"{n} x {k}" for k, n in Counter(abort_kind(a) for a in c["aborts"]).items()]
+                        + _count_misses(c["fed"], c["counted"])
+                    )
                     or "-"
                 )
                 err = c["press_error_N"]
