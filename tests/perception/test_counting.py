@@ -95,6 +95,18 @@ def test_a_detection_seen_once_and_lost_does_not_coast_into_a_count():
     assert counter.count == 0
 
 
+@pytest.mark.parametrize("travel, expected", [(12.0, 0), (0.0, 1)])
+def test_a_flicker_that_never_travelled_does_not_coast_into_a_count(travel, expected):
+    """A false detection held three frames in one place just before the line, then gone:
+    a real edge is seen to travel before it is lost, this one is not."""
+    counter = EdgeCounter(step=6.0, max_missed=20, coast_hits=3, coast_travel=travel)
+    for _ in range(3):
+        counter.update([[319.5 - 10.0, 239.5]])
+    for _ in range(15):
+        counter.update([])
+    assert counter.count == expected
+
+
 def test_along_feed_measures_membrane_points_from_the_tip_axis(offset_model):
     """The one pixel -> feed mapping, against the sensor model: membrane points at known
     distances along a feed direction from the axis, projected to pixels, come back."""

@@ -50,6 +50,7 @@ class EdgeCounter:
     step: float = 0.0
     refind: bool = True  # a lost track may be found again ahead (for detectors with blind zones)
     coast_hits: int = 0  # a track seen this often counts when it rolls past the line unseen (0: never)
+    coast_travel: float = 0.0  # ... if it was also seen to travel this far (a flicker near the line does not)
     count: int = 0
     frame: int = -1
     tracks: list[_Track] = field(default_factory=list)
@@ -106,7 +107,11 @@ class EdgeCounter:
                 self.tracks.append(_Track(c[j], self.frame, self._progress(c[j]), self.step))
         for t in self.tracks:
             gap = self.frame - t.last_frame
-            seen = gap == 0 or (self.coast_hits > 0 and t.hits >= self.coast_hits)
+            seen = gap == 0 or (
+                self.coast_hits > 0
+                and t.hits >= self.coast_hits
+                and self._progress(t.centre) - t.start_progress >= self.coast_travel
+            )
             if (
                 not t.held
                 and seen
@@ -174,8 +179,9 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     for a detector that never loses an edge inside the contact (the simulator's oracle),
     where re-finding could only join two sheets' edges. A detector that does lose edges
     (``refind``) tends to lose them for good over the last millimetres before the line,
-    where the tip presses hardest: there an edge seen twice is carried on at its own speed
-    for up to 20 frames and counts when it rolls past the line unseen."""
+    where the tip presses hardest: there an edge seen in three frames and seen to travel 2 mm
+    (a flicker near the line does neither) is carried on at its own speed for up to 20 frames
+    and counts when it rolls past the line unseen."""
     return EdgeCounter(
         direction=(1.0, 0.0),
         origin=(0.0, 0.0),
@@ -187,7 +193,8 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         back_px=0.001,
         step=step,
         refind=refind,
-        coast_hits=2 if refind else 0,
+        coast_hits=3 if refind else 0,
+        coast_travel=0.002,
     )
 
 
