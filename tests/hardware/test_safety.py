@@ -196,3 +196,16 @@ def test_refused_commands_are_safety_stops_that_name_the_limit(model):
         arm.send_twist(np.array([0.2, 0, 0, 0, 0, 0]))
     with pytest.raises(RefusedCommandError, match="finite 4x4"):
         arm.send_pose(np.full((4, 4), np.nan))
+
+
+def test_an_arm_that_has_protective_stopped_counts_as_stopped(model):
+    from rotipbot.hardware.interfaces import ProtectiveStopError
+
+    world, rig, _ = supervised(model)
+
+    def refuse(*_a):
+        raise ProtectiveStopError("the arm stopped (protective stop)")
+
+    rig.arm.send_twist = refuse
+    assert safe_stop(rig) == []
+    assert safe_stop(supervise(rig)) == []  # through the guard too

@@ -256,6 +256,10 @@ def safe_stop(rig: Rig) -> list[str]:
     for name, step in steps:
         try:
             step()
+        except SafetyStopError as exc:  # the command did not get through
+            problems.append(f"{name}: {exc}")
+        except ProtectiveStopError:  # the arm refuses commands because it has stopped already
+            pass
         except RotipbotError as exc:
             problems.append(f"{name}: {exc}")
     return problems
