@@ -179,9 +179,9 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     for a detector that never loses an edge inside the contact (the simulator's oracle),
     where re-finding could only join two sheets' edges. A detector that does lose edges
     (``refind``) tends to lose them for good over the last millimetres before the line,
-    where the tip presses hardest: there an edge seen in three frames and seen to travel 2 mm
-    (a flicker near the line does neither) is carried on at its own speed for up to 20 frames
-    and counts when it rolls past the line unseen."""
+    where the tip presses hardest: there an edge seen twice and seen to travel 1 mm (a
+    flicker near the line does not) is carried on at its own speed for up to 20 frames and
+    counts when it rolls past the line unseen."""
     return EdgeCounter(
         direction=(1.0, 0.0),
         origin=(0.0, 0.0),
@@ -193,8 +193,8 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         back_px=0.001,
         step=step,
         refind=refind,
-        coast_hits=3 if refind else 0,
-        coast_travel=0.002,
+        coast_hits=2 if refind else 0,
+        coast_travel=0.001,
     )
 
 
