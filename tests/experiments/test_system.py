@@ -176,6 +176,12 @@ def test_learned_episodes_are_keyed_by_the_models_they_ran_with(tmp_path, monkey
         runner._result_path(tmp_path, ("episode", oracle)),
     )
     assert before[0] != after[0] and before[1] == after[1]
+    monkeypatch.setattr(runner, "PERCEPTION_VERSION", runner.PERCEPTION_VERSION + 1)  # new code around them
+    again = (
+        runner._result_path(tmp_path, ("episode", learned)),
+        runner._result_path(tmp_path, ("episode", oracle)),
+    )
+    assert again[0] != after[0] and again[1] == after[1]
 
 
 def test_a_learned_episode_with_another_sheet_end_finder_is_another_job(tmp_path):

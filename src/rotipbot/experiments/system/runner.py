@@ -34,6 +34,10 @@ Progress = Callable[[Iterable[Any]], Iterable[Any]]
 # Part of every stored result's key: bump it when a change alters what an episode does, so
 # that a resumed bench never mixes results of the old code with the new.
 RESULTS_VERSION = 7
+# The same for episodes on learned perception only: bump it when the code between the models
+# and the strategy (the segmenter's post-processing, the counter for detectors that lose
+# edges) changes what they do; oracle episodes keep their keys.
+PERCEPTION_VERSION = 2
 
 
 @functools.lru_cache(maxsize=1)
@@ -54,6 +58,7 @@ def _key(kind: str, cfg: Any) -> str:
     }
     if getattr(cfg, "perception", "oracle") != "oracle":
         doc["models"] = learned_models_digest()
+        doc["perception_version"] = PERCEPTION_VERSION
     if getattr(cfg, "edges", None):  # another sheet-end finder: its file is part of the job
         doc["edges_model"] = hashlib.sha1(Path(cfg.edges).read_bytes()).hexdigest()[:16]
     blob = json.dumps(doc, sort_keys=True, default=str)
