@@ -11,23 +11,17 @@ pytest.importorskip(
     "pyrealsense2", reason="needs pyrealsense2 and Debian's libusb-1.0-0", exc_type=ImportError
 )
 
+from fakes.cells import save_plain_rig  # noqa: E402
 from fakes.dynamixel import FakeDynamixelBus  # noqa: E402
 from fakes.robotiq import FakeRobotiqServer, GripperModel  # noqa: E402
 
 from rotipbot.cli import app  # noqa: E402
 from rotipbot.hardware.cell import CellFileError, check_cell, load_cell  # noqa: E402
 from rotipbot.hardware.realsense import write_recording  # noqa: E402
-from rotipbot.hardware.rig import RigCalibration  # noqa: E402
 
 
 def write_cell(folder, gripper_port, motor_port, **extra):
-    RigCalibration(
-        T_E_camera=np.eye(4),
-        finger_spacing=0.04,
-        T_E_finger={"active": np.eye(4), "passive": np.eye(4)},
-        marker_length=0.0225,
-        T_M_T=np.eye(4),
-    ).save(folder / "rig.json")
+    save_plain_rig(folder)
     out = cv2.VideoWriter(str(folder / "tip.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (640, 480))
     for k in range(40):
         out.write(np.full((480, 640, 3), 90 + k % 3, np.uint8))

@@ -14,12 +14,12 @@ from typer.testing import CliRunner
 
 rtde_receive = pytest.importorskip("rtde_receive", reason="needs ur-rtde (the hardware extra)")
 
+from fakes.cells import save_plain_rig  # noqa: E402
 from fakes.rtde import SAFETY_NORMAL, SAFETY_PROTECTIVE, FakeURController  # noqa: E402
 
 from rotipbot.cli import app  # noqa: E402
 from rotipbot.geometry import se3  # noqa: E402
 from rotipbot.hardware.interfaces import ProtectiveStopError  # noqa: E402
-from rotipbot.hardware.rig import RigCalibration  # noqa: E402
 from rotipbot.hardware.ur import URArm, URConfig, URWrench, pose_to_matrix  # noqa: E402
 
 
@@ -64,13 +64,7 @@ def wait(cond, timeout=5.0):
 @pytest.fixture
 def controller(tmp_path):
     """The fake controller, and a cell file naming its arm (for the CLI)."""
-    RigCalibration(
-        T_E_camera=np.eye(4),
-        finger_spacing=0.04,
-        T_E_finger={"active": np.eye(4), "passive": np.eye(4)},
-        marker_length=0.0225,
-        T_M_T=np.eye(4),
-    ).save(tmp_path / "rig.json")
+    save_plain_rig(tmp_path)
     doc = {"format": "rotipbot-cell", "version": 1, "rig_calibration": "rig.json"}
     doc["arm"] = {"driver": "ur5e", "host": "127.0.0.1"}
     (tmp_path / "cell.json").write_text(json.dumps(doc))
