@@ -27,3 +27,31 @@ def test_wrinkles_stiffen_bending_by_the_corrugated_section_second_moment():
 def test_unknown_material_names_the_known_ones():
     with pytest.raises(InvalidInputError, match="printer-wrinkled"):
         get_material("cardboard")
+
+
+def test_skin_moduli_satisfy_the_isotropic_identities():
+    from rotipbot.materials import ROTIP_SKIN as s
+
+    assert s.young == pytest.approx(2 * s.shear_modulus * (1 + s.poisson))
+    assert s.bulk_modulus == pytest.approx(s.young / (3 * (1 - 2 * s.poisson)))
+    assert 0.45 < s.poisson < 0.5  # a nearly incompressible silicone
+
+
+def test_hertz_depth_inverts_the_force_and_scales_as_d_to_the_3_2():
+    from rotipbot.materials import ROTIP_SKIN as s
+
+    d = s.hertz_depth(4.0, 0.012)
+    assert s.hertz_force(d, 0.012) == pytest.approx(4.0)
+    assert s.hertz_force(2 * d, 0.012) == pytest.approx(4.0 * 2**1.5)
+
+
+def test_simulated_tip_stiffness_sits_within_the_skin_s_hertz_stiffness_at_the_press_force():
+    """The spring under each simulated tip against the paper's skin: at the 4 N press, between
+    the Hertz secant F/d and tangent 3F/(2d)."""
+    from rotipbot.materials import ROTIP_SKIN
+    from rotipbot.sensor.calibration import load_calibration
+    from rotipbot.sim.cell import TipSpec
+
+    r = load_calibration("rotip_default").membrane.radius
+    d = ROTIP_SKIN.hertz_depth(4.0, r)
+    assert 4.0 / d < TipSpec().stiffness < 1.5 * 4.0 / d

@@ -14,6 +14,7 @@ cotton and denim in skin-simulant studies; 1.0 here); fabric on fabric: silk ~0.
 cotton and denim ~0.5-0.6, felt ~0.7 (yarn-on-yarn / fabric-on-fabric ranges). The
 paper's first failure case needs the layers to grip each other harder than the tip grips
 the top one (Sec. V-D-3): that is the ``cotton-high-friction`` stack, layer-on-layer 1.2.
+The fingertip's skin: Appendix B's Neo-Hookean C10 and D1 (``ROTIP_SKIN``).
 """
 
 from __future__ import annotations
@@ -79,6 +80,48 @@ MATERIALS: dict[str, Material] = {
         replace(_PRINTER, name="printer-wrinkled", wrinkle=3.0e-4),
     )
 }
+
+
+@dataclass(frozen=True)
+class Elastomer:
+    """The fingertip's skin as the paper's FEM models it (Appendix B): Neo-Hookean, C10 and D1
+    in Abaqus' convention (C10 = mu / 2, D1 = 2 / K), after the in-situ calibration it cites.
+
+    The simulated tip is a linear spring; ``hertz_force`` says what that spring should be: a
+    rigid flat (the stack) pressed into an elastic sphere of the tip's radius. A thin skin on a
+    hard core is stiffer than this half-space, so the Hertz value is the soft bound."""
+
+    c10: float  # Pa
+    d1: float  # 1/Pa
+
+    @property
+    def shear_modulus(self) -> float:
+        return 2.0 * self.c10
+
+    @property
+    def bulk_modulus(self) -> float:
+        return 2.0 / self.d1
+
+    @property
+    def young(self) -> float:
+        mu, k = self.shear_modulus, self.bulk_modulus
+        return 9.0 * k * mu / (3.0 * k + mu)
+
+    @property
+    def poisson(self) -> float:
+        mu, k = self.shear_modulus, self.bulk_modulus
+        return (3.0 * k - 2.0 * mu) / (2.0 * (3.0 * k + mu))
+
+    def hertz_force(self, depth: float, radius: float) -> float:
+        """F = 4/3 E* sqrt(R) d^1.5, E* = E / (1 - nu^2) (the flat is rigid)."""
+        e_star = self.young / (1.0 - self.poisson**2)
+        return 4.0 / 3.0 * e_star * radius**0.5 * depth**1.5
+
+    def hertz_depth(self, force: float, radius: float) -> float:
+        return (force / self.hertz_force(1.0, radius)) ** (2.0 / 3.0)
+
+
+ROTIP_SKIN = Elastomer(c10=0.0335e6, d1=1.2297e-6)  # Appendix B: C10 = 0.0335 MPa, D1 = 1.2297 / MPa
 
 
 def get_material(name: str) -> Material:

@@ -52,6 +52,21 @@ def test_pressing_goes_on_until_the_lighter_tip_carries_the_normal_force(model):
     assert est == pytest.approx(true, abs=0.5)
 
 
+def test_without_tactile_adjustment_the_press_stops_at_twice_the_normal_force_at_the_wrist(model):
+    """ "S" has no tactile split: on the same unseen slope it stops at 2 x 4 N at the wrist,
+    however the tips share it, so the shallower tip is left below the normal force."""
+    world, ep = make_episode(model, target=1, slope=0.026, strategy=Strategy(tactile_adjustment=False))
+    T_W_T = se3.make(world.T[:3, :3], [0.45, 0.0, model.membrane.radius + 0.002])
+    ep.tilt_and_press(ep.straight_approach(T_W_T))
+    event = next(e for e in ep.log.events if e["what"] == "pressed")
+    true = sorted(K_TIP * world.penetration(n) for n in ("active", "passive"))
+    assert 8.0 <= event["wrist_force"] < 8.0 + 2 * K_TIP * 2e-4
+    assert event["tip_forces"] == pytest.approx(
+        [event["wrist_force"] / 2] * 2, abs=0.01
+    )  # assumed, not measured
+    assert true[0] < 4.0 - 0.5 and sum(true) == pytest.approx(event["wrist_force"], abs=0.5)
+
+
 @pytest.mark.parametrize(
     "fault, reason",
     [

@@ -184,6 +184,20 @@ def test_learned_episodes_are_keyed_by_the_models_they_ran_with(tmp_path, monkey
     assert again[0] != after[0] and again[1] == after[1]
 
 
+def test_episodes_without_tactile_adjustment_are_keyed_by_their_press(tmp_path, monkeypatch):
+    """The untactile press changed what "S" does: its stored episodes are new jobs, while
+    every episode with the tactile adjustment keeps its key."""
+    from rotipbot.control.episode import Strategy
+    from rotipbot.experiments.system import runner
+    from rotipbot.sim.episode import EpisodeConfig
+
+    s, full = EpisodeConfig(strategy=Strategy(tactile_adjustment=False)), EpisodeConfig()
+    before = [runner._result_path(tmp_path, ("episode", c)) for c in (s, full)]
+    monkeypatch.setattr(runner, "UNTACTILE_PRESS_VERSION", runner.UNTACTILE_PRESS_VERSION + 1)
+    after = [runner._result_path(tmp_path, ("episode", c)) for c in (s, full)]
+    assert before[0] != after[0] and before[1] == after[1]
+
+
 def test_a_learned_episode_with_another_sheet_end_finder_is_another_job(tmp_path):
     """``EpisodeConfig.edges`` names the finder's file; its bytes are part of the job's key, and
     it is refused where no learned edges are used."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -151,6 +151,21 @@ for _name, _doc in (
     _system_bench_command(_name, _doc)
 
 
+def _squeeze_section(out: Path, seed: int, stored: bool) -> dict[str, Any] | None:
+    """The squeeze study (half a minute) beside the episode benches: the report judges its
+    force ordering too. ``stored``: what an earlier run left under OUT, if anything."""
+    import json
+
+    from rotipbot.experiments.squeeze import SqueezeConfig, run_squeeze, write_squeeze
+
+    path = out / "squeeze.json"
+    if stored:
+        return json.loads(path.read_text()) if path.exists() else None
+    result = _run(run_squeeze, SqueezeConfig(seed=seed), progress=_progress("squeezing"))
+    write_squeeze(result, out)
+    return result
+
+
 @bench.command("all")
 def bench_all(
     out: OutDir = Path("results/all"),
@@ -188,6 +203,9 @@ def bench_all(
         for n in ("contact", "feeding", "grasp", "ablation", "fabrics")
     }
     sections = {n: r for n, r in runs.items() if r is not None}
+    squeeze = _squeeze_section(out / "squeeze", seed, stored)
+    if squeeze is not None:
+        sections["squeeze"] = squeeze
     figures = "".join(f"![{n}]({n}/{n}.png)\n" for n in sections)
     done = (
         "Summarised from the stored episodes, nothing run"

@@ -76,7 +76,9 @@ class Strategy:
     continuous_adjustment: bool = True  # (beta, dx, dz) after each fed sheet
     counting: bool = True  # stop on the tactile count; off: fixed time per sheet (t_feed = l_c / v_feed)
     feed_angle_deg: float = 60.0
-    normal_force: float = 4.0  # N per finger: the wrist F/T's total, split by the tips' indentations
+    normal_force: float = (
+        4.0  # N per finger: the wrist F/T's total, split by the tips' indentations (without TA: halved)
+    )
     roll_speed_deg_s: float = 90.0
     pre_contact_offset: float = 0.012  # m back along the approach axis
     feed_forward_speed: float = 0.01  # m/s towards the surface below EPSILON
@@ -375,7 +377,12 @@ class Episode:
             pressed = float(-(self.wrist_force_W() - bias) @ down)  # the surface pushes the tool back up
             frames = self.readings()
             touching = self.touching(frames)
-            tips = self.tip_forces(pressed, frames) if len(touching) == 2 else {n: 0.0 for n in frames}
+            if not self.s.tactile_adjustment:  # "S": the wrist's total only, assumed shared equally
+                tips = {n: pressed / 2 for n in frames}
+            elif len(touching) == 2:
+                tips = self.tip_forces(pressed, frames)
+            else:
+                tips = {n: 0.0 for n in frames}
             if min(tips.values()) >= self.s.normal_force:
                 break
             if max(tips.values()) > self.s.force_limit or pressed > 2 * self.s.force_limit:

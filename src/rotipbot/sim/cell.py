@@ -79,7 +79,9 @@ class TipSpec:
     """A fingertip; radius and length come from the sensor calibration."""
 
     variant: str = "rotip"
-    stiffness: float = 2000.0  # N/m, isotropic: 4 N indents the elastomer 2 mm
+    # N/m, isotropic: 4 N indents 2 mm. The paper's skin (``materials.ROTIP_SKIN``) under Hertz
+    # indents 2.2 mm at 4 N, between a secant of 1780 and a tangent of 2670 N/m there
+    stiffness: float = 2000.0
     damping: float = 30.0
     rim_force_limit: float = 20.3  # N at the rim at 90 deg/s (paper Sec. III-A)
     roll_speed: float = math.radians(90.0)

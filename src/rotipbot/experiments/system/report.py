@@ -11,6 +11,7 @@ from rotipbot.experiments.paper import (
     GRASP_REFERENCE,
 )
 from rotipbot.experiments.system.outcomes import abort_kind
+from rotipbot.experiments.trends import paper_trends, trends_markdown
 
 _OUTCOME_HEAD = (
     "exact grasps | closed on more | closed on fewer | count ran ahead of the sheets fed | aborted |"
@@ -35,6 +36,7 @@ def _count_misses(fed: list[int], counted: list[int]) -> list[str]:
 
 def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
     lines = ["# RoTipBot in simulation: our numbers beside the paper's", ""]
+    lines += trends_markdown(paper_trends(sections))
     if "contact" in sections:
         lines += [
             "## Two-finger contact (Table II)",

@@ -38,6 +38,9 @@ RESULTS_VERSION = 7
 # and the strategy (the segmenter's post-processing, the counter for detectors that lose
 # edges) changes what they do; oracle episodes keep their keys.
 PERCEPTION_VERSION = 2
+# And for episodes without the tactile adjustment ("S", rigid tips): 2 since their press reads
+# the wrist's total alone, halved, as a robot without the tactile split must.
+UNTACTILE_PRESS_VERSION = 2
 
 
 @functools.lru_cache(maxsize=1)
@@ -59,6 +62,9 @@ def _key(kind: str, cfg: Any) -> str:
     if getattr(cfg, "perception", "oracle") != "oracle":
         doc["models"] = learned_models_digest()
         doc["perception_version"] = PERCEPTION_VERSION
+    strategy = getattr(cfg, "strategy", None)
+    if strategy is not None and not strategy.tactile_adjustment:
+        doc["press_version"] = UNTACTILE_PRESS_VERSION
     if getattr(cfg, "edges", None):  # another sheet-end finder: its file is part of the job
         doc["edges_model"] = hashlib.sha1(Path(cfg.edges).read_bytes()).hexdigest()[:16]
     blob = json.dumps(doc, sort_keys=True, default=str)
