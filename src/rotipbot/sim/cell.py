@@ -190,21 +190,61 @@ def _marker_pieces(cuts: NDArray[np.float64]) -> list[tuple[float, float]]:
     return list(zip(c[:-1], c[1:]))
 
 
-def _marker_mesh(name: str, a: float, b: float) -> str:
+def _marker_mesh(spec: mujoco.MjSpec, name: str, a: float, b: float) -> None:
     """A thin plate for the marker's piece from ``a`` to ``b``, centred on its geom, whose
     texture coordinates address that part of the one marker texture (no seams between
     pieces). The texture's u runs along +x, its v along -y."""
     w, half, t = b - a, MARKER_SIZE / 2, 1e-5
     corners = [(x, y) for x in (-w / 2, w / 2) for y in (-half, half)]
-    vertex = " ".join(f"{x:.9g} {y:.9g} {z:.9g}" for z in (-t / 2, t / 2) for x, y in corners)
-    uv = " ".join(
-        f"{(a + w / 2 + x) / MARKER_SIZE:.9g} {(half - y) / MARKER_SIZE:.9g}"
-        for _z in (0, 1)
-        for x, y in corners
-    )
     # vertices: bottom 0-3, top 4-7, each (x-, y-), (x-, y+), (x+, y-), (x+, y+)
-    face = "0 1 3 0 3 2 4 6 7 4 7 5 0 2 6 0 6 4 1 5 7 1 7 3 0 4 5 0 5 1 2 3 7 2 7 6"
-    return f'<mesh name="{name}" vertex="{vertex}" texcoord="{uv}" face="{face}"/>'
+    spec.add_mesh(
+        name=name,
+        uservert=[_r9(v) for z in (-t / 2, t / 2) for x, y in corners for v in (x, y, z)],
+        usertexcoord=[
+            _r9(v)
+            for _z in (0, 1)
+            for x, y in corners
+            for v in ((a + w / 2 + x) / MARKER_SIZE, (half - y) / MARKER_SIZE)
+        ],
+        userface=[
+            0,
+            1,
+            3,
+            0,
+            3,
+            2,
+            4,
+            6,
+            7,
+            4,
+            7,
+            5,
+            0,
+            2,
+            6,
+            0,
+            6,
+            4,
+            1,
+            5,
+            7,
+            1,
+            7,
+            3,
+            0,
+            4,
+            5,
+            0,
+            5,
+            1,
+            2,
+            3,
+            7,
+            2,
+            7,
+            6,
+        ],
+    )
 
 
 @dataclass(frozen=True)
@@ -216,11 +256,98 @@ class Layout:
     widths: NDArray[np.float64]
 
 
-def _fmt(v: NDArray[np.float64] | list[float] | tuple[float, ...]) -> str:
-    return " ".join(f"{float(a):.9g}" for a in v)
+def _r6(v: float) -> float:
+    """Values enter the model at 6 (``_r6``) or 9 (``_r9``) significant digits: the precision
+    every stored episode's model was built with, so that a config still builds that model."""
+    return float(f"{float(v):.6g}")
 
 
-def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tuple[str, Layout]:
+def _r9(v: float) -> float:
+    return float(f"{float(v):.9g}")
+
+
+def _rgba(colour: tuple[float, float, float]) -> list[float]:
+    return [*(_r9(c) for c in colour), 1.0]
+
+
+_ASSETS = Path(__file__).with_name("assets")
+_XYAXES = mujoco.mjtOrientation.mjORIENTATION_XYAXES
+_G = mujoco.mjtGeom
+_J = mujoco.mjtJoint
+
+
+def _camera(body: mujoco.MjsBody, name: str, pos: list[float], xyaxes: list[float], fovy: float) -> None:
+    cam = body.add_camera(name=name, pos=pos, fovy=fovy)
+    cam.alt.type = _XYAXES
+    cam.alt.xyaxes = xyaxes
+
+
+def _finger(
+    parent: mujoco.MjsBody,
+    tip: TipSpec,
+    mu: float,
+    r: float,
+    cyl: float,
+    name: str,
+    x: float,
+    bit: int,
+    affinity: int,
+) -> None:
+    """A finger on the gripper's slide: the elastomer's compliance as three orthogonal springs
+    under the tip, then the motor's unlimited (or TacRot-limited) roll joint."""
+    k, b, reach = (2e5, 200.0, 0.0005) if tip.variant == "rigid" else (tip.stiffness, tip.damping, 0.006)
+    finger = parent.add_body(name=f"finger_{name}", pos=[_r6(x), 0, 0])
+    finger.add_joint(name=f"{name}_slide", type=_J.mjJNT_SLIDE, axis=[1, 0, 0], damping=50)
+    finger.add_geom(
+        type=_G.mjGEOM_BOX,
+        pos=[0, 0, _r6(-cyl - 0.02)],
+        size=[0.012, 0.011, 0.02],
+        mass=0.05,
+        contype=0,
+        conaffinity=0,
+        rgba=[0.2, 0.2, 0.22, 1],
+    )
+    body = finger.add_body(
+        name=f"tip_{name}", explicitinertial=True, mass=TIP_MASS, inertia=[2e-5, 2e-5, 1e-5]
+    )
+    for ax, axis in (("x", [1, 0, 0]), ("y", [0, 1, 0]), ("z", [0, 0, 1])):
+        body.add_joint(
+            name=f"{name}_comp{ax}",
+            type=_J.mjJNT_SLIDE,
+            axis=axis,
+            stiffness=[k, 0, 0],
+            damping=b,
+            range=[-reach, reach],
+        )
+    roll = body.add_body(name=f"roll_{name}")
+    lim = (
+        {"limited": mujoco.mjtLimited.mjLIMITED_TRUE, "range": [-_r6(tip.roll_limit), _r6(tip.roll_limit)]}
+        if tip.roll_limit
+        else {"limited": mujoco.mjtLimited.mjLIMITED_FALSE}
+    )
+    roll.add_joint(
+        name=f"{name}_roll", type=_J.mjJNT_HINGE, axis=[0, 0, 1], damping=0.002, armature=ROLL_ARMATURE, **lim
+    )
+    roll.add_geom(
+        name=f"tip_{name}",
+        type=_G.mjGEOM_CAPSULE,
+        fromto=[0, 0, _r6(-cyl), 0, 0, 0],
+        size=[_r6(r), 0, 0],
+        mass=0.01,
+        friction=[mu, 0.005, 0.0001],
+        priority=2,
+        contype=bit,
+        conaffinity=affinity,
+        condim=3,
+        rgba=[0.95, 0.85, 0.7, 1],
+    )
+    roll.add_site(name=f"tipsite_{name}", pos=[0, 0, 0])
+
+
+def build_spec(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tuple[mujoco.MjSpec, Layout]:
+    """The cell as an MjSpec: ``assets/cell.xml`` (options, lights, the table) plus the stand,
+    the stack and the gripper that ``cfg`` sets. ``rng`` places the stack; ``asset_dir`` holds
+    the generated marker texture."""
     mat = get_material(cfg.material)
     sensor = load_calibration(cfg.sensor)
     r, cyl = sensor.membrane.radius, sensor.membrane.cylinder_length
@@ -236,128 +363,177 @@ def build_mjcf(cfg: CellConfig, rng: np.random.Generator, asset_dir: Path) -> tu
     ms = cfg.mass_scale
     gc = 1.0 - 1.0 / ms
     n_chain0 = N if cfg.deformable is None else min(cfg.deformable, N)
-
     marker_x0 = MARKER_POS_S[0] - MARKER_SIZE / 2
     marker = _marker_pieces(xs - marker_x0) if cfg.location == "corner" else []
 
-    def sheet_xml(i: int) -> str:
+    spec = mujoco.MjSpec.from_file(str(_ASSETS / "cell.xml"))
+    spec.option.timestep = cfg.timestep
+    spec.add_texture(name="aruco", type=mujoco.mjtTexture.mjTEXTURE_2D, file=str(_aruco_png(asset_dir)))
+    spec.add_material(name="aruco").textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "aruco"
+    for k, (a, b) in enumerate(marker):
+        _marker_mesh(spec, f"marker{k}", a, b)
+
+    mu_stand = mat.mu_table if cfg.stand_friction is None else cfg.stand_friction
+    block_top = (N - n_chain0) * h
+    block_len = cfg.strip_length + 0.2
+    block_mass = (N - n_chain0) * float(np.sum(mat.grammage * widths * seg * ms))
+    stand = spec.worldbody.add_body(
+        name="stand", pos=[_r9(v) for v in origin], quat=[_r9(v) for v in _quat(R_WS)]
+    )
+    _camera(stand, "side", [_r6(x0 + 0.045), 0.16, 0.012], [-1, 0, 0, 0, 0, 1], 25)
+    stand.add_geom(
+        name="board",
+        type=_G.mjGEOM_BOX,
+        pos=[_r6(x0 + cfg.strip_length / 2), 0, _r6(-BLOCK_BASE - 0.006)],
+        size=[_r6(block_len / 2), 0.16, 0.006],
+        rgba=[0.3, 0.3, 0.32, 1],
+        friction=[mu_stand, 0.005, 0.0001],
+        priority=3,
+        contype=_STAND,
+        conaffinity=0,
+    )
+    block = stand.add_body(name="block")
+    block.add_geom(
+        name="block",
+        type=_G.mjGEOM_BOX,
+        pos=[_r6(x0 + cfg.strip_length / 2), 0, _r9((block_top - BLOCK_BASE) / 2)],
+        size=[_r6(block_len / 2), 0.16, _r9((block_top + BLOCK_BASE) / 2)],
+        mass=_r6(max(block_mass, 1e-3)),
+        friction=[mat.mu_sheet if N > n_chain0 else mu_stand, 0.005, 0.0001],
+        priority=1,
+        contype=_BLOCK,
+        conaffinity=_PASSIVE | _ACTIVE | _STAND,
+        rgba=_rgba(mat.colour),
+        group=1,
+    )
+    for i in range(N):
         active = i >= N - n_chain0
-        ct = (1 << i) if active else 0
-        ca = ((1 << (i - 1)) if i > 0 else 0) | ((1 << (i + 1)) if i < N - 1 else 0) | _BLOCK if active else 0
-        z = (i + 0.5) * h
-        parts = [
-            f'<body name="sheet{i}_0" pos="{xs[0]:.9g} 0 {z:.9g}" gravcomp="{gc if active else 1.0}">'
-            f'<joint name="sheet{i}_x" type="slide" axis="1 0 0"/><joint name="sheet{i}_z" type="slide" axis="0 0 1"/>'
-            f'<joint name="sheet{i}_r0" type="hinge" axis="0 1 0"/>'
-        ]
+        neighbours = ((1 << (i - 1)) if i > 0 else 0) | ((1 << (i + 1)) if i < N - 1 else 0)
+        ct, ca = ((1 << i), neighbours | _BLOCK) if active else (0, 0)
+        body = block.add_body(
+            name=f"sheet{i}_0", pos=[_r9(xs[0]), 0, _r9((i + 0.5) * h)], gravcomp=gc if active else 1.0
+        )
+        body.add_joint(name=f"sheet{i}_x", type=_J.mjJNT_SLIDE, axis=[1, 0, 0])
+        body.add_joint(name=f"sheet{i}_z", type=_J.mjJNT_SLIDE, axis=[0, 0, 1])
+        body.add_joint(name=f"sheet{i}_r0", type=_J.mjJNT_HINGE, axis=[0, 1, 0])
         for j in range(nseg):
             if j > 0:
-                k = mat.bending_rigidity * widths[j] / seg
-                parts.append(
-                    f'<body name="sheet{i}_{j}" pos="{seg:.9g} 0 0" gravcomp="{gc if active else 1.0}">'
-                    f'<joint name="sheet{i}_r{j}" type="hinge" axis="0 1 0" stiffness="{k:.6g}" damping="{k * 0.02:.6g}"/>'
+                k = mat.bending_rigidity * widths[j] / seg  # the beam's E h^3/12 w(x) over one segment
+                body = body.add_body(
+                    name=f"sheet{i}_{j}", pos=[_r9(seg), 0, 0], gravcomp=gc if active else 1.0
                 )
-            mass = mat.grammage * widths[j] * seg * ms
-            parts.append(
-                f'<geom name="sheet{i}_c{j}" type="capsule" fromto="0 0 0 {seg:.9g} 0 0" size="{h / 2:.9g}" mass="{mass:.6g}" '
-                f'contype="{ct}" conaffinity="{ca}" friction="{mat.mu_sheet}" group="3"/>'
+                body.add_joint(
+                    name=f"sheet{i}_r{j}",
+                    type=_J.mjJNT_HINGE,
+                    axis=[0, 1, 0],
+                    stiffness=[_r6(k), 0, 0],
+                    damping=_r6(k * 0.02),
+                )
+            body.add_geom(
+                name=f"sheet{i}_c{j}",
+                type=_G.mjGEOM_CAPSULE,
+                fromto=[0, 0, 0, _r9(seg), 0, 0],
+                size=[_r9(h / 2), 0, 0],
+                mass=_r6(mat.grammage * widths[j] * seg * ms),
+                contype=ct,
+                conaffinity=ca,
+                friction=[mat.mu_sheet, 0.005, 0.0001],
+                group=3,
             )
-            parts.append(
-                f'<geom name="sheet{i}_v{j}" type="box" pos="{seg / 2:.9g} 0 0" size="{seg / 2:.9g} {widths[j] / 2:.9g} {h / 2:.9g}" '
-                f'contype="0" conaffinity="0" mass="0" rgba="{_fmt(mat.colour)} 1" group="1"/>'
+            body.add_geom(
+                name=f"sheet{i}_v{j}",
+                type=_G.mjGEOM_BOX,
+                pos=[_r9(seg / 2), 0, 0],
+                size=[_r9(seg / 2), _r9(widths[j] / 2), _r9(h / 2)],
+                contype=0,
+                conaffinity=0,
+                mass=0,
+                rgba=_rgba(mat.colour),
+                group=1,
             )
-            if i == N - 1:
-                for k, (a, b) in enumerate(marker):
-                    if xs[j] <= marker_x0 + (a + b) / 2 < xs[j] + seg:
-                        parts.append(
-                            f'<geom name="marker{k}" type="mesh" mesh="marker{k}" pos="{marker_x0 + (a + b) / 2 - xs[j]:.9g} 0 {h / 2 + 2e-4:.9g}" '
-                            'material="aruco" contype="0" conaffinity="0" mass="0" group="1"/>'
-                        )
-                if marker and xs[j] <= MARKER_POS_S[0] < xs[j] + seg:
-                    parts.append(
-                        f'<site name="marker" pos="{MARKER_POS_S[0] - xs[j]:.9g} 0 {h / 2 + 2e-4:.9g}" group="5" rgba="0 0 0 0"/>'
+            if i < N - 1:
+                continue
+            for k_, (a, b) in enumerate(marker):
+                if xs[j] <= marker_x0 + (a + b) / 2 < xs[j] + seg:
+                    body.add_geom(
+                        name=f"marker{k_}",
+                        type=_G.mjGEOM_MESH,
+                        meshname=f"marker{k_}",
+                        pos=[_r9(marker_x0 + (a + b) / 2 - xs[j]), 0, _r9(h / 2 + 2e-4)],
+                        material="aruco",
+                        contype=0,
+                        conaffinity=0,
+                        mass=0,
+                        group=1,
                     )
-        parts.append("</body>" * nseg)
-        return "".join(parts)
+            if marker and xs[j] <= MARKER_POS_S[0] < xs[j] + seg:
+                body.add_site(
+                    name="marker",
+                    pos=[_r9(MARKER_POS_S[0] - xs[j]), 0, _r9(h / 2 + 2e-4)],
+                    group=5,
+                    rgba=[0, 0, 0, 0],
+                )
 
+    ee = spec.worldbody.add_body(
+        name="ee", mocap=True, pos=[_r9(v) for v in origin + [0.045, 0, 0.1]], quat=[0, 1, 0, 0]
+    )
+    gripper = ee.add_body(
+        name="gripper",
+        explicitinertial=True,
+        ipos=[0, 0, -0.08],
+        mass=GRIPPER_MASS,
+        inertia=[2e-3, 2e-3, 1e-3],
+    )
+    gripper.add_site(name="ft", pos=[0, 0, -0.15])
+    gripper.add_geom(
+        type=_G.mjGEOM_CYLINDER,
+        pos=[0, 0, -0.11],
+        size=[0.04, 0.04, 0],
+        contype=0,
+        conaffinity=0,
+        mass=0,
+        rgba=[0.15, 0.15, 0.17, 1],
+    )
+    _camera(
+        gripper,
+        "wrist_rgbd",
+        [_r9(v) for v in CAMERA_OFFSET],
+        [1, 0, 0, 0, -1, 0],
+        _r6(math.degrees(2 * math.atan(240 / 615.0))),
+    )
     tip = cfg.tip
     mu_f = tip.friction if tip.friction is not None else mat.mu_finger
-    tau = tip.rim_force_limit * r
-    block_top = (N - n_chain0) * h
-
-    def finger_xml(name: str, x: float, bit: int, affinity: int) -> str:
-        k, b, rng_ = (2e5, 200.0, 0.0005) if tip.variant == "rigid" else (tip.stiffness, tip.damping, 0.006)
-        comp = "".join(
-            f'<joint name="{name}_comp{ax}" type="slide" axis="{axis}" stiffness="{k}" damping="{b}" range="{-rng_} {rng_}"/>'
-            for ax, axis in (("x", "1 0 0"), ("y", "0 1 0"), ("z", "0 0 1"))
-        )
-        lim = (
-            f'limited="true" range="{-tip.roll_limit:.6g} {tip.roll_limit:.6g}"'
-            if tip.roll_limit
-            else 'limited="false"'
-        )
-        return (
-            f'<body name="finger_{name}" pos="{x:.6g} 0 0"><joint name="{name}_slide" type="slide" axis="1 0 0" damping="50"/>'
-            f'<geom type="box" pos="0 0 {-cyl - 0.02:.6g}" size="0.012 0.011 0.02" mass="0.05" contype="0" conaffinity="0" rgba="0.2 0.2 0.22 1"/>'
-            f'<body name="tip_{name}"><inertial pos="0 0 0" mass="{TIP_MASS}" diaginertia="2e-5 2e-5 1e-5"/>{comp}'
-            f'<body name="roll_{name}"><joint name="{name}_roll" type="hinge" axis="0 0 1" damping="0.002" armature="{ROLL_ARMATURE}" {lim}/>'
-            f'<geom name="tip_{name}" type="capsule" fromto="0 0 {-cyl:.6g} 0 0 0" size="{r:.6g}" mass="0.01" friction="{mu_f}" priority="2" '
-            f'contype="{bit}" conaffinity="{affinity}" condim="3" rgba="0.95 0.85 0.7 1"/>'
-            f'<site name="tipsite_{name}" pos="0 0 0"/></body></body></body>'
-        )
-
     top_bit = 1 << (N - 1)
-    aruco = _aruco_png(asset_dir)
-    tilt_q = _quat(R_WS)
-    block_len = cfg.strip_length + 0.2
-    mu_stand = mat.mu_table if cfg.stand_friction is None else cfg.stand_friction
-    block_mass = (N - n_chain0) * float(np.sum(mat.grammage * widths * seg * ms))
+    _finger(gripper, tip, mu_f, r, cyl, "active", -HALF_SPACING, _ACTIVE, top_bit | _BLOCK | _PASSIVE)
+    _finger(gripper, tip, mu_f, r, cyl, "passive", HALF_SPACING, _PASSIVE, top_bit | _BLOCK | _ACTIVE)
 
-    xml = f"""<mujoco model="rotipbot_cell">
-  <compiler angle="radian" autolimits="true"/>
-  <option timestep="{cfg.timestep}" integrator="implicitfast" cone="elliptic" impratio="100" solver="Newton" noslip_iterations="10"/>
-  <visual><global offwidth="640" offheight="480"/><quality shadowsize="1024" offsamples="16"/><map znear="0.01"/></visual>
-  <default><geom solref="0.002 1" solimp="0.999 0.99999 0.0001"/></default>
-  <asset>
-    <texture name="aruco" type="2d" file="{aruco}"/>
-    <material name="aruco" texture="aruco"/>
-    {"".join(_marker_mesh(f"marker{k}", a, b) for k, (a, b) in enumerate(marker))}
-    <texture name="grid" type="2d" builtin="checker" width="256" height="256" rgb1="0.55 0.5 0.45" rgb2="0.5 0.45 0.4"/>
-    <material name="table" texture="grid" texrepeat="8 8"/>
-  </asset>
-  <worldbody>
-    <light pos="0.4 0 1.2" dir="0.2 0.1 -1" directional="true" diffuse="0.8 0.8 0.8" ambient="0.25 0.25 0.25"/>
-    <geom name="table" type="plane" pos="0.4 0 -0.03" size="0.6 0.6 0.01" material="table" contype="0" conaffinity="0"/>
-    <body name="stand" pos="{_fmt(origin)}" quat="{_fmt(tilt_q)}">
-      <camera name="side" pos="{x0 + 0.045:.6g} 0.16 0.012" xyaxes="-1 0 0 0 0 1" fovy="25"/>
-      <geom name="board" type="box" pos="{x0 + cfg.strip_length / 2:.6g} 0 {-BLOCK_BASE - 0.006:.6g}" size="{block_len / 2:.6g} 0.16 0.006" rgba="0.3 0.3 0.32 1"
-            friction="{mu_stand}" priority="3" contype="{_STAND}" conaffinity="0"/>
-      <body name="block">
-        <geom name="block" type="box" pos="{x0 + cfg.strip_length / 2:.6g} 0 {(block_top - BLOCK_BASE) / 2:.9g}" size="{block_len / 2:.6g} 0.16 {(block_top + BLOCK_BASE) / 2:.9g}"
-              mass="{max(block_mass, 1e-3):.6g}" friction="{mat.mu_sheet if N > n_chain0 else mu_stand}" priority="1" contype="{_BLOCK}" conaffinity="{_PASSIVE | _ACTIVE | _STAND}" rgba="{_fmt(mat.colour)} 1" group="1"/>
-        {"".join(sheet_xml(i) for i in range(N))}
-      </body>
-    </body>
-    <body name="ee" mocap="true" pos="{_fmt(origin + [0.045, 0, 0.1])}" quat="0 1 0 0">
-      <body name="gripper"><inertial pos="0 0 -0.08" mass="{GRIPPER_MASS}" diaginertia="2e-3 2e-3 1e-3"/>
-        <site name="ft" pos="0 0 -0.15"/>
-        <geom type="cylinder" pos="0 0 -0.11" size="0.04 0.04" contype="0" conaffinity="0" mass="0" rgba="0.15 0.15 0.17 1"/>
-        <camera name="wrist_rgbd" pos="{_fmt(CAMERA_OFFSET)}" xyaxes="1 0 0 0 -1 0" fovy="{math.degrees(2 * math.atan(240 / 615.0)):.6g}"/>
-        {finger_xml("active", -HALF_SPACING, _ACTIVE, top_bit | _BLOCK | _PASSIVE)}
-        {finger_xml("passive", HALF_SPACING, _PASSIVE, top_bit | _BLOCK | _ACTIVE)}
-      </body>
-    </body>
-  </worldbody>
-  <equality><joint joint1="passive_slide" joint2="active_slide" polycoef="0 -1 0 0 0"/></equality>
-  <actuator>
-    <position name="grip" joint="active_slide" kp="20000" dampratio="1" forcerange="-{GRIP_FORCE_DEFAULT} {GRIP_FORCE_DEFAULT}" ctrlrange="{_q_of_width(0.085, r):.6g} {_q_of_width(-GRIP_OVERDRIVE, r):.6g}"/>
-    <position name="roll_active" joint="active_roll" kp="2" kv="0.05" forcerange="{-tau:.6g} {tau:.6g}"/>
-    <position name="roll_passive" joint="passive_roll" kp="2" kv="0.05" forcerange="{-tau:.6g} {tau:.6g}"/>
-  </actuator>
-  <sensor><force name="ft_force" site="ft"/><torque name="ft_torque" site="ft"/></sensor>
-</mujoco>"""
+    eq = spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1="passive_slide", name2="active_slide")
+    eq.data[:5] = [0, -1, 0, 0, 0]
+    tau = tip.rim_force_limit * r
+    for name, joint, (kp, kv, damp), force, ctrl in (
+        (
+            "grip",
+            "active_slide",
+            (20000, -1, 1),
+            GRIP_FORCE_DEFAULT,
+            [_r6(_q_of_width(0.085, r)), _r6(_q_of_width(-GRIP_OVERDRIVE, r))],
+        ),
+        ("roll_active", "active_roll", (2, 0.05, -1), _r6(tau), None),
+        ("roll_passive", "passive_roll", (2, 0.05, -1), _r6(tau), None),
+    ):
+        act = spec.add_actuator(
+            name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT, forcerange=[-force, force]
+        )
+        act.set_to_position(kp=kp, kv=kv, dampratio=damp)
+        if ctrl is not None:
+            act.ctrlrange = ctrl
+    for name, kind in (
+        ("ft_force", mujoco.mjtSensor.mjSENS_FORCE),
+        ("ft_torque", mujoco.mjtSensor.mjSENS_TORQUE),
+    ):
+        spec.add_sensor(name=name, type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="ft")
     T_W_S = se3.make(R_WS, origin)
-    return xml, Layout(T_W_S=T_W_S, segment_x0=xs, widths=widths)
+    return spec, Layout(T_W_S=T_W_S, segment_x0=xs, widths=widths)
 
 
 def _quat(R: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -375,8 +551,8 @@ class SimCell:
         self.stand_friction = self.material.mu_table if cfg.stand_friction is None else cfg.stand_friction
         self.rng = np.random.default_rng(cfg.seed)
         self._assets = tempfile.TemporaryDirectory(prefix="rotipbot-assets-")
-        xml, self.layout = build_mjcf(cfg, self.rng, Path(self._assets.name))
-        self.model = mujoco.MjModel.from_xml_string(xml)
+        spec, self.layout = build_spec(cfg, self.rng, Path(self._assets.name))
+        self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.sensor_model = load_calibration(cfg.sensor)
         m = self.model
