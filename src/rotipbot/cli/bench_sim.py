@@ -89,3 +89,34 @@ def bench_squeeze(
         f"mean {'reproduced' if result['mean_ordering_reproduced'] else 'NOT reproduced'}"
     )
     console.print(f"wrote {json_path} and {png_path}")
+
+
+@bench.command("feed-force")
+def bench_feed_force(
+    out: OutDir = Path("results/feed-force"),
+    seed: Annotated[int, typer.Option(help="Seed of the stack placement.")] = 0,
+) -> None:
+    """Seconds per sheet at each normal force, and the active tip's unloading per fed sheet
+    without CA: the mechanism behind Table III."""
+    from rotipbot.experiments.feed_force import FeedForceConfig, run_feed_force, write_feed_force
+
+    result = _run(run_feed_force, FeedForceConfig(seed=seed), progress=_progress("pressing"))
+    json_path, png_path = write_feed_force(result, out)
+    table = _table(
+        "Feeding at a held pose",
+        "normal force (N)",
+        "sheets fed",
+        "s per sheet fed",
+        "s since the last one (at the end)",
+    )
+    for r in result["runs"]:
+        s = result["mean_s_per_sheet"][str(r["force_n"])]
+        table.add_row(
+            f"{r['force_n']:.2f}",
+            str(len(r["fed_at_s"])),
+            "-" if s is None else f"{s:.2f}",
+            f"{r['open_s']:.2f}",
+        )
+    console.print(table)
+    console.print(f"active tip unloads by {result['unloading_n_per_sheet']:.3f} N per sheet fed (pose held)")
+    console.print(f"wrote {json_path} and {png_path}")
