@@ -1,7 +1,7 @@
-"""The UR driver below its API: ur-rtde's own receive interface and dashboard client talking
-RTDE and the dashboard's line protocol to a fake controller (``fakes.rtde``, two processes on
-the loopback). The control side is a stand-in that writes each servoL set-point into the
-fake controller's state, so the pose the driver reads back has crossed the wire."""
+"""The UR driver below its API: ur-rtde's own receive and control interfaces and dashboard
+client talking RTDE, the script upload and the dashboard's line protocol to a fake controller
+(``fakes.rtde``, processes on the loopback) that plays the control script's part, so every
+set-point the driver streams and every pose it reads back has crossed the wire."""
 
 from __future__ import annotations
 
@@ -13,45 +13,23 @@ import pytest
 from typer.testing import CliRunner
 
 rtde_receive = pytest.importorskip("rtde_receive", reason="needs ur-rtde (the hardware extra)")
+pytest.importorskip("rtde_control", reason="needs ur-rtde (the hardware extra)")
 
 from fakes.cells import save_plain_rig  # noqa: E402
-from fakes.rtde import SAFETY_NORMAL, SAFETY_PROTECTIVE, FakeURController  # noqa: E402
+from fakes.rtde import (  # noqa: E402
+    SAFETY_NORMAL,
+    SAFETY_PROTECTIVE,
+    SERVOL,
+    SPEED_STOP,
+    SPEEDL,
+    STOP_SCRIPT,
+    FakeURController,
+)
 
 from rotipbot.cli import app  # noqa: E402
 from rotipbot.geometry import se3  # noqa: E402
 from rotipbot.hardware.interfaces import ProtectiveStopError  # noqa: E402
 from rotipbot.hardware.ur import URArm, URConfig, URWrench, pose_to_matrix  # noqa: E402
-
-
-class WiredControl:
-    """ur-rtde's control interface as far as the driver uses it; servoL moves the fake robot."""
-
-    def __init__(self, state) -> None:
-        self.state, self.stops, self.kicks = state, 0, 0
-
-    def setWatchdog(self, hz):
-        return True
-
-    def kickWatchdog(self):
-        self.kicks += 1
-        return True
-
-    def servoL(self, pose, *_):
-        self.state.pose[:] = list(pose)
-        return True
-
-    def speedL(self, *_):
-        return True
-
-    def servoStop(self, *_):
-        self.stops += 1
-        return True
-
-    def speedStop(self, *_):
-        return True
-
-    def stopScript(self):
-        return True
 
 
 def wait(cond, timeout=5.0):
@@ -76,18 +54,16 @@ def controller(tmp_path):
 @pytest.fixture
 def arm(controller):
     receive = rtde_receive.RTDEReceiveInterface("127.0.0.1")
-    control = WiredControl(controller.state)
-    a = URArm(
-        URConfig(host="127.0.0.1", frequency_hz=100.0, max_speed_m_s=0.2), control=control, receive=receive
-    )
-    a.connect()
-    yield controller, control, a
+    a = URArm(URConfig(host="127.0.0.1", frequency_hz=100.0, max_speed_m_s=0.2), receive=receive)
+    a.connect()  # the driver makes ur-rtde's control interface, which uploads its script
+    assert controller.state.program_running.value == 1
+    yield controller, a
     a.disconnect()
     receive.disconnect()
 
 
 def test_poses_and_the_wrist_wrench_cross_the_rtde_stream(arm):
-    ur, control, a = arm
+    ur, a = arm
     start = a.read().pose
     np.testing.assert_allclose(start, pose_to_matrix(ur.state.pose[:]), atol=1e-9)
     target = se3.make(start[:3, :3], start[:3, 3] + [0.02, -0.01, 0.0])
@@ -97,14 +73,43 @@ def test_poses_and_the_wrist_wrench_cross_the_rtde_stream(arm):
     ur.state.force[:] = [0.0, 0.0, -10.0, 0.0, 0.0, 0.0]  # pushing up on the tool, base frame
     w = URWrench(a)
     assert wait(lambda: abs(w.read()[2] - 10.0) < 1e-6)  # E's z points down: +10 N along it
-    assert control.kicks > 0 and ur.state.packages.value > 10
+    assert ur.state.commands[SERVOL] > 10 and ur.state.packages.value > 10
+
+
+def test_a_twist_moves_the_arm_at_its_speed_and_the_dead_man_stops_it(arm):
+    ur, a = arm
+    x0 = a.read().pose[0, 3]
+    a.send_twist(np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    time.sleep(0.05)  # no new twist: the driver's 0.1 s dead-man sends speedStop
+    assert wait(lambda: ur.state.commands[SPEED_STOP] > 0)
+    assert ur.state.commands[SPEEDL] > 0
+    time.sleep(0.05)  # the stream's next packages carry the stopped pose
+    moved = a.read().pose[0, 3] - x0
+    assert 0.0 < moved < 0.05 * 0.3  # at most 0.3 s at 5 cm/s, and it did move
+    time.sleep(0.2)
+    assert a.read().pose[0, 3] - x0 == pytest.approx(moved, abs=1e-9)  # and it stays stopped
+
+
+def test_disconnect_ends_the_control_script_and_connect_uploads_it_again(arm):
+    ur, a = arm
+    a.disconnect()
+    assert ur.state.commands[STOP_SCRIPT] == 1 and ur.state.program_running.value == 0
+    a.connect()
+    assert ur.state.program_running.value == 1
+    start = a.read().pose
+    target = se3.make(start[:3, :3], start[:3, 3] + [0.0, 0.01, 0.0])
+    a.send_pose(target)
+    assert wait(a.at_target)
 
 
 def test_a_protective_stop_on_the_wire_ends_streaming_until_released(arm):
-    ur, control, a = arm
+    ur, a = arm
+    a.send_pose(a.read().pose)
     ur.state.safety_mode.value = SAFETY_PROTECTIVE
     assert wait(lambda: a.stopped == "protective stop")
-    assert control.stops >= 1
+    sent = ur.state.commands[SERVOL]
+    time.sleep(0.1)
+    assert ur.state.commands[SERVOL] == sent  # no set-point streams while stopped
     with pytest.raises(ProtectiveStopError, match="protective stop"):
         a.send_pose(a.read().pose)
     # released only by the operator's command, then a fresh connection streams again
@@ -119,8 +124,8 @@ def test_a_protective_stop_on_the_wire_ends_streaming_until_released(arm):
 
 
 def test_a_dropped_connection_stops_the_arm_and_a_new_connect_reconnects(arm):
-    ur, control, a = arm
-    ur.drop_connections()
+    ur, a = arm
+    ur.drop_streams()  # the receive interface's stream is cut
     assert wait(lambda: a.stopped == "the controller's RTDE stream was lost")
     with pytest.raises(ProtectiveStopError, match="RTDE stream was lost"):
         a.send_twist(np.zeros(6))

@@ -87,6 +87,7 @@ class URArm(Arm):
     def __init__(self, config: URConfig, control: Any = None, receive: Any = None) -> None:
         self.config = config
         self._c, self._r = control, receive
+        self._own_control = control is None  # made here: released on disconnect, made anew on connect
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -270,6 +271,9 @@ class URArm(Arm):
             self._c.servoStop()
             self._c.speedStop()
             self._c.stopScript()
+            if self._own_control:  # the control script has ended: a new interface uploads it again
+                self._c.disconnect()
+                self._c = None
 
 
 class URWrench(WrenchSensor):
