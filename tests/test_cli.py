@@ -110,6 +110,16 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     )
     assert "Summarised from the stored episodes" in report and "![contact](contact/contact.png)" in report
     assert len(list((out / "episodes").glob("*.json"))) == 2 and (out / "contact.png").is_file()
+    assert "## The paper's trends" in report and "| not run |" in report  # nothing judged without its bench
+    # --docs: the same report as a page of the docs, its figures beside it
+    docs = tmp_path / "docs" / "results" / "quick.md"
+    r = runner.invoke(
+        app, ["bench", "all", "--quick", "--stored", "--out", str(tmp_path), "--docs", str(docs)]
+    )
+    assert r.exit_code == 0, r.output
+    page = docs.read_text()
+    assert page.split("## Figures")[0] == report.split("## Figures")[0] and "![contact](contact.png)" in page
+    assert (docs.parent / "contact.png").read_bytes() == (out / "contact.png").read_bytes()
 
 
 def test_errors_keep_their_brackets_and_options_are_checked(tmp_path):

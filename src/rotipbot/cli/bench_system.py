@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
@@ -176,6 +177,15 @@ def bench_all(
     stored: Stored = False,
     perception: PerceptionOpt = None,
     edges: EdgesOpt = None,
+    docs: Annotated[
+        Path | None,
+        typer.Option(
+            "--docs",
+            help="Also write the report to this Markdown file with its figures copied beside it "
+            "(the generated results page of the docs).",
+            dir_okay=False,
+        ),
+    ] = None,
 ) -> None:
     """Every system bench, then one Markdown report beside the paper's numbers (``--stored``:
     the report of what the benches under OUT have stored so far, running nothing)."""
@@ -206,15 +216,22 @@ def bench_all(
     squeeze = _squeeze_section(out / "squeeze", seed, stored)
     if squeeze is not None:
         sections["squeeze"] = squeeze
-    figures = "".join(f"![{n}]({n}/{n}.png)\n" for n in sections)
     done = (
         "Summarised from the stored episodes, nothing run"
         if stored
         else f"Total wall time: {time.perf_counter() - t0:.0f} s"
     )
-    report = (
-        markdown_report(sections)
-        + f"\n{done} ({'--quick' if quick else 'full'}, {workers} worker(s)).\n\n## Figures\n\n{figures}"
-    )
-    write_atomic(out / "report.md", lambda p: p.write_text(report))
+    text = markdown_report(sections) + f"\n{done} ({'--quick' if quick else 'full'}, {workers} worker(s)).\n"
+
+    def report(figure: Callable[[str], str]) -> str:
+        return text + "\n## Figures\n\n" + "".join(f"![{n}]({figure(n)})\n" for n in sections)
+
+    write_atomic(out / "report.md", lambda p: p.write_text(report(lambda n: f"{n}/{n}.png")))
     console.print(f"wrote {out / 'report.md'}")
+    if docs is not None:
+        docs.parent.mkdir(parents=True, exist_ok=True)
+        for n in sections:
+            png = out / n / f"{n}.png"
+            write_atomic(docs.parent / f"{n}.png", lambda p, png=png: p.write_bytes(png.read_bytes()))
+        write_atomic(docs, lambda p: p.write_text(report(lambda n: f"{n}.png")))
+        console.print(f"wrote {docs} and its figures")
