@@ -29,6 +29,9 @@ def test_impossible_requests(kw, message):
         CellConfig(**kw)
     with pytest.raises(InvalidInputError, match="unknown tip variant"):
         TipSpec(variant="steel")
+    for bad in ({"stiffness": -2000.0}, {"damping": float("nan")}, {"roll_speed": 0.0}):
+        with pytest.raises(InvalidInputError, match=f"TipSpec.{next(iter(bad))}"):
+            TipSpec(**bad)
 
 
 def test_unreachable_pose_and_unconnected_device(make_rig):

@@ -95,12 +95,21 @@ def bench_squeeze(
 def bench_feed_force(
     out: OutDir = Path("results/feed-force"),
     seed: Annotated[int, typer.Option(help="Seed of the stack placement.")] = 0,
+    tip_stiffness: Annotated[
+        float | None, typer.Option(help="The tip's elastomer stiffness (N/m); default: the cell's.")
+    ] = None,
+    tip_damping: Annotated[
+        float | None, typer.Option(help="Its damping (N s/m); default: the cell's.")
+    ] = None,
 ) -> None:
     """Seconds per sheet at each normal force, and the active tip's unloading per fed sheet
     without CA: the mechanism behind Table III."""
     from rotipbot.experiments.feed_force import FeedForceConfig, run_feed_force, write_feed_force
+    from rotipbot.sim.cell import TipSpec
 
-    result = _run(run_feed_force, FeedForceConfig(seed=seed), progress=_progress("pressing"))
+    given = {"stiffness": tip_stiffness, "damping": tip_damping}
+    cfg = FeedForceConfig(seed=seed, tip=TipSpec(**{k: v for k, v in given.items() if v is not None}))
+    result = _run(run_feed_force, cfg, progress=_progress("pressing"))
     json_path, png_path = write_feed_force(result, out)
     table = _table(
         "Feeding at a held pose",

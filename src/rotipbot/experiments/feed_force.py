@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +20,7 @@ import numpy as np
 
 from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
-from rotipbot.sim.cell import CellConfig
+from rotipbot.sim.cell import CellConfig, TipSpec
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 
 
@@ -32,12 +32,13 @@ class FeedForceConfig:
     roll_speed: float = math.radians(90.0)
     material: str = "printer"
     seed: int = 0
+    tip: TipSpec = field(default_factory=TipSpec)  # a stiffer skin unloads faster per fed sheet
 
 
 def feed_at_force(cfg: FeedForceConfig, force: float) -> dict[str, Any]:
     """Press both tips to ``force``, then roll with the pose held: when each sheet was fed, and
     the active tip's normal force (along the stack's normal) while ``n`` sheets were fed."""
-    rig = SimRig.create(CellConfig(material=cfg.material, n_sheets=cfg.n_sheets, seed=cfg.seed))
+    rig = SimRig.create(CellConfig(material=cfg.material, n_sheets=cfg.n_sheets, tip=cfg.tip, seed=cfg.seed))
     try:
         p = PressRoll(normal_force=force, roll_time=cfg.roll_time, roll_speed=cfg.roll_speed)
         press(rig, p)
@@ -79,7 +80,7 @@ def run_feed_force(
             str(r["force_n"]): float(np.mean(r["per_sheet_s"])) if r["per_sheet_s"] else None for r in runs
         },
         "unloading_n_per_sheet": -slope,
-        "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
+        "config": asdict(cfg),
     }
 
 

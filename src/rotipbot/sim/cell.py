@@ -91,6 +91,10 @@ class TipSpec:
             raise InvalidInputError(
                 f"unknown tip variant '{self.variant}' (known: {', '.join(TIP_VARIANTS)})"
             )
+        for name in ("stiffness", "damping", "rim_force_limit", "roll_speed"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InvalidInputError(f"TipSpec.{name} must be a positive number, got {v!r}")
 
     @property
     def friction(self) -> float | None:
