@@ -55,6 +55,9 @@ def bench_sim_speed(
 def bench_squeeze(
     out: OutDir = Path("results/squeeze"),
     seed: Annotated[int, typer.Option(help="Seed of the stack placement.")] = 0,
+    mass_scale: Annotated[
+        float, typer.Option(help="The sheets' mass scale (the cell's 1e4; lower is closer to quasi-static).")
+    ] = 1e4,
 ) -> None:
     """Squeezing force by location and sheets fed in 5 s (paper Figs. 7-8, Appendix C)."""
     from rotipbot.experiments.squeeze import (
@@ -64,7 +67,9 @@ def bench_squeeze(
         write_squeeze,
     )
 
-    result = _run(run_squeeze, SqueezeConfig(seed=seed), progress=_progress("squeezing"))
+    result = _run(
+        run_squeeze, SqueezeConfig(seed=seed, mass_scale=mass_scale), progress=_progress("squeezing")
+    )
     json_path, png_path = write_squeeze(result, out)
     table = _table(
         "Squeezing one sheet: force on the active tip (N), and sheets fed in 5 s",

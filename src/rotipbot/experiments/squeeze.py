@@ -43,6 +43,7 @@ class SqueezeConfig:
     feed_time: float = 5.0
     material: str = "printer"
     seed: int = 0
+    mass_scale: float = 1e4  # the cell's: its inertia in the 1 s squeeze is part of the force
 
 
 def _cell(cfg: SqueezeConfig, location: str, n_sheets: int) -> tuple[CellConfig, float]:
@@ -54,6 +55,7 @@ def _cell(cfg: SqueezeConfig, location: str, n_sheets: int) -> tuple[CellConfig,
         location=location,
         strip_length=length,
         bending_halfwidth=cfg.sheet_halfwidth,
+        mass_scale=cfg.mass_scale,
         seed=cfg.seed,
     ), offset
 
