@@ -4,12 +4,13 @@ from rotipbot.experiments.system.report import markdown_report
 from rotipbot.experiments.trends import paper_trends
 
 
-def _squeeze(peaks, means):
+def _squeeze(peaks, means, fed=(1, 1, 3, 4)):
     order = ["centre", "edge", "corner_edge", "corner"]
     by = lambda d: sorted(order, key=lambda k: -d[k])  # noqa: E731
     return {
         "max_force_n": dict(zip(order, peaks)),
         "mean_force_n": dict(zip(order, means)),
+        "sheets_fed": dict(zip(order, fed)),
         "ordering_reproduced": by(dict(zip(order, peaks))) == order,
         "mean_ordering_reproduced": by(dict(zip(order, means))) == order,
     }
@@ -55,14 +56,15 @@ def test_the_paper_s_own_numbers_reproduce_every_trend():
 def test_each_trend_fails_on_its_own():
     sections = {
         "squeeze": _squeeze(
-            [2.735, 2.691, 2.715, 2.435], [2.05, 2.12, 1.83, 0.76]
-        ),  # the strip model's numbers
+            [2.735, 2.691, 2.715, 2.435], [2.05, 2.12, 1.83, 0.76], (2, 1, 2, 3)
+        ),  # the strip model's forces
         "ablation": _ablation(1.0, 1.0, 1.0, 0.0),
         "feeding": _feeding([1.26, 1.29], [1.25, 1.29], [8]),
         "grasp": _grasp(1.0, 1.0, 1.0),  # coated is not the hardest
     }
     got = dict(((t.bench, t.claim), t.reproduced) for t in paper_trends(sections))
-    assert [v for (b, _), v in got.items() if b == "squeeze"] == [False, False, False]
+    # the forces fail, and the feeding trend too: the edge fed fewer than the centre
+    assert [v for (b, _), v in got.items() if b == "squeeze"] == [False, False, False, False]
     # RoTipBot >= 0.90 holds, the gap does not, rigid tips 0 holds
     assert [v for (b, _), v in got.items() if b == "ablation"] == [True, False, True]
     # without CA nothing grows and 8 are fed; with CA the time holds

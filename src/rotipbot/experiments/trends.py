@@ -37,12 +37,16 @@ def _squeeze(s: dict[str, Any] | None) -> list[Trend]:
     paper_peaks = " / ".join(
         f"{PAPER_MAX_FORCE_N[k]:.3f}" for k in ("centre", "edge", "corner_edge", "corner")
     )
+    fed_claim = "Fig. 8: sheets fed in 5 s, most along the corner's bisector, fewest at the centre"
+    fed_paper = "one page at the centre and edge, several at the corners"
     if s is None:
         return [
             Trend("squeeze", f"peak force {order}", "-", paper_peaks, None),
             Trend("squeeze", f"mean force {order}", "-", "-", None),
             Trend("squeeze", "corner case 2 / centre peak ratio", "-", f"{ratio_paper:.2f}", None),
+            Trend("squeeze", fed_claim, "-", fed_paper, None),
         ]
+    fed = s["sheets_fed"]
     peaks, means = s["max_force_n"], s["mean_force_n"]
     ratio = peaks["corner"] / peaks["centre"]
     return [
@@ -66,6 +70,13 @@ def _squeeze(s: dict[str, Any] | None) -> list[Trend]:
             f"{ratio:.2f}",
             f"{ratio_paper:.2f}",
             bool(abs(ratio / ratio_paper - 1.0) <= RATIO_TOLERANCE),
+        ),
+        Trend(
+            "squeeze",
+            fed_claim,
+            " / ".join(str(fed[k]) for k in ("centre", "edge", "corner_edge", "corner")),
+            fed_paper,
+            bool(fed["corner"] == max(fed.values()) and fed["centre"] == min(fed.values())),
         ),
     ]
 
