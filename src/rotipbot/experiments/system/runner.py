@@ -29,6 +29,10 @@ from rotipbot.sim.episode import (
 )
 
 Progress = Callable[[Iterable[Any]], Iterable[Any]]
+# One BLAS thread per worker process: an episode's matrices are small, and each idle OpenBLAS
+# thread spins on a core the other workers need (measured: a worker's main thread at 50-70 %
+# of a core beside its spinning BLAS thread, with two workers on two cores).
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 # Part of every stored result's key: bump it when a change alters what an episode does, so
@@ -139,6 +143,8 @@ def run_jobs(
     elif backend != "local":
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
     elif workers > 1 and len(todo) > 1:
+        for var in BLAS_THREAD_VARS:  # read by each worker as it loads numpy
+            os.environ.setdefault(var, "1")
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
             # written as each finishes, not in job order: an interrupt loses only the running ones
             futures = {pool.submit(_run_one, jobs[i]): i for i in todo}
