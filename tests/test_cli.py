@@ -118,7 +118,8 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     )
     assert r.exit_code == 0, r.output
     page = docs.read_text()
-    assert page.split("## Figures")[0] == report.split("## Figures")[0] and "![contact](contact.png)" in page
+    same = lambda text: text.split("## Produced with")[0]  # noqa: E731 - below it, when each summary was made
+    assert same(page) == same(report) and "![contact](contact.png)" in page
     assert (docs.parent / "contact.png").read_bytes() == (out / "contact.png").read_bytes()
 
 

@@ -221,7 +221,10 @@ def bench_all(
         if stored
         else f"Total wall time: {time.perf_counter() - t0:.0f} s"
     )
-    text = markdown_report(sections) + f"\n{done} ({'--quick' if quick else 'full'}, {workers} worker(s)).\n"
+    text = (
+        markdown_report(sections, every_trend=True)
+        + f"\n{done} ({'--quick' if quick else 'full'}, {workers} worker(s)).\n"
+    )
 
     def report(figure: Callable[[str], str]) -> str:
         return text + "\n## Figures\n\n" + "".join(f"![{n}]({figure(n)})\n" for n in sections)

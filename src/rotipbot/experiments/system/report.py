@@ -34,9 +34,13 @@ def _count_misses(fed: list[int], counted: list[int]) -> list[str]:
     )
 
 
-def markdown_report(sections: dict[str, dict[str, Any]]) -> str:
+def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = False) -> str:
+    """``every_trend``: the trends table even where no bench here judges one (``bench all``:
+    what was not run is worth seeing); otherwise only for benches that judge some."""
     lines = ["# RoTipBot in simulation: our numbers beside the paper's", ""]
-    lines += trends_markdown(paper_trends(sections))
+    trends = paper_trends(sections)
+    if every_trend or any(t.reproduced is not None for t in trends):
+        lines += trends_markdown(trends)
     if "contact" in sections:
         lines += [
             "## Two-finger contact (Table II)",
