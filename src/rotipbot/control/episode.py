@@ -76,9 +76,7 @@ class Strategy:
     continuous_adjustment: bool = True  # (beta, dx, dz) after each fed sheet
     counting: bool = True  # stop on the tactile count; off: fixed time per sheet (t_feed = l_c / v_feed)
     feed_angle_deg: float = 60.0
-    normal_force: float = (
-        4.0  # N per finger: the wrist F/T's total, split by the tips' indentations (without TA: halved)
-    )
+    normal_force: float = 4.0  # N per finger: wrist total split by tactile indentation (no TA: halved)
     roll_speed_deg_s: float = 90.0
     pre_contact_offset: float = 0.012  # m back along the approach axis
     feed_forward_speed: float = 0.01  # m/s towards the surface below EPSILON
