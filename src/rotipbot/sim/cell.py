@@ -194,13 +194,19 @@ def _marker_pieces(cuts: NDArray[np.float64]) -> list[tuple[float, float]]:
     return list(zip(c[:-1], c[1:]))
 
 
+# the plate's 12 triangles over its vertices: bottom 0-3, top 4-7, each (x-, y-), (x-, y+),
+# (x+, y-), (x+, y+)
+_PLATE_FACES = [
+    int(v) for v in "0 1 3 0 3 2 4 6 7 4 7 5 0 2 6 0 6 4 1 5 7 1 7 3 0 4 5 0 5 1 2 3 7 2 7 6".split()
+]
+
+
 def _marker_mesh(spec: mujoco.MjSpec, name: str, a: float, b: float) -> None:
     """A thin plate for the marker's piece from ``a`` to ``b``, centred on its geom, whose
     texture coordinates address that part of the one marker texture (no seams between
     pieces). The texture's u runs along +x, its v along -y."""
     w, half, t = b - a, MARKER_SIZE / 2, 1e-5
     corners = [(x, y) for x in (-w / 2, w / 2) for y in (-half, half)]
-    # vertices: bottom 0-3, top 4-7, each (x-, y-), (x-, y+), (x+, y-), (x+, y+)
     spec.add_mesh(
         name=name,
         uservert=[_r9(v) for z in (-t / 2, t / 2) for x, y in corners for v in (x, y, z)],
@@ -210,44 +216,7 @@ def _marker_mesh(spec: mujoco.MjSpec, name: str, a: float, b: float) -> None:
             for x, y in corners
             for v in ((a + w / 2 + x) / MARKER_SIZE, (half - y) / MARKER_SIZE)
         ],
-        userface=[
-            0,
-            1,
-            3,
-            0,
-            3,
-            2,
-            4,
-            6,
-            7,
-            4,
-            7,
-            5,
-            0,
-            2,
-            6,
-            0,
-            6,
-            4,
-            1,
-            5,
-            7,
-            1,
-            7,
-            3,
-            0,
-            4,
-            5,
-            0,
-            5,
-            1,
-            2,
-            3,
-            7,
-            2,
-            7,
-            6,
-        ],
+        userface=_PLATE_FACES,
     )
 
 
