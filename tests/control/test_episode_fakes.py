@@ -94,21 +94,47 @@ def test_without_counting_the_feed_lasts_the_fixed_time(model):
     assert stop["feed_s"] == pytest.approx(2 * 0.015 / speed, abs=2 / 30)  # t_feed = N l_c / v_feed
 
 
-def test_a_touch_that_vanishes_while_pressing_on_aborts_the_adjustment(model):
-    """A segmenter that finds the first touch and then loses it (a light contact near its
-    threshold) leaves nothing to align to: the adjustment ends by name, not in a crash."""
+def test_a_one_frame_blob_before_contact_is_not_taken_for_a_touch(model):
+    """Sensor noise can make a segmenter see a blob on a free tip for one frame: the
+    approach goes on until contact shows in two frames, and the tips then touch for real."""
     world, ep = make_episode(model, target=1)
 
-    class Flaky(StubPerception):
-        seen = False
+    class Blip(StubPerception):
+        blipped = False
 
         def contact(self, frame):
             mask = super().contact(frame)
-            if self.seen:
-                return np.zeros_like(mask)
-            self.seen = bool(mask.sum() > 0)
+            if not self.blipped and world.T[2, 3] < 0.0165 and world.penetration("passive") == 0.0:
+                self.blipped = True
+                mask = np.zeros_like(mask)
+                mask[200:230, 300:330] = True  # 900 px: above CONTACT_AREA_PX
             return mask
+
+    ep.perception = Blip(ep.perception.sensors)
+    out = run_from_vision_estimate(world, ep)
+    assert ep.perception.blipped
+    assert out["aborted"] is None, out
+    first = next(e for e in ep.log.events if e["what"] == "contact")
+    assert first["iteration"] == 0 and sorted(first["tips"]) == ["active", "passive"]
+
+
+def test_a_touch_that_vanishes_for_good_ends_the_adjustment_by_name(model):
+    """A segmenter that loses every touch after the first frames leaves nothing to align
+    to: the adjustment ends with a reason, not in a crash or an endless approach."""
+    world, ep = make_episode(model, target=1)
+
+    class Flaky(StubPerception):
+        frames = 0
+
+        def contact(self, frame):
+            mask = super().contact(frame)
+            if mask.sum() > 0:
+                self.frames += 1
+            return mask if self.frames <= 2 else np.zeros_like(mask)
 
     ep.perception = Flaky(ep.perception.sensors)
     out = run_from_vision_estimate(world, ep)
-    assert out["aborted"] == ("adjust", "contact lost while pressing on: neither tip touches")
+    assert out["aborted"] is not None and out["aborted"][0] == "adjust", out
+    # the scripted arm drives on into the stack until the true contact is implausibly large
+    assert out["aborted"][1].startswith(("no contact before the phase timeout", "implausible tactile frame"))
+    assert "adjust:pressed" not in out["phases"]

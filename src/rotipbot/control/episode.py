@@ -268,17 +268,21 @@ class Episode:
     # ---- phase 2/3: Algorithm 1 -------------------------------------------------------------
     def servo_to(self, phase: str, T_ref: NDArray[np.float64]) -> list[str]:
         """PD on e_T while ||e_T[0:3]|| > EPSILON, then feed-forward along the approach axis,
-        until a tip touches; returns the touching tips."""
+        until a tip touches in two successive frames (a single frame's blob can be sensor
+        noise); returns the touching tips."""
         t_end = self.t + self.s.phase_timeout_s
         prev = None
+        first_seen: dict[str, float] = {}  # tip -> timestamp of the first frame that showed contact
         while True:
             if self.t > t_end:
                 raise Abort(
                     phase, "no contact before the phase timeout (surface farther than the vision estimate?)"
                 )
             T = self.rig.arm.pose()
-            touching = self.touching(self.readings(phase))
-            if touching:
+            frames = self.readings(phase)
+            touching = self.touching(frames)
+            first_seen = {n: first_seen.get(n, frames[n].timestamp) for n in touching}
+            if any(frames[n].timestamp > t0 for n, t0 in first_seen.items()):
                 self.rig.arm.send_twist(np.zeros(6))
                 return touching
             R = T[:3, :3]
@@ -322,8 +326,8 @@ class Episode:
             self.event("adjust", "contact", tips=touching, iteration=k)
             if len(touching) == 2:
                 return self.rig.arm.pose()
-            if not touching:  # the first touch was lost while creeping on: nothing to align to
-                raise Abort("adjust", "contact lost while pressing on: neither tip touches")
+            if not touching:  # the touch vanished while pressing on: approach the same pose again
+                continue
             f = self.readings()[touching[0]]
             try:
                 plane = estimate_contact_plane(self.contact_mask(f), self.model, rng=self.rng)
@@ -333,7 +337,9 @@ class Episode:
             n_W = T_W_C[:3, :3] @ plane.normal
             T_ref = align_reference_to_contact(self.rig.arm.pose(), n_W)
             self.event("adjust", "align", normal_W=np.round(n_W, 3).tolist())
-        raise Abort("adjust", f"no two-finger contact after {self.s.max_alignments} alignments")
+        raise Abort(
+            "adjust", f"no two-finger contact after {self.s.max_alignments} approaches and alignments"
+        )
 
     def indentation(self, frame: TactileFrame) -> float:
         """How far the touched surface presses into the membrane (m): the hemisphere's
