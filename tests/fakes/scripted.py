@@ -220,9 +220,17 @@ class StubPerception:
 
 
 def make_episode(
-    model, target: int = 3, fault: str | None = None, strategy: Strategy = Strategy(), slope: float = 0.0
+    model,
+    target: int = 3,
+    fault: str | None = None,
+    strategy: Strategy = Strategy(),
+    slope: float = 0.0,
+    world: World | None = None,
+    arm: Arm | None = None,
 ):
-    world = World(model, fault=fault, slope=slope)
+    """The strategy on the scripted cell; ``world`` and ``arm`` replace the scripted ones
+    (e.g. a real arm driver whose controller moves the world)."""
+    world = World(model, fault=fault, slope=slope) if world is None else world
     tactile = {n: FakeTactile(world, n) for n in ("active", "passive")}
     cal = RigCalibration(
         T_E_camera=se3.make(p=[0, 0.07, -0.1]),
@@ -233,7 +241,7 @@ def make_episode(
     )
     rig = Rig(
         clock=FakeClock(world),
-        arm=FakeArm(world),
+        arm=FakeArm(world) if arm is None else arm,
         gripper=FakeGripper(world),
         motors={n: FakeMotor(world, n) for n in ("active", "passive")},
         tactile=tactile,

@@ -25,11 +25,18 @@ from fakes.rtde import (  # noqa: E402
     STOP_SCRIPT,
     FakeURController,
 )
+from fakes.scripted import World, make_episode, run_from_vision_estimate  # noqa: E402
 
 from rotipbot.cli import app  # noqa: E402
 from rotipbot.geometry import se3  # noqa: E402
 from rotipbot.hardware.interfaces import ProtectiveStopError  # noqa: E402
-from rotipbot.hardware.ur import URArm, URConfig, URWrench, pose_to_matrix  # noqa: E402
+from rotipbot.hardware.ur import (  # noqa: E402
+    URArm,
+    URConfig,
+    URWrench,
+    matrix_to_pose,
+    pose_to_matrix,
+)
 
 
 def wait(cond, timeout=5.0):
@@ -143,3 +150,72 @@ def test_unlock_refuses_an_emergency_stop_and_says_when_there_is_nothing_to_rele
     r = CliRunner().invoke(app, ["robot", "unlock", "--cell", str(controller.cell_file)])
     assert r.exit_code == 2 and "teach pendant" in r.output
     assert controller.state.unlocks.value == 0
+
+
+class ControllerWorld(World):
+    """The scripted stack under the fake controller's TCP, in wall time: the tips press,
+    the images and the wrist force follow wherever the streamed set-points took the TCP."""
+
+    def __init__(self, model, state) -> None:
+        self.state, self.t0 = state, time.monotonic()
+        super().__init__(model)
+
+    @property
+    def T(self):
+        return pose_to_matrix(self.state.tcp_pose())
+
+    @T.setter
+    def T(self, value) -> None:  # the arm standing where it was left, before the episode
+        self.state.pose[:] = list(matrix_to_pose(value))
+
+    @property
+    def t(self) -> float:
+        return time.monotonic() - self.t0
+
+    @t.setter
+    def t(self, value: float) -> None:  # wall time runs by itself
+        pass
+
+    def step(self, dt: float) -> None:
+        time.sleep(dt)
+        super().step(dt)
+
+
+def test_a_whole_episode_runs_on_the_ur_and_robotiq_drivers(controller, model):
+    """Algorithm 1, the press, the feed with its adjustments and the grasp, every motion
+    streamed by the UR driver over RTDE to the controller (twists by speedL, poses by
+    servoL) and the grasp by the Robotiq driver over Modbus TCP, on the scripted stack: the
+    same phases and count as on the scripted devices, the jaws stopped on the fed sheets."""
+    pytest.importorskip("pymodbus")
+    from fakes.robotiq import FakeRobotiqServer, GripperModel
+
+    from rotipbot.hardware.robotiq import Calibration, RobotiqConfig, RobotiqGripper
+
+    world = ControllerWorld(model, controller.state)
+    receive = rtde_receive.RTDEReceiveInterface("127.0.0.1")
+    arm = URArm(URConfig(host="127.0.0.1", frequency_hz=125.0), receive=receive)
+    jaws = GripperModel(object_at=Calibration().count(0.040))  # the fed sheets stop the jaws at 40 mm
+    with FakeRobotiqServer(jaws) as server:
+        gripper = RobotiqGripper(RobotiqConfig(host="127.0.0.1", tcp_port=server.port))
+        arm.connect()
+        gripper.connect()
+        try:
+            world, ep = make_episode(
+                model, target=3, world=world, arm=arm
+            )  # its clock: the world's wall time
+            ep.rig.gripper = gripper
+            out = run_from_vision_estimate(world, ep)
+        finally:
+            gripper.disconnect()
+            arm.disconnect()
+            receive.disconnect()
+    assert out["aborted"] is None, out
+    assert out["counted"] == 3
+    assert out["phases"][:2] == ["adjust:contact", "adjust:pressed"] and out["phases"][-1] == "grasp:closed"
+    pressed = next(e for e in ep.log.events if e["what"] == "pressed")["wrist_force"]
+    assert 8.0 <= pressed < 9.5  # 2 x 4 N, read through the driver's pose of the pressed TCP
+    assert min(world.penetration("active"), world.penetration("passive")) > 1e-3
+    s = controller.state.commands
+    assert s[SPEEDL] > 10 and s[SERVOL] > 10  # the approach by twists, the press and CA by poses
+    closed = next(e for e in ep.log.events if e["what"] == "closed")["width_mm"]
+    assert closed == pytest.approx(40.0, abs=1.0) and jaws.obj == 2  # stopped on the sheets, closing
