@@ -2,6 +2,7 @@ from concurrent.futures import ProcessPoolExecutor
 from importlib.util import find_spec
 from multiprocessing import get_context
 
+import cv2
 import numpy as np
 import pytest
 
@@ -11,6 +12,7 @@ from rotipbot.perception.learned import (
     OnnxSegmenter,
     miou,
     shipped_model,
+    shrink,
 )
 from rotipbot.sensor.synthetic import plane_press_mask
 from rotipbot.tactile import TactileRenderer, load_optics, scenes
@@ -177,3 +179,20 @@ def test_tiny_training_with_edge_labels_adds_an_edge_channel(tmp_path, model):
     assert np.all(ends[:78, 2:98] > 0)
     with pytest.raises(ModelNotFoundError, match="cannot find the contact itself"):
         LearnedPerception(tmp_path / "ft.onnx")
+
+
+def test_a_shrunk_reference_is_reused_only_for_the_same_array(rng):
+    """References are shrunk once per sensor, not per frame: the kept copy must be the
+    one of that very array, never of another reference that happens to share a shape."""
+    size = (160, 120)
+    ref = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    fresh = cv2.resize(ref, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+    first = shrink(ref, size, reference=True)
+    assert np.array_equal(first, fresh) and shrink(ref, size, reference=True) is first
+    other = 255 - ref  # another sensor's reference
+    assert np.array_equal(
+        shrink(other, size, reference=True), cv2.resize(other, size, interpolation=cv2.INTER_AREA)
+    )
+    for k in range(20):  # many references later the first is still correct (recomputed or kept)
+        shrink(np.full_like(ref, k), size, reference=True)
+    assert np.array_equal(shrink(ref, size, reference=True), fresh)

@@ -66,6 +66,26 @@ CHANGE_LEVEL = 3.0  # grey levels of smoothed change against the reference: belo
 CHANGE_REACH_PX = 15  # a contact's faint rim lies this close to where the membrane visibly changed
 
 
+_SHRUNK: dict[tuple[int, tuple[int, int]], tuple[NDArray[np.uint8], NDArray[np.float32]]] = {}
+
+
+def shrink(image: NDArray[np.uint8], size: tuple[int, int], reference: bool = False) -> NDArray[np.float32]:
+    """``image`` area-averaged to ``size`` (w, h), as float. A sensor's reference frame is
+    the same array for every frame it takes, so its shrunk copies are kept (a few sizes of
+    the last references) instead of being recomputed at 30 Hz for each tip."""
+    if not reference:
+        return cv2.resize(image, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+    key = (id(image), size)
+    hit = _SHRUNK.get(key)
+    if hit is not None and hit[0] is image:
+        return hit[1]
+    out = cv2.resize(image, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+    if len(_SHRUNK) >= 8:
+        _SHRUNK.pop(next(iter(_SHRUNK)))
+    _SHRUNK[key] = (image, out)  # holding the array keeps its id from being reused
+    return out
+
+
 def changed(image: NDArray[np.uint8], reference: NDArray[np.uint8]) -> NDArray[np.bool_]:
     """Where the frame differs from the no-contact frame by more than camera noise (the
     signed change averaged over a few pixels, so noise cancels and shading does not),
@@ -74,9 +94,7 @@ def changed(image: NDArray[np.uint8], reference: NDArray[np.uint8]) -> NDArray[n
     with noise, one sees "contact" at the apex of a noiseless free tip."""
     h, w = image.shape[:2]
     small = (w // 4, h // 4)
-    a = cv2.resize(image, small, interpolation=cv2.INTER_AREA).astype(np.float32)
-    b = cv2.resize(reference, small, interpolation=cv2.INTER_AREA).astype(np.float32)
-    d = cv2.GaussianBlur(a - b, (0, 0), 0.75)
+    d = cv2.GaussianBlur(shrink(image, small) - shrink(reference, small, reference=True), (0, 0), 0.75)
     near = (np.abs(d).max(axis=2) > CHANGE_LEVEL).astype(np.uint8)
     r = max(1, CHANGE_REACH_PX // 4)
     near = cv2.dilate(near, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
@@ -109,7 +127,7 @@ def preprocess(
         image = crop_window(image, centre, crop, step)[0]
         reference = None if reference is None else crop_window(reference, centre, crop, step)[0]
     size = (int(hw[1]), int(hw[0]))
-    x = cv2.resize(image, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+    x = shrink(image, size)
     if input_mode == "rgb":
         x = (x - MEAN) / STD
     elif input_mode == "relative":
@@ -117,7 +135,7 @@ def preprocess(
             raise InvalidInputError(
                 "this segmenter compares each frame with the sensor's no-contact frame: give the reference (TactileFrame.reference)"
             )
-        r = cv2.resize(reference, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+        r = shrink(reference, size, reference=crop is None)  # a window moves with the contact
         x = np.clip(5.0 * (x - r) / (r + 16.0), -5.0, 5.0)
     else:
         raise RotipbotError(f"unknown segmenter input {input_mode!r}; expected one of {INPUTS}")
