@@ -25,7 +25,7 @@ from fakes.rtde import (  # noqa: E402
     STOP_SCRIPT,
     FakeURController,
 )
-from fakes.scripted import World, make_episode, run_from_vision_estimate  # noqa: E402
+from fakes.scripted import K_TIP, World, make_episode, run_from_vision_estimate  # noqa: E402
 
 from rotipbot.cli import app  # noqa: E402
 from rotipbot.geometry import se3  # noqa: E402
@@ -179,35 +179,60 @@ class ControllerWorld(World):
     def step(self, dt: float) -> None:
         time.sleep(dt)
         super().step(dt)
+        f_W = self.normal * K_TIP * (self.penetration("active") + self.penetration("passive"))
+        self.state.force[:3] = list(f_W + self.T[:3, :3] @ [0.3, 0.3, 0.3])  # base-frame axes, a tool bias
 
 
-def test_a_whole_episode_runs_on_the_ur_and_robotiq_drivers(controller, model):
+class DriverWorld(ControllerWorld):
+    """... and the tips spin as the Dynamixel drivers read their (fake) servos back."""
+
+    def __init__(self, model, state, motors: dict) -> None:
+        super().__init__(model, state)
+        self.motors = motors
+        self.spin0 = {n: m.read().angle for n, m in motors.items()}
+
+    def step(self, dt: float) -> None:
+        super().step(dt)
+        for n, m in self.motors.items():
+            s = m.read()
+            self.spin[n], self.omega[n] = s.angle - self.spin0[n], s.velocity
+
+
+def test_a_whole_episode_runs_on_the_ur_robotiq_and_dynamixel_drivers(controller, model):
     """Algorithm 1, the press, the feed with its adjustments and the grasp, every motion
     streamed by the UR driver over RTDE to the controller (twists by speedL, poses by
-    servoL) and the grasp by the Robotiq driver over Modbus TCP, on the scripted stack: the
-    same phases and count as on the scripted devices, the jaws stopped on the fed sheets."""
+    servoL), the press on the wrist force it reads back, the tips spun and held by the
+    Dynamixel driver over Protocol 2.0 and the grasp by the Robotiq driver over Modbus TCP,
+    on the scripted stack: the same phases and count as on the scripted devices, the jaws
+    stopped on the fed sheets."""
     pytest.importorskip("pymodbus")
+    pytest.importorskip("dynamixel_sdk")
+    from fakes.dynamixel import FakeDynamixelBus
     from fakes.robotiq import FakeRobotiqServer, GripperModel
 
+    from rotipbot.hardware.dynamixel import DynamixelBus, DynamixelConfig, DynamixelTipMotor
     from rotipbot.hardware.robotiq import Calibration, RobotiqConfig, RobotiqGripper
 
-    world = ControllerWorld(model, controller.state)
     receive = rtde_receive.RTDEReceiveInterface("127.0.0.1")
     arm = URArm(URConfig(host="127.0.0.1", frequency_hz=125.0), receive=receive)
     jaws = GripperModel(object_at=Calibration().count(0.040))  # the fed sheets stop the jaws at 40 mm
-    with FakeRobotiqServer(jaws) as server:
+    with FakeRobotiqServer(jaws) as server, FakeDynamixelBus() as bus_fake:
+        bus = DynamixelBus(
+            DynamixelConfig(port=bus_fake.path, retries=10)
+        )  # a loaded CI machine is slow to answer
+        motors = {n: DynamixelTipMotor(bus, n) for n in ("active", "passive")}
         gripper = RobotiqGripper(RobotiqConfig(host="127.0.0.1", tcp_port=server.port))
-        arm.connect()
-        gripper.connect()
+        devices = [arm, gripper, *motors.values()]
+        for d in devices:
+            d.connect()
         try:
-            world, ep = make_episode(
-                model, target=3, world=world, arm=arm
-            )  # its clock: the world's wall time
-            ep.rig.gripper = gripper
+            world = DriverWorld(model, controller.state, motors)
+            world, ep = make_episode(model, target=3, world=world, arm=arm)  # its clock: wall time
+            ep.rig.gripper, ep.rig.motors, ep.rig.wrench = gripper, motors, URWrench(arm)
             out = run_from_vision_estimate(world, ep)
         finally:
-            gripper.disconnect()
-            arm.disconnect()
+            for d in devices:
+                d.disconnect()
             receive.disconnect()
     assert out["aborted"] is None, out
     assert out["counted"] == 3
@@ -217,5 +242,7 @@ def test_a_whole_episode_runs_on_the_ur_and_robotiq_drivers(controller, model):
     assert min(world.penetration("active"), world.penetration("passive")) > 1e-3
     s = controller.state.commands
     assert s[SPEEDL] > 10 and s[SERVOL] > 10  # the approach by twists, the press and CA by poses
+    spun = world.spin["active"]
+    assert abs(spun) > 2.0 and abs(world.spin["passive"]) < 0.01  # the active tip rolled, the passive held
     closed = next(e for e in ep.log.events if e["what"] == "closed")["width_mm"]
     assert closed == pytest.approx(40.0, abs=1.0) and jaws.obj == 2  # stopped on the sheets, closing
