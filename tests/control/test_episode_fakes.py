@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fakes.scripted import K_TIP, StubPerception, make_episode, run_from_vision_estimate
 
-from rotipbot.control.episode import Strategy
+from rotipbot.control.episode import CONTACT_AREA_PX, Strategy
 from rotipbot.geometry import se3
 
 
@@ -116,6 +116,34 @@ def test_a_one_frame_blob_before_contact_is_not_taken_for_a_touch(model):
     assert out["aborted"] is None, out
     first = next(e for e in ep.log.events if e["what"] == "contact")
     assert first["iteration"] == 0 and sorted(first["tips"]) == ["active", "passive"]
+
+
+def test_the_arm_stands_still_while_the_next_frame_confirms_a_touch(model):
+    """Waiting for the second frame must not press on: the tips stop where contact first
+    showed (at the creep's 10 mm/s a frame more of motion is 0.3 mm deeper into the stack)."""
+    world, ep = make_episode(model, target=1)
+    seen: list[float] = []
+    stopped: list[float] = []
+
+    class Watch(StubPerception):
+        def contact(self, frame):
+            mask = super().contact(frame)
+            if not seen and mask.sum() >= CONTACT_AREA_PX:
+                seen.append(world.penetration("passive"))
+            return mask
+
+    servo_to = ep.servo_to
+
+    def watched(phase, T_ref):
+        tips = servo_to(phase, T_ref)
+        stopped.append(world.penetration("passive"))
+        return tips
+
+    ep.perception = Watch(ep.perception.sensors)
+    ep.servo_to = watched
+    out = run_from_vision_estimate(world, ep)
+    assert out["aborted"] is None, out
+    assert seen[0] > 0 and stopped[0] == pytest.approx(seen[0], abs=2e-5)
 
 
 def test_a_touch_that_vanishes_for_good_ends_the_adjustment_by_name(model):

@@ -269,7 +269,8 @@ class Episode:
     def servo_to(self, phase: str, T_ref: NDArray[np.float64]) -> list[str]:
         """PD on e_T while ||e_T[0:3]|| > EPSILON, then feed-forward along the approach axis,
         until a tip touches in two successive frames (a single frame's blob can be sensor
-        noise); returns the touching tips."""
+        noise); returns the touching tips. The arm stands still while the next frame decides,
+        so that confirming a touch does not press further into the stack."""
         t_end = self.t + self.s.phase_timeout_s
         prev = None
         first_seen: dict[str, float] = {}  # tip -> timestamp of the first frame that showed contact
@@ -282,9 +283,13 @@ class Episode:
             frames = self.readings(phase)
             touching = self.touching(frames)
             first_seen = {n: first_seen.get(n, frames[n].timestamp) for n in touching}
-            if any(frames[n].timestamp > t0 for n, t0 in first_seen.items()):
+            if first_seen:
                 self.rig.arm.send_twist(np.zeros(6))
-                return touching
+                if any(frames[n].timestamp > t0 for n, t0 in first_seen.items()):
+                    return touching
+                self.sleep(phase)
+                prev = None  # the derivative restarts from rest
+                continue
             R = T[:3, :3]
             e_body = se3.pose_error(
                 T, T_ref

@@ -37,7 +37,7 @@ BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"
 
 # Part of every stored result's key: bump it when a change alters what an episode does, so
 # that a resumed bench never mixes results of the old code with the new.
-RESULTS_VERSION = 8  # 8: a touch counts once two successive tactile frames show it
+RESULTS_VERSION = 9  # 9: the arm stands still while a second tactile frame confirms a touch
 # The same for episodes on learned perception only: bump it when the code between the models
 # and the strategy (the segmenter's post-processing, the counter for detectors that lose
 # edges) changes what they do; oracle episodes keep their keys.
