@@ -22,9 +22,13 @@ PACKAGES = (
 )
 
 
-def _commit() -> str | None:
-    """The git commit of the checkout this package runs from, with '+dirty' for local changes."""
-    root = Path(__file__).resolve().parents[3]
+CODE_PATHS = ("src", "pyproject.toml", "requirements.lock")  # what a result depends on; docs and tests do not
+
+
+def commit(root: Path | None = None) -> str | None:
+    """The git commit of the checkout this package runs from (or ``root``), with '+dirty'
+    when its code differs from that commit: a README edited during a bench leaves it clean."""
+    root = Path(__file__).resolve().parents[3] if root is None else root
     if not (root / ".git").exists():
         return None
     try:
@@ -36,7 +40,7 @@ def _commit() -> str | None:
             check=True,
         ).stdout.strip()
         dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS],
             capture_output=True,
             text=True,
             timeout=5,
@@ -57,7 +61,7 @@ def _static() -> dict[str, Any]:
             versions[p] = None
     return {
         "versions": versions,
-        "commit": _commit(),
+        "commit": commit(),
         "python": platform.python_version(),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()}",
     }

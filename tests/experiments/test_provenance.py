@@ -1,0 +1,37 @@
+"""The code version a result records: dirty only when the code it ran differs from the commit."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import pytest
+
+from rotipbot.experiments.provenance import commit
+
+pytestmark = pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+
+
+def _git(root, *args):
+    subprocess.run(["git", "-C", str(root), *args], check=True, capture_output=True)
+
+
+def test_edited_docs_leave_the_commit_clean_and_edited_code_does_not(tmp_path):
+    (tmp_path / "src").mkdir()
+    (tmp_path / "src" / "mod.py").write_text("x = 1\n")
+    (tmp_path / "README.md").write_text("numbers\n")
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "add", "-A")
+    _git(tmp_path, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "first")
+    sha = subprocess.run(
+        ["git", "-C", str(tmp_path), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    ).stdout.strip()
+    assert commit(tmp_path) == sha
+    (tmp_path / "README.md").write_text("new numbers\n")
+    assert commit(tmp_path) == sha
+    (tmp_path / "src" / "mod.py").write_text("x = 2\n")
+    assert commit(tmp_path) == sha + "+dirty"
+
+
+def test_no_checkout_no_commit(tmp_path):
+    assert commit(tmp_path) is None
