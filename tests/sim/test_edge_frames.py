@@ -5,9 +5,10 @@ from rotipbot.sim.edge_frames import SimEdgeSetConfig, write_sim_edge_set
 
 
 @pytest.mark.slow
-def test_simulated_feeding_frames_are_labelled_from_the_sheet_ids(tmp_path):
+def test_simulated_feeding_frames_are_labelled_from_the_sheet_ids(tmp_path, monkeypatch):
     """Each recorded frame is a detector window whose labels are the boxes of the sheets the
-    simulator puts under the active tip; feeding a sheet past the tip must label its edge."""
+    simulator puts under the active tip; feeding a sheet past the tip must label its edge.
+    A second call keeps the written episode instead of simulating it again."""
     cfg = SimEdgeSetConfig(
         materials=("printer",), episodes=1, speeds_deg_s=(90.0,), n_sheets=3, target=2, every=3
     )
@@ -20,6 +21,10 @@ def test_simulated_feeding_frames_are_labelled_from_the_sheet_ids(tmp_path):
     rows = np.array([[float(v) for v in line.split()] for p in labels for line in p.read_text().splitlines()])
     assert len(rows) >= 2, "the fed sheets' edges are labelled"
     assert set(rows[:, 0]) <= {0.0, 1.0} and np.all((rows[:, 1:] >= 0) & (rows[:, 1:] <= 1))
+    from rotipbot.sim import edge_frames
+
+    monkeypatch.setattr(edge_frames, "run_sim_episode", lambda *a, **k: pytest.fail("simulated again"))
+    assert write_sim_edge_set(tmp_path, cfg)["counts"] == man["counts"]
 
 
 @pytest.mark.slow
@@ -56,3 +61,11 @@ def test_feeding_set_labels_contact_and_sheet_ends_and_resumes(tmp_path, monkeyp
 
     monkeypatch.setattr(edge_frames, "run_sim_episode", no_simulation)
     assert write_feeding_set(tmp_path, cfg)["counts"] == man["counts"]
+
+
+def test_a_simulated_edge_set_that_cannot_run_is_refused_before_any_episode():
+    from rotipbot.exceptions import InvalidInputError
+
+    for bad in (dict(n_sheets=4, target=5), dict(episodes=0), dict(every=0), dict(val_fraction=1.0)):
+        with pytest.raises(InvalidInputError):
+            SimEdgeSetConfig(**bad)

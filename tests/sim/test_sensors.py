@@ -126,3 +126,22 @@ def test_a_tip_feels_only_the_sheets_it_can_touch(make_rig):
     # one sheet's thickness where a sheet ends on another (9 in 10 of the steps; the rest are
     # where a fed sheet's end meets the next on a bend, which its own slope distorts)
     assert len(steps) > 100 and np.percentile(steps, 10) > 0.6 * h
+
+
+def test_a_spinning_tips_frame_integrates_its_exposure(make_rig):
+    """While the active tip rolls at 90 deg/s, each frame carries the indentation at two
+    earlier instants of its 1/30 s exposure (the tip turned in between, so they differ
+    from the frame's own); a still tip's frame has none, and its image is the still render."""
+    from rotipbot.sim.scenarios import PressRoll, press, roll
+
+    rig = make_rig(n_sheets=3, material="printer")
+    press(rig, PressRoll())
+    sensor = rig.tactile["active"]
+    still = sensor.truth(sensor.read())
+    assert still.exposure == ()
+    frames = []
+    roll(rig, PressRoll(roll_time=0.3), on_step=lambda r: frames.append(sensor.read()))
+    truth = sensor.truth(frames[-1])
+    assert len(truth.exposure) == sensor.EXPOSURE_SAMPLES - 1
+    for d in truth.exposure:
+        assert d.shape == truth.depth.shape and np.abs(d - truth.depth).max() > 1e-5

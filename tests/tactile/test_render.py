@@ -94,6 +94,27 @@ def test_fast_spin_blurs(model, renderer):
     assert sharp(fast) < 0.7 * sharp(still)  # 12 deg of turn during the exposure smear the rim
 
 
+def test_an_exposure_smears_what_moves_in_the_cameras_frame_and_keeps_what_rolls_with_the_membrane(model):
+    """A sheet's end pressed 60 deg off the spin axis, seen at three instants of one
+    exposure: a stack standing still while the tip turns 6 deg (180 deg/s) sweeps through
+    the camera's frame and blurs; a sheet rolling with the membrane is at the same pixels
+    at every instant, so its frame is the still one. The contact is the frame's own."""
+    quiet = TactileRenderer(model, replace(load_optics("rotip_default"), noise_std=0.0))
+    stack = scenes.sheet_stack([(0.0, 0.0)], 1e-4)
+    n = tilted(60)
+    now = scenes.press(model, n, 0.002, stack)
+    ys, xs = np.nonzero(now.depth > 0)
+    win = np.s_[ys.min() : ys.max(), xs.min() : xs.max()]
+    still = quiet.render(now.depth)
+    swept = [scenes.press(model, n, 0.002, stack, spin=-math.radians(a)).depth for a in (3.0, 6.0)]
+    smeared = quiet.render(now.depth, during=swept)
+    rolled = quiet.render(now.depth, during=[now.depth, now.depth])
+    sharp = lambda f: np.percentile(np.hypot(*np.gradient(f.image[win].mean(axis=2))), 99)
+    assert np.abs(rolled.image.astype(float) - still.image).max() <= 1.0  # rounding only
+    assert sharp(smeared) < 0.9 * sharp(still)
+    assert (smeared.mask == still.mask).all()
+
+
 def test_two_sensors_render_differently(model, rng):
     other = load_calibration("rotip_b")
     a = TactileRenderer(model, load_optics("rotip_default"))

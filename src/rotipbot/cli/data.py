@@ -95,9 +95,13 @@ def data_edges(
             help="Also record the active tip in this many simulated feedings per material and speed (sim_* frames)."
         ),
     ] = 0,
+    sim_sheets: Annotated[int, typer.Option(help="Sheets on the stand in each simulated feeding.")] = 6,
+    sim_target: Annotated[int, typer.Option(help="Sheets each simulated feeding counts.")] = 4,
+    workers: Annotated[int, typer.Option(help="Simulated feedings run in parallel.")] = 1,
     seed: int = 0,
 ) -> None:
-    """Sheet edge/corner frames during feeding with YOLO labels (printer, coated, plastic; 1x-3x speed)."""
+    """Sheet edge/corner frames during feeding with YOLO labels (printer, coated, plastic; 1x-3x speed);
+    the simulated feedings resume."""
     from rotipbot.tactile.datasets import EdgeSetConfig, write_edge_set
     from rotipbot.tactile.optics import load_optics
 
@@ -113,12 +117,8 @@ def data_edges(
     if sim_episodes:
         from rotipbot.sim.edge_frames import SimEdgeSetConfig, write_sim_edge_set
 
-        manifest = _run(
-            write_sim_edge_set,
-            out,
-            SimEdgeSetConfig(episodes=sim_episodes, seed=seed),
-            progress=_progress("simulated feedings"),
-        )
+        cfg = _run(SimEdgeSetConfig, episodes=sim_episodes, n_sheets=sim_sheets, target=sim_target, seed=seed)
+        manifest = _run(write_sim_edge_set, out, cfg, workers, progress=_progress("simulated feedings"))
     console.print(
         f"wrote {manifest['counts']['train']} training and {manifest['counts']['val']} validation frames to {out} (YOLO layout, data.yaml)"
     )

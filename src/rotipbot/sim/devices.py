@@ -41,7 +41,7 @@ from rotipbot.sim.cell import (
     _width_of_q,
 )
 from rotipbot.tactile.optics import load_optics
-from rotipbot.tactile.render import TactileRenderer
+from rotipbot.tactile.render import BLUR_MIN_RAD, TactileRenderer
 
 
 class SimClock(Clock):
@@ -389,6 +389,7 @@ class TactileTruth:
     object_id: NDArray[np.int16]
     stride: int
     force_E: NDArray[np.float64]
+    exposure: tuple[NDArray[np.float32], ...] = ()  # the indentation earlier in the frame's exposure
 
 
 SMOOTHING_PASSES = 3  # corner-cutting passes: 8 points per 6 mm segment
@@ -410,7 +411,9 @@ def smooth_polyline(poly: NDArray[np.float64], passes: int = SMOOTHING_PASSES) -
 
 class SimTactileSensor(_SimDevice, TactileSensor):
     """One RoTip: its camera image, rendered from the sheets' geometry at 30 Hz of simulated
-    time, with the rotational blur of the tip's actual spin rate.
+    time. While the tip spins, the exposure integrates the scene at several instants of the
+    simulation, so the stack's contact smears round the tip's axis as it sweeps through the
+    camera's frame, while a sheet that rolls with the membrane stays sharp.
 
     The indentation is measured against the *undeformed* membrane (the tip pose with the
     compliance joint's deflection taken out: the tip's rigid capsule barely penetrates), on
@@ -421,6 +424,7 @@ class SimTactileSensor(_SimDevice, TactileSensor):
 
     RATE = 30.0  # Hz
     KEEP = 4  # frames whose truth stays reachable
+    EXPOSURE_SAMPLES = 3  # instants one frame of a spinning tip integrates (the exposure is 1 / RATE)
 
     def __init__(
         self,
@@ -445,6 +449,9 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         self._roll_q = m.jnt_qposadr[cell.roll_joint[finger]]
         self._roll_v = m.jnt_dofadr[cell.roll_joint[finger]]
         self._tick = -1
+        self._slot = -1
+        self._exposure: list[tuple[float, NDArray[np.float32]]] = []  # (time, indentation) while spinning
+        cell.add_hook(self._expose)
         self._recent: list[tuple[TactileFrame, TactileTruth]] = []
         self.listeners: list[
             Callable[[TactileFrame, TactileTruth], None]
@@ -494,6 +501,21 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         omap[self._valid] = ids
         return dmap, omap
 
+    def _expose(self, cell: SimCell) -> None:
+        """Before each physics step: at EXPOSURE_SAMPLES instants per frame, while the tip
+        turns fast enough to blur, what the membrane touches then."""
+        slot = math.floor(cell.time * self.RATE * self.EXPOSURE_SAMPLES + 1e-9)
+        if slot == self._slot:
+            return
+        self._slot = slot
+        if abs(float(cell.data.qvel[self._roll_v])) / self.RATE < BLUR_MIN_RAD:
+            self._exposure.clear()
+            return
+        self._exposure = [
+            *self._exposure[-(self.EXPOSURE_SAMPLES - 1) :],
+            (cell.time, self.indentation(self._undeformed_pose())[0]),
+        ]
+
     def read(self) -> TactileFrame:
         self._require_connected()
         cell = self.cell
@@ -503,8 +525,10 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         self._tick = tick
         T = self._undeformed_pose()
         depth, ids = self.indentation(T)
-        spin_rate = float(cell.data.qvel[self._roll_v])
-        image = self.renderer.render(depth, spin_rate=spin_rate, exposure=1.0 / self.RATE, rng=self.rng).image
+        earlier = tuple(d for t, d in self._exposure if cell.time - 1.0 / self.RATE < t < cell.time)[
+            -(self.EXPOSURE_SAMPLES - 1) :
+        ]
+        image = self.renderer.render(depth, during=earlier, rng=self.rng).image
         T_E_C = se3.inverse(cell.ee_pose()) @ T @ se3.make(p=-cell.sensor_model.membrane.centre)
         frame = TactileFrame(
             image=image,
@@ -514,7 +538,7 @@ class SimTactileSensor(_SimDevice, TactileSensor):
             reference=self.reference,
         )
         truth = TactileTruth(
-            depth, ids, self.stride, cell.ee_pose()[:3, :3].T @ cell.tip_contact_force(self.finger)
+            depth, ids, self.stride, cell.ee_pose()[:3, :3].T @ cell.tip_contact_force(self.finger), earlier
         )
         self._recent = [*self._recent[-(self.KEEP - 1) :], (frame, truth)]
         for fn in self.listeners:

@@ -11,6 +11,7 @@ truth behind each frame, and written into the same YOLO dataset.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -45,64 +46,92 @@ class SimEdgeSetConfig:
     val_fraction: float = 0.25
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        if min(self.episodes, self.every) < 1 or not 1 <= self.target <= self.n_sheets:
+            raise InvalidInputError(
+                f"episodes and every must be >= 1 and 1 <= target <= n_sheets, got {self.episodes}, "
+                f"{self.every}, {self.target}, {self.n_sheets}"
+            )
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise InvalidInputError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+
+
+def _map_episodes(
+    fn: Callable[[Path, Any, int, Any], dict[str, Any]],
+    out: Path,
+    cfg: Any,
+    jobs: list[Any],
+    workers: int,
+    progress: Progress,
+) -> list[dict[str, Any]]:
+    """``fn(out, cfg, j, job)`` for every job, in a process pool when ``workers`` > 1."""
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as pool:
+            futures = [pool.submit(fn, out, cfg, j, job) for j, job in enumerate(jobs)]
+            return [f.result() for f in progress(futures)]
+    return [fn(out, cfg, j, job) for j, job in progress(list(enumerate(jobs)))]
+
+
+def _edge_episode(out: Path, cfg: SimEdgeSetConfig, j: int, job: tuple[str, float, int]) -> dict[str, Any]:
+    material, speed, q = job
+    name = f"sim_{material}_{int(speed)}_{q:03d}"
+    done = out / "episodes" / f"{name}.json"
+    if done.is_file():  # resumed: this episode's windows are written
+        return json.loads(done.read_text())
+    split = "val" if q < int(round(cfg.episodes * cfg.val_fraction)) else "train"
+    rng = np.random.default_rng([cfg.seed, j])
+    touching = written = 0
+
+    def record(frame: TactileFrame, truth: TactileTruth) -> None:  # runs inside this episode only
+        nonlocal touching, written
+        if not (truth.depth > 1e-5).any():
+            return
+        touching += 1
+        if touching % cfg.every:
+            return
+        h, w = frame.image.shape[:2]
+        mask = cv2.resize(
+            (truth.depth > 1e-5).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST
+        ).astype(bool)
+        boxes = sheet_boxes(cv2.resize(truth.object_id, (w, h), interpolation=cv2.INTER_NEAREST), mask)
+        write_window(
+            out, split, f"{name}_{touching:04d}", frame.image, boxes, mask, rng, cfg.centre_jitter_px
+        )
+        written += 1
+
+    # the oracle runs these episodes: the frames are the sensor's whatever perception counts
+    ep_cfg = EpisodeConfig(
+        material=material,
+        n_sheets=cfg.n_sheets,
+        target=cfg.target,
+        strategy=Strategy(roll_speed_deg_s=speed),
+        perception="oracle",
+        seed=cfg.seed * 1000 + j,
+    )
+    res = run_sim_episode(ep_cfg, on_active_tactile=record)
+    info = {
+        "material": material,
+        "speed_deg_s": speed,
+        "seed": ep_cfg.seed,
+        "split": split,
+        "windows": written,
+        "counted": res["counted"],
+        "aborted": res["aborted"],
+    }
+    write_json(done, info)
+    return info
+
 
 def write_sim_edge_set(
-    out: Path, cfg: SimEdgeSetConfig = SimEdgeSetConfig(), progress: Progress = lambda x: x
+    out: Path, cfg: SimEdgeSetConfig = SimEdgeSetConfig(), workers: int = 1, progress: Progress = lambda x: x
 ) -> dict[str, Any]:
-    """Adds ``sim_*`` frames to the YOLO dataset in ``out`` (split by episode)."""
-    rng = np.random.default_rng(cfg.seed)
+    """Adds ``sim_*`` frames to the YOLO dataset in ``out`` (split by episode). Resumes:
+    episodes already written are kept."""
     jobs = [(m, s, q) for m in cfg.materials for s in cfg.speeds_deg_s for q in range(cfg.episodes)]
-    counts = {"train": 0, "val": 0}
-    outcomes = []
-    for j, (material, speed, q) in enumerate(progress(jobs)):
-        split = "val" if q < int(round(cfg.episodes * cfg.val_fraction)) else "train"
-        touching = 0
-
-        def record(
-            frame: TactileFrame, truth: TactileTruth
-        ) -> None:  # runs inside this iteration's episode only
-            nonlocal touching
-            if not (truth.depth > 1e-5).any():
-                return
-            touching += 1
-            if touching % cfg.every:
-                return
-            h, w = frame.image.shape[:2]
-            mask = cv2.resize(
-                (truth.depth > 1e-5).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST
-            ).astype(bool)
-            boxes = sheet_boxes(cv2.resize(truth.object_id, (w, h), interpolation=cv2.INTER_NEAREST), mask)
-            write_window(
-                out,
-                split,
-                f"sim_{material}_{int(speed)}_{q:03d}_{touching:04d}",
-                frame.image,
-                boxes,
-                mask,
-                rng,
-                cfg.centre_jitter_px,
-            )
-            counts[split] += 1
-
-        # the oracle runs these episodes: the frames are the sensor's whatever perception counts
-        ep_cfg = EpisodeConfig(
-            material=material,
-            n_sheets=cfg.n_sheets,
-            target=cfg.target,
-            strategy=Strategy(roll_speed_deg_s=speed),
-            perception="oracle",
-            seed=cfg.seed * 1000 + j,
-        )
-        res = run_sim_episode(ep_cfg, on_active_tactile=record)
-        outcomes.append(
-            {
-                "material": material,
-                "speed_deg_s": speed,
-                "seed": ep_cfg.seed,
-                "counted": res["counted"],
-                "aborted": res["aborted"],
-            }
-        )
+    outcomes = _map_episodes(_edge_episode, out, cfg, jobs, workers, progress)
+    counts = {s: sum(e["windows"] for e in outcomes if e["split"] == s) for s in ("train", "val")}
     return write_edge_manifest(
         out, {"source": "sim", "counts": counts, "config": asdict(cfg), "episodes": outcomes}
     )
@@ -144,14 +173,11 @@ def _feeding_episode(
         return json.loads(done.read_text())
     split = "val" if j % cfg.val_every == cfg.val_every - 1 else "train"
     rng = np.random.default_rng([cfg.seed, j])
-    recorded: list[tuple[NDArray[np.float32], NDArray[np.int16], float]] = []
-    last: list[tuple[float, float]] = []
+    recorded: list[tuple[NDArray[np.float32], NDArray[np.int16], tuple[NDArray[np.float32], ...]]] = []
 
     def record(frame: TactileFrame, truth: TactileTruth) -> None:
-        rate = (frame.spin - last[0][1]) / (frame.timestamp - last[0][0]) if last else 0.0
-        last[:] = [(frame.timestamp, frame.spin)]
         if (truth.depth > 1e-5).any():
-            recorded.append((truth.depth, truth.object_id, rate))
+            recorded.append((truth.depth, truth.object_id, truth.exposure))
 
     ep_cfg = EpisodeConfig(
         material=material,
@@ -180,8 +206,8 @@ def _feeding_episode(
         look = (
             None if li == 0 or cfg.randomisation is None else Appearance.draw((h, w), rng, cfg.randomisation)
         )
-        for f, (depth, ids, rate) in enumerate(kept):
-            frame = renderer.render(depth, spin_rate=rate, rng=rng)
+        for f, (depth, ids, exposure) in enumerate(kept):
+            frame = renderer.render(depth, rng=rng, during=exposure)
             edges = edge_map(cv2.resize(ids, (w, h), interpolation=cv2.INTER_NEAREST), frame.mask)
             image, ref = frame.image, reference
             if look is not None:
@@ -215,14 +241,7 @@ def write_feeding_set(
         for t in cfg.tilts_deg
         for q in range(cfg.episodes)
     ]
-    if workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(workers) as pool:
-            futures = [pool.submit(_feeding_episode, out, cfg, j, job) for j, job in enumerate(jobs)]
-            episodes = [f.result() for f in progress(futures)]
-    else:
-        episodes = [_feeding_episode(out, cfg, j, job) for j, job in progress(list(enumerate(jobs)))]
+    episodes = _map_episodes(_feeding_episode, out, cfg, jobs, workers, progress)
     counts = {s: sum(e["samples"] for e in episodes if e["split"] == s) for s in ("train", "val")}
     manifest = {
         "kind": "segmentation",

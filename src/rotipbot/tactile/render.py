@@ -12,7 +12,7 @@ only on the sensor is computed once, so a frame costs a few array passes.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -62,6 +62,7 @@ class RenderedFrame:
     boxes: tuple[Box, ...]
 
 
+BLUR_MIN_RAD = math.radians(0.5)  # rotation within one exposure below which a frame is still
 BOX_PAD = 4  # px around an edge's pixels, so thin edges make boxes a detector can learn
 
 
@@ -184,13 +185,22 @@ class TactileRenderer:
         spin_rate: float = 0.0,
         exposure: float = 1.0 / 30.0,
         rng: np.random.Generator | None = None,
+        during: Sequence[NDArray[np.floating]] = (),
     ) -> RenderedFrame:
-        """Tactile image of an indentation map (full resolution or a coarser grid of the same aspect)."""
+        """Tactile image of an indentation map (full resolution or a coarser grid of the same aspect).
+
+        Motion blur comes one of two ways. ``during``: the indentation at earlier instants of
+        the same exposure; the camera integrates their light, so what moved in the camera's
+        frame blurs and what moved with the membrane (a sheet rolling with it) stays sharp.
+        ``spin_rate`` (rad/s) alone: the whole scene is taken to stand still while the tip
+        spins, so the image rotates about the tip's axis during the exposure."""
         img, mask = self.radiance(depth)
+        if during:
+            img = (img + sum(self.radiance(d)[0] for d in during)) / (1 + len(during))
         h, w = self.model.image_shape
         o = self.optics
         blur = abs(spin_rate) * exposure
-        if blur > math.radians(0.5):
+        if blur > BLUR_MIN_RAD:
             delta = img - self.background
             acc = np.zeros_like(delta)
             k = max(3, int(math.degrees(blur)))
