@@ -107,6 +107,32 @@ def test_a_flicker_that_never_travelled_does_not_coast_into_a_count(travel, expe
     assert counter.count == expected
 
 
+@pytest.mark.parametrize("min_run, expected", [(30.0, 1), (-np.inf, 2)])
+def test_an_edge_that_pops_up_next_to_the_line_is_not_a_sheet(rng, min_run, expected):
+    """One sheet end rolls in from the back of the contact and is counted; 20 frames later
+    a spurious edge appears 10 px before the line and moves on past it (a fragment of the
+    wrapped sheet's shading): it started too close to the line to be a sheet rolled in."""
+    counter = EdgeCounter(step=6.0, min_run=min_run)
+    for centres in synthetic_tracks(1, rng, drop=0.1):
+        counter.update(centres)
+    for f in range(8):
+        counter.update([[319.5 - 10.0 + 6.0 * f, 300.0]])
+    assert counter.count == expected
+
+
+def test_a_flicker_seen_once_is_forgotten_sooner_than_an_edge_seen_twice():
+    """Tracks seen once die after ``tentative_missed`` frames: a flicker that waited
+    ``max_missed`` frames could take over the detections of an edge arriving later."""
+    counter = EdgeCounter(step=6.0, max_missed=20, tentative_missed=2)
+    counter.update([[319.5 - 100.0, 100.0], [319.5 - 100.0, 400.0]])
+    counter.update([[319.5 - 94.0, 100.0]])  # the first is seen again, the second was a flicker
+    lives = []
+    for _ in range(25):
+        counter.update([])
+        lives.append(len(counter.tracks))
+    assert lives[:2] == [2, 1] and lives[19] == 1 and lives[20] == 0
+
+
 def test_along_feed_measures_membrane_points_from_the_tip_axis(offset_model):
     """The one pixel -> feed mapping, against the sensor model: membrane points at known
     distances along a feed direction from the axis, projected to pixels, come back."""

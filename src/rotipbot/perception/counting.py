@@ -51,6 +51,8 @@ class EdgeCounter:
     refind: bool = True  # a lost track may be found again ahead (for detectors with blind zones)
     coast_hits: int = 0  # a track seen this often counts when it rolls past the line unseen (0: never)
     coast_travel: float = 0.0  # ... if it was also seen to travel this far (a flicker near the line does not)
+    min_run: float = -np.inf  # a counted edge was first seen at least this far before the line
+    tentative_missed: int | None = None  # frames a track seen only once survives (None: max_missed)
     count: int = 0
     frame: int = -1
     tracks: list[_Track] = field(default_factory=list)
@@ -118,6 +120,8 @@ class EdgeCounter:
                 and t.start_progress < self.threshold <= self._progress(t.centre) + t.velocity * gap
             ):
                 t.held = True
+                if t.start_progress > self.threshold - self.min_run:
+                    continue  # it popped up next to the line: edges roll in from the back of the contact
                 # a fragment of an edge held now or a few frames ago (its boxes split) is not a new sheet
                 self.count += not any(
                     u.held
@@ -126,7 +130,10 @@ class EdgeCounter:
                     and abs(self._progress(u.centre) - self._progress(t.centre)) < self.same_edge
                     for u in self.tracks
                 )
-        self.tracks = [t for t in self.tracks if self.frame - t.last_frame <= self.max_missed]
+        once = self.max_missed if self.tentative_missed is None else self.tentative_missed
+        self.tracks = [
+            t for t in self.tracks if self.frame - t.last_frame <= (self.max_missed if t.hits > 1 else once)
+        ]
         return self.count
 
     def _reachable(self, t: _Track, c: NDArray[np.float64], predicted: NDArray[np.float64]) -> bool:
@@ -181,7 +188,11 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     (``refind``) tends to lose them for good over the last millimetres before the line,
     where the tip presses hardest: there an edge seen twice and seen to travel 1 mm (a
     flicker near the line does not) is carried on at its own speed for up to 20 frames and
-    counts when it rolls past the line unseen."""
+    counts when it rolls past the line unseen. Such a detector also flickers: a track seen
+    once lives only two frames, so that a flicker ahead of an edge does not take over the
+    edge's detections when it arrives, and only a track first seen 3 mm or more before the
+    line counts (sheet ends roll in from the back of the contact, 5-8 mm before it; the
+    rest are flickers and fragments next to the line)."""
     return EdgeCounter(
         direction=(1.0, 0.0),
         origin=(0.0, 0.0),
@@ -195,6 +206,8 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         refind=refind,
         coast_hits=2 if refind else 0,
         coast_travel=0.001,
+        min_run=0.003 if refind else -np.inf,
+        tentative_missed=2 if refind else None,
     )
 
 
