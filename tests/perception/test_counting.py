@@ -87,6 +87,16 @@ def test_edges_seen_before_the_line_and_lost_beyond_it_count_when_they_coast_pas
     assert counter.count == expected
 
 
+@pytest.mark.parametrize("margin, frame", [(0.0, 10), (12.0, 12)])
+def test_an_edge_lost_before_the_line_counts_once_carried_the_margin_past_it(margin, frame):
+    """Seen from 60 px before the line to 30 px before it at 6 px per frame, then lost:
+    it is carried on at its speed and counts when the carried position is ``margin``
+    past the line (at 0 px on frame 10, at 12 px on frame 12)."""
+    counter = EdgeCounter(step=6.0, max_missed=20, coast_hits=2, coast_margin=margin)
+    counts = [counter.update([[319.5 - 60.0 + 6.0 * f, 239.5]] if f <= 5 else []) for f in range(20)]
+    assert counts.index(1) == frame and counts[-1] == 1
+
+
 def test_a_detection_seen_once_and_lost_does_not_coast_into_a_count():
     counter = EdgeCounter(step=6.0, max_missed=20, coast_hits=2)
     counter.update([[319.5 - 10.0, 239.5]])  # one false detection just before the line

@@ -51,6 +51,7 @@ class EdgeCounter:
     refind: bool = True  # a lost track may be found again ahead (for detectors with blind zones)
     coast_hits: int = 0  # a track seen this often counts when it rolls past the line unseen (0: never)
     coast_travel: float = 0.0  # ... if it was also seen to travel this far (a flicker near the line does not)
+    coast_margin: float = 0.0  # ... once carried this far past the line (edges slow down unseen)
     min_run: float = -np.inf  # a counted edge was first seen at least this far before the line
     tentative_missed: int | None = None  # frames a track seen only once survives (None: max_missed)
     count: int = 0
@@ -117,7 +118,9 @@ class EdgeCounter:
             if (
                 not t.held
                 and seen
-                and t.start_progress < self.threshold <= self._progress(t.centre) + t.velocity * gap
+                and t.start_progress
+                < self.threshold
+                <= self._progress(t.centre) + t.velocity * gap - (self.coast_margin if gap else 0.0)
             ):
                 t.held = True
                 if t.start_progress > self.threshold - self.min_run:
@@ -188,11 +191,14 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     (``refind``) tends to lose them for good over the last millimetres before the line,
     where the tip presses hardest: there an edge seen twice and seen to travel 1 mm (a
     flicker near the line does not) is carried on at its own speed for up to 20 frames and
-    counts when it rolls past the line unseen. Such a detector also flickers: a track seen
-    once lives only two frames, so that a flicker ahead of an edge does not take over the
-    edge's detections when it arrives, and only a track first seen 3 mm or more before the
-    line counts (sheet ends roll in from the back of the contact, 5-8 mm before it; the
-    rest are flickers and fragments next to the line)."""
+    counts when it is 2 mm past the line unseen (fed edges slow down, and one counted as
+    soon as its carried position reaches the line is counted before its sheet is in).
+    Such a detector also flickers: a track seen once lives only two frames, so that a
+    flicker ahead of an edge does not take over the edge's detections when it arrives,
+    and only a track first seen 3 mm or more before the line counts (sheet ends roll in
+    from the back of the contact, 5-8 mm before it; the rest are flickers and fragments
+    next to the line). Each rule was chosen on recorded feedings (``bench perception``
+    measures them in the loop)."""
     return EdgeCounter(
         direction=(1.0, 0.0),
         origin=(0.0, 0.0),
@@ -206,6 +212,7 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         refind=refind,
         coast_hits=2 if refind else 0,
         coast_travel=0.001,
+        coast_margin=0.002,
         min_run=0.003 if refind else -np.inf,
         tentative_missed=2 if refind else None,
     )
