@@ -143,3 +143,23 @@ def test_an_unwritable_output_folder_is_refused_before_any_work(tmp_path):
     (tmp_path / "file").write_text("")
     r = runner.invoke(app, ["bench", "plane", "--out", str(tmp_path / "file" / "sub")])
     assert r.exit_code == 2 and "cannot write into" in r.output
+
+
+def test_count_replay_scores_stored_feedings_without_simulating_them(tmp_path):
+    """One stored feeding of two sheets, whose ends roll past the axis at frames 10 and 40:
+    both perceptions stop on the right sheet at both targets."""
+    frames = []
+    for f in range(80):
+        ends = [-0.006 + (f - s) * 0.0006 for s in (0, 30) if f >= s]
+        frames.append({"t": f / 30, "fed": sum(x > 0 for x in ends), "oracle": ends, "learned": ends})
+    record = {"material": "printer", "seed": 1, "config": {"target": 2}, "step_m": 0.0006, "frames": frames}
+    (tmp_path / "feedings").mkdir()
+    (tmp_path / "feedings" / "printer_001.json").write_text(json.dumps(record))
+    args = ["bench", "count-replay", "--out", str(tmp_path), "--materials", "printer", "--seeds", "1"]
+    r = runner.invoke(app, [*args, "--target", "2", "--n-sheets", "3"])
+    assert r.exit_code == 0, r.output
+    result = json.loads((tmp_path / "count-replay.json").read_text())
+    assert result["materials"]["printer"]["learned"] == {"exact": 2, "targets": 2, "share": 1.0}
+    assert (tmp_path / "count-replay.png").is_file()
+    r = runner.invoke(app, ["bench", "count-replay", "--out", str(tmp_path), "--seeds", "one"])
+    assert r.exit_code == 2 and "--seeds" in r.output

@@ -11,6 +11,7 @@ from fakes.scripted import K_TIP, StubPerception, make_episode, run_from_vision_
 
 from rotipbot.control.episode import CONTACT_AREA_PX, Strategy
 from rotipbot.geometry import se3
+from rotipbot.perception.counting import feed_counter
 
 
 def test_the_episode_runs_on_fake_devices_and_stops_at_the_count(model):
@@ -36,6 +37,12 @@ def test_the_episode_runs_on_fake_devices_and_stops_at_the_count(model):
     speed = math.radians(90) * model.membrane.radius
     assert ep.log.count_at[0] == pytest.approx(0.0045 / speed, abs=2 / 30)
     assert np.diff(ep.log.count_at) == pytest.approx([world.feed_every] * 2, abs=2 / 30)
+    # every feed frame is logged with what the counter got: replayed, it gives the same counts
+    frames = ep.log.feed_frames
+    assert np.all(np.diff([f.timestamp for f in frames]) > 0) and frames[-1].count == 3
+    assert all(np.linalg.norm(f.feed_dir_C) == pytest.approx(1.0) for f in frames)
+    again = feed_counter(ep.counter.step, refind=ep.perception.loses_edges)
+    assert [again.update([(x, 0.0) for x in f.edges]) for f in frames] == [f.count for f in frames]
 
 
 def test_pressing_goes_on_until_the_lighter_tip_carries_the_normal_force(model):

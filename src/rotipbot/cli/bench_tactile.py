@@ -412,3 +412,50 @@ def bench_counting(
         )
     console.print(table)
     console.print(f"wrote {json_path} and {png_path}")
+
+
+@bench.command("count-replay")
+def bench_count_replay(
+    out: OutDir = Path("results/count-replay"),
+    materials: Annotated[str, typer.Option(help="Comma-separated materials.")] = "printer,coated,plastic",
+    seeds: Annotated[str, typer.Option(help="Comma-separated episode seeds, one feeding each.")] = "1,2",
+    n_sheets: Annotated[int, typer.Option(help="Sheets in the stack.")] = 15,
+    target: Annotated[int, typer.Option(help="Sheets the oracle-steered episode feeds.")] = 10,
+    workers: Annotated[int, typer.Option("--workers", "-j", help="Feedings recorded in parallel.")] = 2,
+) -> None:
+    """The tactile counter on recorded feedings, at every target up to TARGET: the oracle
+    steers each episode, the shipped models run in its shadow on the same frames; feedings
+    already in OUT/feedings are replayed without simulating them again."""
+    from rotipbot._atomic import write_json
+    from rotipbot.experiments.counter_replay import plot_counter_replay, run_counter_replay
+    from rotipbot.sim.feed_records import FeedRecordConfig, record_feedings
+
+    try:
+        seed_list = tuple(int(s) for s in seeds.split(","))
+    except ValueError:
+        _fail(f"--seeds must be comma-separated integers, got {seeds!r}")
+    cfg = _run(
+        FeedRecordConfig,
+        materials=tuple(m.strip() for m in materials.split(",")),
+        seeds=seed_list,
+        n_sheets=n_sheets,
+        target=target,
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    records = _run(record_feedings, out, cfg, workers=workers, progress=_progress("recording feedings"))
+    result = run_counter_replay(records)
+    json_path, png_path = (
+        write_json(out / "count-replay.json", result),
+        plot_counter_replay(result, out / "count-replay.png"),
+    )
+    table = _table(
+        f"Targets 1-{target} stopped on the right sheet", "material", "learned", "oracle", "episodes"
+    )
+    for mat, by in result["materials"].items():
+        table.add_row(
+            mat,
+            *[f"{by[p]['exact']} of {by[p]['targets']}" for p in ("learned", "oracle")],
+            str(sum(e["material"] == mat for e in result["episodes"])),
+        )
+    console.print(table)
+    console.print(f"wrote {json_path} and {png_path}")

@@ -110,6 +110,18 @@ class Strategy:
             raise InvalidInputError(f"Strategy.max_alignments must be at least 1, got {self.max_alignments}")
 
 
+@dataclass(frozen=True)
+class FeedFrame:
+    """One active-tip frame while feeding: when it was taken, the feed direction in its
+    camera frame (what maps its pixels to the feed, ``along_feed``), the edge positions
+    along the feed that the counter got (m from the tip's axis) and the count after it."""
+
+    timestamp: float
+    feed_dir_C: tuple[float, float, float]
+    edges: tuple[float, ...]
+    count: int
+
+
 @dataclass
 class EpisodeLog:
     """What happened, phase by phase, for reports, videos and tests."""
@@ -119,6 +131,9 @@ class EpisodeLog:
     tactile_frames: list[NDArray[np.uint8]] = field(
         default_factory=list
     )  # active tip while feeding, half resolution
+    # every feed frame of the active tip: what the counter was given, so that a counter can
+    # be replayed offline on the same detections
+    feed_frames: list[FeedFrame] = field(default_factory=list)
     _every: int = 1
     _seen: int = 0
 
@@ -446,7 +461,13 @@ class Episode:
         assert self.counter is not None
         centres = self.perception.edges(f, self.contact_mask(f))
         R_W_C = (self.rig.arm.pose() @ f.T_E_C)[:3, :3]
-        return self.counter.update(along_feed(self.model, centres, R_W_C.T @ feed_dir_W))
+        d = R_W_C.T @ feed_dir_W
+        along = along_feed(self.model, centres, d)
+        n = self.counter.update(along)
+        self.log.feed_frames.append(
+            FeedFrame(f.timestamp, (float(d[0]), float(d[1]), float(d[2])), tuple(along[:, 0].tolist()), n)
+        )
+        return n
 
     def feed(self, T_press: NDArray[np.float64], thickness: float) -> int:
         self.phase = "feed"

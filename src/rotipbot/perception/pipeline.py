@@ -144,3 +144,27 @@ class LearnedPerception:
             prob = self.ends.predict(frame.image, frame.reference, contact_centre(contact))[1]
             assert prob is not None
         return edge_centres(prob, contact, float(self.ends.card["edge_threshold"]))
+
+
+class ShadowPerception:
+    """Decides with ``primary`` while ``shadow`` runs on the same active-tip frames, its
+    edge centres kept per frame timestamp (``shadowed``): a new perception is measured on
+    the frames of episodes it does not steer, so that any counter can be replayed on what
+    it saw at every sheet, not only up to where it would have stopped the feed."""
+
+    def __init__(self, primary: TactilePerception, shadow: TactilePerception) -> None:
+        self.primary, self.shadow = primary, shadow
+        self.name = f"{primary.name} (shadowed by {shadow.name})"
+        self.loses_edges = primary.loses_edges
+        self.shadowed: dict[float, NDArray[np.float64]] = {}
+
+    def contact(self, frame: TactileFrame) -> NDArray[np.bool_]:
+        return self.primary.contact(frame)
+
+    def edges(self, frame: TactileFrame, contact: NDArray[np.bool_]) -> NDArray[np.float64]:
+        try:
+            found = self.shadow.edges(frame, self.shadow.contact(frame))
+        except ImplausibleFrameError:  # the shadow would have aborted here: it saw nothing
+            found = np.zeros((0, 2))
+        self.shadowed[frame.timestamp] = found
+        return self.primary.edges(frame, contact)

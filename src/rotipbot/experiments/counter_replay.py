@@ -1,0 +1,84 @@
+"""`rotipbot bench count-replay`: the tactile counter replayed on recorded feedings.
+
+A feed stops when the count reaches the target, so the sheets grasped are the sheets fed
+when the count first reached it. On a recording of a whole feeding (``sim.feed_records``)
+that moment can be read off for every target at once: the counter stops exactly at target
+k when, the frame after its count reaches k, k sheets have been fed. The learned
+perception's edges go through the counter for detectors that lose edges, the oracle's
+through the strict one, as in the loop.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rotipbot.experiments.figures import pyplot
+from rotipbot.perception.counting import EdgeCounter, feed_counter
+
+PERCEPTIONS = {"learned": True, "oracle": False}  # name -> the counter re-finds lost edges
+
+
+def replay(frames: Sequence[dict[str, Any]], key: str, counter: EdgeCounter) -> list[int]:
+    """The count after each frame, given the frames' edge positions under ``key``."""
+    out = []
+    for f in frames:
+        along = np.asarray(f[key], np.float64)
+        out.append(counter.update(np.column_stack([along, np.zeros(len(along))])))
+    return out
+
+
+def stop_errors(frames: Sequence[dict[str, Any]], counts: Sequence[int], target: int) -> list[int | None]:
+    """Per target k = 1..target: sheets fed one frame after the count first reached k,
+    minus k (0: the feed stops on the right sheet; None: the count never got there)."""
+    fed = [f["fed"] for f in frames]
+    out: list[int | None] = []
+    for k in range(1, target + 1):
+        i = next((i for i, c in enumerate(counts) if c >= k), None)
+        out.append(None if i is None else fed[min(i + 1, len(fed) - 1)] - k)
+    return out
+
+
+def run_counter_replay(
+    records: Sequence[dict[str, Any]],
+    counter: Callable[[float, bool], EdgeCounter] = lambda step, refind: feed_counter(step, refind=refind),
+) -> dict[str, Any]:
+    episodes, by_material = [], {}
+    for r in records:
+        target = int(r["config"]["target"])
+        row: dict[str, Any] = {"material": r["material"], "seed": r["seed"], "fed": r["frames"][-1]["fed"]}
+        for name, refind in PERCEPTIONS.items():
+            counts = replay(r["frames"], name, counter(float(r["step_m"]), refind))
+            err = stop_errors(r["frames"], counts, target)
+            row[name] = {"final_count": counts[-1], "stop_errors": err, "exact": sum(e == 0 for e in err)}
+            m = by_material.setdefault(r["material"], {p: {"exact": 0, "targets": 0} for p in PERCEPTIONS})
+            m[name]["exact"] += row[name]["exact"]
+            m[name]["targets"] += target
+        episodes.append(row)
+    for m in by_material.values():
+        for p in m.values():
+            p["share"] = p["exact"] / p["targets"]
+    return {"materials": by_material, "episodes": episodes}
+
+
+def plot_counter_replay(result: dict[str, Any], path: Path) -> Path:
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.4))
+    mats = list(result["materials"])
+    x = np.arange(len(mats))
+    for k, name in enumerate(PERCEPTIONS):
+        share = [result["materials"][m][name]["share"] for m in mats]
+        ax.bar(x + (k - 0.5) * 0.38, share, 0.36, label=name)
+    ax.set_xticks(x, mats)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("targets stopped on the right sheet")
+    ax.set_title("counter replayed on recorded feedings")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

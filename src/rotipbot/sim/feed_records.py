@@ -1,0 +1,113 @@
+"""Recorded feedings for replaying counters offline.
+
+Each episode is steered by the oracle, so it feeds sheet after sheet to its target, while
+the learned perception runs in its shadow on the same active-tip frames. Per feed frame
+the record keeps both perceptions' edge positions along the feed and the true number of
+sheets fed (the simulator's), so that a counter can be scored at every sheet in seconds,
+without rerunning the simulation.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rotipbot._atomic import write_json
+from rotipbot.control.episode import Strategy
+from rotipbot.exceptions import InvalidInputError
+from rotipbot.hardware.interfaces import TactileFrame
+from rotipbot.materials import get_material
+from rotipbot.perception.counting import along_feed
+from rotipbot.perception.pipeline import ShadowPerception
+from rotipbot.sim.devices import TactileTruth
+from rotipbot.sim.edge_frames import _map_episodes
+from rotipbot.sim.episode import EpisodeConfig, build_episode, cell_sensor, make_perception
+from rotipbot.tactile.datasets import Progress
+
+RECORD_VERSION = 1  # bump when a record's content changes meaning
+
+
+@dataclass(frozen=True)
+class FeedRecordConfig:
+    materials: tuple[str, ...] = ("printer", "coated", "plastic")
+    seeds: tuple[int, ...] = (1, 2)
+    n_sheets: int = 15
+    target: int = 10
+    speed_deg_s: float = 90.0
+
+    def __post_init__(self) -> None:
+        if not self.materials or not self.seeds:
+            raise InvalidInputError("give at least one material and one seed")
+        for m in self.materials:
+            get_material(m)  # names the known materials when unknown
+        if not 1 <= self.target <= self.n_sheets:
+            raise InvalidInputError(f"target must be 1..n_sheets, got {self.target} of {self.n_sheets}")
+
+
+def record_name(material: str, seed: int) -> str:
+    return f"{material}_{seed:03d}"
+
+
+def _record(out: Path, cfg: FeedRecordConfig, j: int, job: tuple[str, int]) -> dict[str, Any]:
+    material, seed = job
+    path = out / "feedings" / f"{record_name(material, seed)}.json"
+    if path.is_file():  # resumed
+        return json.loads(path.read_text())
+    ep_cfg = EpisodeConfig(
+        material=material,
+        n_sheets=cfg.n_sheets,
+        target=cfg.target,
+        strategy=Strategy(roll_speed_deg_s=cfg.speed_deg_s),
+        perception="oracle",
+        seed=seed,
+    )
+    rig, ep, views = build_episode(ep_cfg)
+    shadow = ShadowPerception(ep.perception, make_perception("learned", rig))
+    ep.perception = shadow
+    fed: dict[float, int] = {}
+
+    def truth(frame: TactileFrame, _: TactileTruth) -> None:  # the sheets fed when each frame was taken
+        fed[frame.timestamp] = rig.cell.sheets_between_fingers()
+
+    cell_sensor(rig, "active").listeners.append(truth)
+    try:
+        res = ep.run(views, rig.cell.material.thickness)
+    finally:
+        rig.close()
+    frames = []
+    for f in ep.log.feed_frames:
+        px = shadow.shadowed.get(f.timestamp, np.zeros((0, 2)))
+        learned = along_feed(rig.cell.sensor_model, px, f.feed_dir_C)[:, 0]
+        frames.append(
+            {
+                "t": f.timestamp,
+                "fed": fed.get(f.timestamp, 0),
+                "oracle": list(f.edges),
+                "learned": learned.tolist(),
+            }
+        )
+    record = {
+        "version": RECORD_VERSION,
+        "material": material,
+        "seed": seed,
+        "config": asdict(cfg),
+        "step_m": ep.counter.step if ep.counter is not None else None,
+        "counted": res["counted"],
+        "aborted": res["aborted"],
+        "frames": frames,
+    }
+    write_json(path, record)
+    return json.loads(path.read_text())  # as a resumed run reads it
+
+
+def record_feedings(
+    out: Path, cfg: FeedRecordConfig = FeedRecordConfig(), workers: int = 1, progress: Progress = lambda x: x
+) -> list[dict[str, Any]]:
+    """``out/feedings/<material>_<seed>.json`` for each material and seed; resumes (records
+    already written are kept)."""
+    jobs = [(m, s) for m in cfg.materials for s in cfg.seeds]
+    return _map_episodes(_record, out, cfg, jobs, workers, progress)

@@ -1,0 +1,61 @@
+"""The counter replay scored against feedings whose every sheet is known."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rotipbot.experiments.counter_replay import plot_counter_replay, run_counter_replay, stop_errors
+
+STEP = 0.0006  # m fed per frame
+
+
+def feeding(n: int, every: int = 30, flicker_at: list[int] | None = None) -> dict:
+    """Sheet ends entering 6 mm before the tip's axis every ``every`` frames and rolling
+    at STEP per frame to 12 mm past it; a sheet counts as fed once its end passes the
+    axis. ``flicker_at``: frames where the learned edges also hold a false edge 1 mm
+    before the line, moving on with the feed for five frames."""
+    frames = []
+    for f in range(n * every + 40):
+        ends = [-0.006 + (f - k * every) * STEP for k in range(n) if f >= k * every]
+        ends = [x for x in ends if x <= 0.012]
+        fed = sum(1 for k in range(n) if f >= k * every and -0.006 + (f - k * every) * STEP > 0)
+        learned = list(ends)
+        for g in flicker_at or []:
+            if g <= f < g + 5:
+                learned.append(0.0005 + (f - g) * STEP)
+        frames.append({"t": f / 30, "fed": fed, "oracle": ends, "learned": learned})
+    return {"material": "printer", "seed": 0, "config": {"target": n}, "step_m": STEP, "frames": frames}
+
+
+def test_stop_errors_read_the_sheets_fed_the_frame_after_each_count():
+    frames = [{"fed": x} for x in (0, 1, 1, 1, 2, 3)]
+    assert stop_errors(frames, [0, 0, 1, 1, 2, 2], target=3) == [0, 1, None]
+
+
+def test_clean_feedings_stop_on_the_right_sheet_at_every_target():
+    r = run_counter_replay([feeding(4), feeding(6)])
+    for name in ("learned", "oracle"):
+        assert r["materials"]["printer"][name] == {"exact": 10, "targets": 10, "share": 1.0}
+    assert [e["learned"]["final_count"] for e in r["episodes"]] == [4, 6]
+
+
+def test_a_false_edge_next_to_the_line_does_not_count_for_the_learned_perception(tmp_path):
+    """Between the second and third sheets, a false edge appears just before the line and
+    crosses it: the counter for detectors that lose edges does not take it for a sheet."""
+    r = run_counter_replay([feeding(4, flicker_at=[52])])
+    assert r["episodes"][0]["learned"]["stop_errors"] == [0, 0, 0, 0]
+    assert plot_counter_replay(r, tmp_path / "c.png").stat().st_size > 0
+
+
+def test_a_counter_that_counts_everything_is_caught():
+    """Scored with a counter without the rules against false edges, the same feeding stops
+    one sheet early from the third target on: the score can fail."""
+    from rotipbot.perception.counting import feed_counter
+
+    def naive(step: float, refind: bool):
+        c = feed_counter(step, refind=refind)
+        c.min_run = -np.inf
+        return c
+
+    r = run_counter_replay([feeding(4, flicker_at=[52])], counter=naive)
+    assert r["episodes"][0]["learned"]["stop_errors"] == [0, 0, -1, -1]
