@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from rotipbot.experiments.counter_replay import plot_counter_replay, run_counter_replay, stop_errors
 
 STEP = 0.0006  # m fed per frame
@@ -39,23 +37,22 @@ def test_clean_feedings_stop_on_the_right_sheet_at_every_target():
     assert [e["learned"]["final_count"] for e in r["episodes"]] == [4, 6]
 
 
-def test_a_false_edge_next_to_the_line_does_not_count_for_the_learned_perception(tmp_path):
+def test_a_false_edge_next_to_the_line_is_scored_as_a_count_without_a_sheet(tmp_path):
     """Between the second and third sheets, a false edge appears just before the line and
-    crosses it: the counter for detectors that lose edges does not take it for a sheet."""
-    r = run_counter_replay([feeding(4, flicker_at=[52])])
-    assert r["episodes"][0]["learned"]["stop_errors"] == [0, 0, 0, 0]
-    assert plot_counter_replay(r, tmp_path / "c.png").stat().st_size > 0
-
-
-def test_a_counter_that_counts_everything_is_caught():
-    """Scored with a counter without the rules against false edges, the same feeding stops
-    one sheet early from the third target on: the score can fail."""
+    crosses it: the shipped counter counts it, so from the third target on the feed stops
+    one sheet early; a counter that trusts only edges first seen 3 mm before the line
+    does not count it."""
     from rotipbot.perception.counting import feed_counter
 
-    def naive(step: float, refind: bool):
+    r = run_counter_replay([feeding(4, flicker_at=[52])])
+    assert r["episodes"][0]["learned"]["stop_errors"] == [0, 0, -1, -1]
+    assert r["episodes"][0]["oracle"]["stop_errors"] == [0, 0, 0, 0]
+
+    def rolled_in_only(step: float, refind: bool):
         c = feed_counter(step, refind=refind)
-        c.min_run = -np.inf
+        c.min_run = 0.003
         return c
 
-    r = run_counter_replay([feeding(4, flicker_at=[52])], counter=naive)
-    assert r["episodes"][0]["learned"]["stop_errors"] == [0, 0, -1, -1]
+    r = run_counter_replay([feeding(4, flicker_at=[52])], counter=rolled_in_only)
+    assert r["episodes"][0]["learned"]["stop_errors"] == [0, 0, 0, 0]
+    assert plot_counter_replay(r, tmp_path / "c.png").stat().st_size > 0

@@ -194,11 +194,11 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     counts when it is 2 mm past the line unseen (fed edges slow down, and one counted as
     soon as its carried position reaches the line is counted before its sheet is in).
     Such a detector also flickers: a track seen once lives only two frames, so that a
-    flicker ahead of an edge does not take over the edge's detections when it arrives,
-    and only a track first seen 3 mm or more before the line counts (sheet ends roll in
-    from the back of the contact, 5-8 mm before it; the rest are flickers and fragments
-    next to the line). Each rule was chosen on recorded feedings (``bench perception``
-    measures them in the loop)."""
+    flicker ahead of an edge does not take over the edge's detections when it arrives.
+    Edges need not roll in from the back of the contact (``min_run``): the next sheet's end
+    can appear next to the line as the sheet above it uncovers it. Both rules were chosen
+    on recorded feedings (``bench count-replay``; ``bench perception`` measures them in
+    the loop)."""
     return EdgeCounter(
         direction=(1.0, 0.0),
         origin=(0.0, 0.0),
@@ -213,7 +213,6 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         coast_hits=2 if refind else 0,
         coast_travel=0.001,
         coast_margin=0.002,
-        min_run=0.003 if refind else -np.inf,
         tentative_missed=2 if refind else None,
     )
 
