@@ -44,7 +44,7 @@ def stop_errors(frames: Sequence[dict[str, Any]], counts: Sequence[int], target:
 
 def run_counter_replay(
     records: Sequence[dict[str, Any]],
-    counter: Callable[[float, bool], EdgeCounter] = lambda step, refind: feed_counter(step, refind=refind),
+    counter: Callable[[float, bool], EdgeCounter] = feed_counter,
 ) -> dict[str, Any]:
     episodes, by_material = [], {}
     for r in records:
