@@ -152,7 +152,13 @@ def test_count_replay_scores_stored_feedings_without_simulating_them(tmp_path):
     for f in range(80):
         ends = [-0.006 + (f - s) * 0.0006 for s in (0, 30) if f >= s]
         frames.append({"t": f / 30, "fed": sum(x > 0 for x in ends), "oracle": ends, "learned": ends})
-    record = {"material": "printer", "seed": 1, "config": {"target": 2}, "step_m": 0.0006, "frames": frames}
+    from dataclasses import asdict
+
+    from rotipbot.sim.feed_records import RECORD_VERSION, FeedRecordConfig
+
+    cfg = asdict(FeedRecordConfig(materials=("printer",), seeds=(1,), n_sheets=3, target=2))
+    record = {"version": RECORD_VERSION, "material": "printer", "seed": 1, "config": cfg, "step_m": 0.0006}
+    record["frames"] = frames
     (tmp_path / "feedings").mkdir()
     (tmp_path / "feedings" / "printer_001.json").write_text(json.dumps(record))
     args = ["bench", "count-replay", "--out", str(tmp_path), "--materials", "printer", "--seeds", "1"]

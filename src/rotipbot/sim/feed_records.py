@@ -55,8 +55,12 @@ def record_name(material: str, seed: int) -> str:
 def _record(out: Path, cfg: FeedRecordConfig, j: int, job: tuple[str, int]) -> dict[str, Any]:
     material, seed = job
     path = out / "feedings" / f"{record_name(material, seed)}.json"
-    if path.is_file():  # resumed
-        return json.loads(path.read_text())
+    if path.is_file():  # resumed, unless it was recorded by other code or for another feeding
+        kept = json.loads(path.read_text())
+        if kept.get("version") == RECORD_VERSION and kept.get("config") == json.loads(
+            json.dumps(asdict(cfg))
+        ):
+            return kept
     ep_cfg = EpisodeConfig(
         material=material,
         n_sheets=cfg.n_sheets,
@@ -108,6 +112,6 @@ def record_feedings(
     out: Path, cfg: FeedRecordConfig = FeedRecordConfig(), workers: int = 1, progress: Progress = lambda x: x
 ) -> list[dict[str, Any]]:
     """``out/feedings/<material>_<seed>.json`` for each material and seed; resumes (records
-    already written are kept)."""
+    already written with this version and config are kept, others recorded again)."""
     jobs = [(m, s) for m in cfg.materials for s in cfg.seeds]
     return _map_episodes(_record, out, cfg, jobs, workers, progress)
