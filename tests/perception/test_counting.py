@@ -130,6 +130,29 @@ def test_an_edge_that_pops_up_next_to_the_line_is_not_a_sheet(rng, min_run, expe
     assert counter.count == expected
 
 
+@pytest.mark.parametrize("min_hits, expected", [(3, 1), (1, 2)])
+def test_two_false_detections_across_the_line_are_not_a_sheet(rng, min_hits, expected):
+    """A counted sheet, then a false detection 10 px before the line and another 20 px past
+    it two frames later (one track, seen twice): a sheet rolled across the contact is seen
+    in many frames, this one only in two."""
+    counter = EdgeCounter(step=6.0, min_hits=min_hits)
+    for centres in synthetic_tracks(1, rng):
+        counter.update(centres)
+    counter.update([[319.5 - 10.0, 300.0]])
+    counter.update([])
+    counter.update([[319.5 + 20.0, 300.0]])
+    for _ in range(10):
+        counter.update([])
+    assert counter.count == expected
+
+
+def test_an_edge_that_crosses_the_line_on_its_second_detection_counts_on_its_third():
+    counter = EdgeCounter(step=6.0, min_hits=3)
+    counter.update([[319.5 - 2.0, 239.5]])
+    assert counter.update([[319.5 + 4.0, 239.5]]) == 0  # crossed, seen twice: not yet a sheet
+    assert counter.update([[319.5 + 10.0, 239.5]]) == 1
+
+
 def test_a_flicker_seen_once_is_forgotten_sooner_than_an_edge_seen_twice():
     """Tracks seen once die after ``tentative_missed`` frames: a flicker that waited
     ``max_missed`` frames could take over the detections of an edge arriving later."""

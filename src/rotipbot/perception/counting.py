@@ -54,6 +54,7 @@ class EdgeCounter:
     coast_margin: float = 0.0  # ... once carried this far past the line (edges slow down unseen)
     min_run: float = -np.inf  # a counted edge was first seen at least this far before the line
     tentative_missed: int | None = None  # frames a track seen only once survives (None: max_missed)
+    min_hits: int = 1  # a track counts once it has been detected this often
     count: int = 0
     frame: int = -1
     tracks: list[_Track] = field(default_factory=list)
@@ -118,6 +119,7 @@ class EdgeCounter:
             if (
                 not t.held
                 and seen
+                and t.hits >= self.min_hits
                 and t.start_progress
                 < self.threshold
                 <= self._progress(t.centre) + t.velocity * gap - (self.coast_margin if gap else 0.0)
@@ -194,9 +196,12 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     counts when it is 2 mm past the line unseen (fed edges slow down, and one counted as
     soon as its carried position reaches the line is counted before its sheet is in).
     Such a detector also flickers: a track seen once lives only two frames, so that a
-    flicker ahead of an edge does not take over the edge's detections when it arrives.
+    flicker ahead of an edge does not take over the edge's detections when it arrives, and
+    an edge counts only once detected in 3 frames (on the recorded feedings most false
+    counts were tracks of two false boxes that lined up across the line; sheet ends had
+    been seen in 3 to 47 frames when they counted).
     Edges need not roll in from the back of the contact (``min_run``): the next sheet's end
-    can appear next to the line as the sheet above it uncovers it. Both rules were chosen
+    can appear next to the line as the sheet above it uncovers it. The rules were chosen
     on recorded feedings (``bench count-replay``; ``bench perception`` measures them in
     the loop)."""
     return EdgeCounter(
@@ -214,6 +219,7 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         coast_travel=0.001,
         coast_margin=0.002,
         tentative_missed=2 if refind else None,
+        min_hits=3 if refind else 1,
     )
 
 
