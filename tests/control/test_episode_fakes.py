@@ -45,6 +45,22 @@ def test_the_episode_runs_on_fake_devices_and_stops_at_the_count(model):
     assert [again.update([(x, 0.0) for x in f.edges]) for f in frames] == [f.count for f in frames]
 
 
+@pytest.mark.parametrize("loses_edges", [False, True])
+def test_a_count_from_a_detector_that_loses_edges_is_fed_on_over_the_stop_margin(model, loses_edges):
+    """The oracle-like perception stops the tip on the frame that counts the target; one
+    that loses edges (whose count can lead its sheet) turns it on for the counter's stop
+    margin first."""
+    world, ep = make_episode(model, target=2)
+    ep.perception.loses_edges = loses_edges
+    out = run_from_vision_estimate(world, ep)
+    assert out["aborted"] is None and out["counted"] >= 2, out
+    stopped = next(e for e in ep.log.events if e["what"] == "stopped")["feed_s"]
+    margin = ep.counter.stop_margin
+    assert (margin > 0) == loses_edges
+    speed = math.radians(90) * model.membrane.radius
+    assert stopped - ep.log.count_at[-1] == pytest.approx(margin / speed, abs=1.5 / 30)
+
+
 def test_pressing_goes_on_until_the_lighter_tip_carries_the_normal_force(model):
     """On a surface sloping 1.5 deg along the tips' line, that vision did not see, one tip
     sinks deeper: the press stops when the shallower one carries 4 N, not at 8 N in all."""

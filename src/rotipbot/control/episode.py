@@ -490,6 +490,7 @@ class Episode:
         self.feed_started = t0
         t_fixed = self.target * s.l_c / surface_speed
         n_done, last_stamp = 0, -math.inf
+        t_stop = math.inf  # once the target is counted: feed on over the counter's stop margin
         spun = [(self.t, rig.motors["active"].read().angle)]  # the motor's angle over the last second
         while True:
             if self.t > t_end:
@@ -510,7 +511,7 @@ class Episode:
                     raise Abort("feed", "lost contact while feeding")
                 self.log.frame(frames["active"].image)
                 n = self._count(frames["active"], feed_dir)
-                if s.counting and n > n_done:
+                if s.counting and n_done < self.target and n > n_done:
                     self.log.count_at.append(self.t - t0)
                     self.event("feed", "counted", count=n)
                     n_done = n
@@ -526,7 +527,9 @@ class Episode:
                             dz_mm=round(float(ca.dz) * 1e3, 4),
                         )
                 if s.counting and n_done >= self.target:
-                    break
+                    t_stop = min(t_stop, self.t + self.counter.stop_margin / surface_speed)
+                    if self.t >= t_stop:
+                        break
                 if not s.counting and self.t - t0 >= t_fixed:
                     break
                 if not s.counting and s.continuous_adjustment:

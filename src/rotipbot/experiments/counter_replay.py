@@ -1,15 +1,17 @@
 """`rotipbot bench count-replay`: the tactile counter replayed on recorded feedings.
 
-A feed stops when the count reaches the target, so the sheets grasped are the sheets fed
-when the count first reached it. On a recording of a whole feeding (``sim.feed_records``)
-that moment can be read off for every target at once: the counter stops exactly at target
-k when, the frame after its count reaches k, k sheets have been fed. The learned
+A feed stops when the count reaches the target (and the feed has gone on over the
+counter's stop margin), so the sheets grasped are the sheets fed then. On a recording of a
+whole feeding (``sim.feed_records``) that moment can be read off for every target at once:
+the counter stops exactly at target k when, the frame after that stop, k sheets have been
+fed. The learned
 perception's edges go through the counter for detectors that lose edges, the oracle's
 through the strict one, as in the loop.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -31,14 +33,17 @@ def replay(frames: Sequence[dict[str, Any]], key: str, counter: EdgeCounter) -> 
     return out
 
 
-def stop_errors(frames: Sequence[dict[str, Any]], counts: Sequence[int], target: int) -> list[int | None]:
-    """Per target k = 1..target: sheets fed one frame after the count first reached k,
-    minus k (0: the feed stops on the right sheet; None: the count never got there)."""
+def stop_errors(
+    frames: Sequence[dict[str, Any]], counts: Sequence[int], target: int, settle: int = 0
+) -> list[int | None]:
+    """Per target k = 1..target: sheets fed one frame after the feed stopped (``settle``
+    frames after the count first reached k: the counter's stop margin), minus k (0: the
+    feed stops on the right sheet; None: the count never got there)."""
     fed = [f["fed"] for f in frames]
     out: list[int | None] = []
     for k in range(1, target + 1):
         i = next((i for i, c in enumerate(counts) if c >= k), None)
-        out.append(None if i is None else fed[min(i + 1, len(fed) - 1)] - k)
+        out.append(None if i is None else fed[min(i + 1 + settle, len(fed) - 1)] - k)
     return out
 
 
@@ -51,8 +56,10 @@ def run_counter_replay(
         target = int(r["config"]["target"])
         row: dict[str, Any] = {"material": r["material"], "seed": r["seed"], "fed": r["frames"][-1]["fed"]}
         for name, refind in PERCEPTIONS.items():
-            counts = replay(r["frames"], name, counter(float(r["step_m"]), refind))
-            err = stop_errors(r["frames"], counts, target)
+            c = counter(float(r["step_m"]), refind)
+            counts = replay(r["frames"], name, c)
+            settle = math.ceil(c.stop_margin / float(r["step_m"]) - 1e-9)
+            err = stop_errors(r["frames"], counts, target, settle)
             row[name] = {"final_count": counts[-1], "stop_errors": err, "exact": sum(e == 0 for e in err)}
             m = by_material.setdefault(r["material"], {p: {"exact": 0, "targets": 0} for p in PERCEPTIONS})
             m[name]["exact"] += row[name]["exact"]

@@ -55,6 +55,7 @@ class EdgeCounter:
     min_run: float = -np.inf  # a counted edge was first seen at least this far before the line
     tentative_missed: int | None = None  # frames a track seen only once survives (None: max_missed)
     min_hits: int = 1  # a track counts once it has been detected this often
+    stop_margin: float = 0.0  # how far to feed on after the count reaches the target (see feed_counter)
     count: int = 0
     frame: int = -1
     tracks: list[_Track] = field(default_factory=list)
@@ -201,7 +202,10 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     counts were tracks of two false boxes that lined up across the line; sheet ends had
     been seen in 3 to 47 frames when they counted).
     Edges need not roll in from the back of the contact (``min_run``): the next sheet's end
-    can appear next to the line as the sheet above it uncovers it. The rules were chosen
+    can appear next to the line as the sheet above it uncovers it. Such a counter's count
+    can lead its sheet (an edge carried unseen at its last speed, boxes that trail the true
+    end), so a feed stopped on it goes on for 2.5 mm more (``stop_margin``), a tenth of the
+    travel between two sheets at 90 deg/s; the oracle's counter stops at once. The rules were chosen
     on recorded feedings (``bench count-replay``; ``bench perception`` measures them in
     the loop)."""
     return EdgeCounter(
@@ -220,6 +224,7 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         coast_margin=0.002,
         tentative_missed=2 if refind else None,
         min_hits=3 if refind else 1,
+        stop_margin=0.0025 if refind else 0.0,
     )
 
 
