@@ -153,6 +153,21 @@ def test_an_edge_that_crosses_the_line_on_its_second_detection_counts_on_its_thi
     assert counter.update([[319.5 + 10.0, 239.5]]) == 1
 
 
+@pytest.mark.parametrize("min_density, expected", [(0.5, 1), (0.0, 2)])
+def test_sparse_false_detections_that_line_up_across_the_line_are_not_a_sheet(rng, min_density, expected):
+    """After a counted sheet, three false boxes 8 frames apart, each where the last one's
+    track predicts it (within ``match_px``), cross the line: seen in 3 of 17 frames, they
+    are not an edge rolling over the tip, which is seen in most of them."""
+    counter = EdgeCounter(step=6.0, max_missed=20, min_hits=3, min_density=min_density)
+    for centres in synthetic_tracks(1, rng):
+        counter.update(centres)
+    for x in (-30.0, -10.0, 12.0):
+        counter.update([[319.5 + x, 300.0]])
+        for _ in range(7):
+            counter.update([])
+    assert counter.count == expected
+
+
 def test_a_flicker_seen_once_is_forgotten_sooner_than_an_edge_seen_twice():
     """Tracks seen once die after ``tentative_missed`` frames: a flicker that waited
     ``max_missed`` frames could take over the detections of an edge arriving later."""

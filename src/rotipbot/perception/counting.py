@@ -29,6 +29,7 @@ class _Track:
     velocity: float  # along the feed, per frame
     held: bool = False
     hits: int = 1  # frames in which the edge was detected
+    first_frame: int = 0
 
 
 @dataclass
@@ -55,6 +56,9 @@ class EdgeCounter:
     min_run: float = -np.inf  # a counted edge was first seen at least this far before the line
     tentative_missed: int | None = None  # frames a track seen only once survives (None: max_missed)
     min_hits: int = 1  # a track counts once it has been detected this often
+    min_density: float = (
+        0.0  # ... and in at least this share of the frames from its first to its last detection
+    )
     stop_margin: float = 0.0  # how far to feed on after the count reaches the target (see feed_counter)
     count: int = 0
     frame: int = -1
@@ -109,7 +113,9 @@ class EdgeCounter:
             t.hits += 1
         for j in free:
             if j not in used_d:
-                self.tracks.append(_Track(c[j], self.frame, self._progress(c[j]), self.step))
+                self.tracks.append(
+                    _Track(c[j], self.frame, self._progress(c[j]), self.step, first_frame=self.frame)
+                )
         for t in self.tracks:
             gap = self.frame - t.last_frame
             seen = gap == 0 or (
@@ -121,6 +127,7 @@ class EdgeCounter:
                 not t.held
                 and seen
                 and t.hits >= self.min_hits
+                and t.hits >= self.min_density * (t.last_frame - t.first_frame + 1)
                 and t.start_progress
                 < self.threshold
                 <= self._progress(t.centre) + t.velocity * gap - (self.coast_margin if gap else 0.0)
@@ -198,9 +205,10 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     soon as its carried position reaches the line is counted before its sheet is in).
     Such a detector also flickers: a track seen once lives only two frames, so that a
     flicker ahead of an edge does not take over the edge's detections when it arrives, and
-    an edge counts only once detected in 3 frames (on the recorded feedings most false
-    counts were tracks of two false boxes that lined up across the line; sheet ends had
-    been seen in 3 to 47 frames when they counted).
+    an edge counts only once detected in 3 frames, and in at least half the frames from its
+    first detection to its last (false boxes line up across the line by chance: on recorded
+    feedings most false counts were tracks seen 2 or 3 times over 8-24 frames, while a sheet
+    end rolling over the tip is seen in most frames).
     Edges need not roll in from the back of the contact (``min_run``): the next sheet's end
     can appear next to the line as the sheet above it uncovers it. Such a counter's count
     can lead its sheet (an edge carried unseen at its last speed, boxes that trail the true
@@ -224,6 +232,7 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         coast_margin=0.002,
         tentative_missed=2 if refind else None,
         min_hits=3 if refind else 1,
+        min_density=0.5 if refind else 0.0,
         stop_margin=0.0025 if refind else 0.0,
     )
 
