@@ -1,5 +1,6 @@
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from rotipbot.cli import app
@@ -145,27 +146,31 @@ def test_an_unwritable_output_folder_is_refused_before_any_work(tmp_path):
     assert r.exit_code == 2 and "cannot write into" in r.output
 
 
-def test_count_replay_scores_stored_feedings_without_simulating_them(tmp_path):
+@pytest.mark.parametrize("steer", ["oracle", "learned"])
+def test_count_replay_scores_stored_feedings_without_simulating_them(tmp_path, steer):
     """One stored feeding of two sheets, whose ends roll past the axis at frames 10 and 40:
-    both perceptions stop on the right sheet at both targets."""
+    both perceptions stop on the right sheet at both targets, whichever steered it."""
     frames = []
     for f in range(80):
         ends = [-0.006 + (f - s) * 0.0006 for s in (0, 30) if f >= s]
         frames.append({"t": f / 30, "fed": sum(x > 0 for x in ends), "oracle": ends, "learned": ends})
     from dataclasses import asdict
 
-    from rotipbot.sim.feed_records import RECORD_VERSION, FeedRecordConfig
+    from rotipbot.sim.feed_records import RECORD_VERSION, FeedRecordConfig, record_name
 
     cfg = asdict(FeedRecordConfig(materials=("printer",), seeds=(1,), n_sheets=3, target=2))
     record = {"version": RECORD_VERSION, "material": "printer", "seed": 1, "config": cfg, "step_m": 0.0006}
     record["frames"] = frames
     (tmp_path / "feedings").mkdir()
-    (tmp_path / "feedings" / "printer_001.json").write_text(json.dumps(record))
+    (tmp_path / "feedings" / f"{record_name('printer', 1, steer)}.json").write_text(json.dumps(record))
     args = ["bench", "count-replay", "--out", str(tmp_path), "--materials", "printer", "--seeds", "1"]
-    r = runner.invoke(app, [*args, "--target", "2", "--n-sheets", "3"])
+    r = runner.invoke(app, [*args, "--target", "2", "--n-sheets", "3", "--steer", steer])
     assert r.exit_code == 0, r.output
     result = json.loads((tmp_path / "count-replay.json").read_text())
+    assert result["steer"] == steer
     assert result["materials"]["printer"]["learned"] == {"exact": 2, "targets": 2, "share": 1.0}
     assert (tmp_path / "count-replay.png").is_file()
     r = runner.invoke(app, ["bench", "count-replay", "--out", str(tmp_path), "--seeds", "one"])
     assert r.exit_code == 2 and "--seeds" in r.output
+    r = runner.invoke(app, [*args, "--steer", "magic"])
+    assert r.exit_code == 2 and "steer must be one of oracle, learned" in r.output

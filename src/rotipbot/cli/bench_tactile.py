@@ -422,10 +422,18 @@ def bench_count_replay(
     n_sheets: Annotated[int, typer.Option(help="Sheets in the stack.")] = 15,
     target: Annotated[int, typer.Option(help="Sheets the oracle-steered episode feeds.")] = 10,
     workers: Annotated[int, typer.Option("--workers", "-j", help="Feedings recorded in parallel.")] = 2,
+    steer: Annotated[
+        str,
+        typer.Option(
+            help="The perception that steers the episodes: oracle (feeds to TARGET whatever the "
+            "shipped models count) or learned (the episode as it runs in the loop, the oracle "
+            "in its shadow)."
+        ),
+    ] = "oracle",
 ) -> None:
-    """The tactile counter on recorded feedings, at every target up to TARGET: the oracle
-    steers each episode, the shipped models run in its shadow on the same frames; feedings
-    already in OUT/feedings are replayed without simulating them again."""
+    """The tactile counter on recorded feedings, at every target up to TARGET: one
+    perception steers each episode, the other runs in its shadow on the same frames;
+    feedings already in OUT/feedings are replayed without simulating them again."""
     from rotipbot._atomic import write_json
     from rotipbot.experiments.counter_replay import plot_counter_replay, run_counter_replay
     from rotipbot.sim.feed_records import FeedRecordConfig, record_feedings
@@ -442,14 +450,20 @@ def bench_count_replay(
         target=target,
     )
     out.mkdir(parents=True, exist_ok=True)
-    records = _run(record_feedings, out, cfg, workers=workers, progress=_progress("recording feedings"))
-    result = run_counter_replay(records)
+    records = _run(
+        record_feedings, out, cfg, workers=workers, progress=_progress("recording feedings"), steer=steer
+    )
+    result = {"steer": steer, **run_counter_replay(records)}
     json_path, png_path = (
         write_json(out / "count-replay.json", result),
         plot_counter_replay(result, out / "count-replay.png"),
     )
     table = _table(
-        f"Targets 1-{target} stopped on the right sheet", "material", "learned", "oracle", "episodes"
+        f"Targets 1-{target} stopped on the right sheet ({steer}-steered feedings)",
+        "material",
+        "learned",
+        "oracle",
+        "episodes",
     )
     for mat, by in result["materials"].items():
         table.add_row(

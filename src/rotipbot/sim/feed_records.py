@@ -1,10 +1,12 @@
 """Recorded feedings for replaying counters offline.
 
-Each episode is steered by the oracle, so it feeds sheet after sheet to its target, while
-the learned perception runs in its shadow on the same active-tip frames. Per feed frame
-the record keeps both perceptions' edge positions along the feed and the true number of
-sheets fed (the simulator's), so that a counter can be scored at every sheet in seconds,
-without rerunning the simulation.
+Each episode is steered by one perception while the other runs in its shadow on the same
+active-tip frames. Steered by the oracle, the episode feeds sheet after sheet to its
+target; steered by the learned perception, it is the episode as it runs in the loop (the
+continuous adjustment moves when the learned counts come), with the oracle's edges beside
+it to show where its counts came from. Per feed frame the record keeps both perceptions'
+edge positions along the feed and the true number of sheets fed (the simulator's), so
+that a counter can be scored at every sheet in seconds, without rerunning the simulation.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from rotipbot.sim.episode import EpisodeConfig, build_episode, cell_sensor, make
 from rotipbot.tactile.datasets import Progress
 
 RECORD_VERSION = 1  # bump when a record's content changes meaning
+STEERS = ("oracle", "learned")
 
 
 @dataclass(frozen=True)
@@ -48,29 +51,30 @@ class FeedRecordConfig:
             raise InvalidInputError(f"target must be 1..n_sheets, got {self.target} of {self.n_sheets}")
 
 
-def record_name(material: str, seed: int) -> str:
-    return f"{material}_{seed:03d}"
+def record_name(material: str, seed: int, steer: str = "oracle") -> str:
+    return f"{material}_{seed:03d}" + ("" if steer == "oracle" else f"_{steer}-steered")
 
 
-def _record(out: Path, cfg: FeedRecordConfig, j: int, job: tuple[str, int]) -> dict[str, Any]:
-    material, seed = job
-    path = out / "feedings" / f"{record_name(material, seed)}.json"
+def _record(out: Path, cfg: FeedRecordConfig, j: int, job: tuple[str, int, str]) -> dict[str, Any]:
+    material, seed, steer = job
+    path = out / "feedings" / f"{record_name(material, seed, steer)}.json"
     if path.is_file():  # resumed, unless it was recorded by other code or for another feeding
         kept = json.loads(path.read_text())
         if kept.get("version") == RECORD_VERSION and kept.get("config") == json.loads(
             json.dumps(asdict(cfg))
         ):
             return kept
+    (shadowed,) = set(STEERS) - {steer}
     ep_cfg = EpisodeConfig(
         material=material,
         n_sheets=cfg.n_sheets,
         target=cfg.target,
         strategy=Strategy(roll_speed_deg_s=cfg.speed_deg_s),
-        perception="oracle",
+        perception=steer,
         seed=seed,
     )
     rig, ep, views = build_episode(ep_cfg)
-    shadow = ShadowPerception(ep.perception, make_perception("learned", rig))
+    shadow = ShadowPerception(ep.perception, make_perception(shadowed, rig))
     ep.perception = shadow
     fed: dict[float, int] = {}
 
@@ -85,19 +89,19 @@ def _record(out: Path, cfg: FeedRecordConfig, j: int, job: tuple[str, int]) -> d
     frames = []
     for f in ep.log.feed_frames:
         px = shadow.shadowed.get(f.timestamp, np.zeros((0, 2)))
-        learned = along_feed(rig.cell.sensor_model, px, f.feed_dir_C)[:, 0]
         frames.append(
             {
                 "t": f.timestamp,
                 "fed": fed.get(f.timestamp, 0),
-                "oracle": list(f.edges),
-                "learned": learned.tolist(),
+                steer: list(f.edges),
+                shadowed: along_feed(rig.cell.sensor_model, px, f.feed_dir_C)[:, 0].tolist(),
             }
         )
     record = {
         "version": RECORD_VERSION,
         "material": material,
         "seed": seed,
+        "steer": steer,
         "config": asdict(cfg),
         "step_m": ep.counter.step if ep.counter is not None else None,
         "counted": res["counted"],
@@ -109,9 +113,16 @@ def _record(out: Path, cfg: FeedRecordConfig, j: int, job: tuple[str, int]) -> d
 
 
 def record_feedings(
-    out: Path, cfg: FeedRecordConfig = FeedRecordConfig(), workers: int = 1, progress: Progress = lambda x: x
+    out: Path,
+    cfg: FeedRecordConfig = FeedRecordConfig(),
+    workers: int = 1,
+    progress: Progress = lambda x: x,
+    steer: str = "oracle",
 ) -> list[dict[str, Any]]:
-    """``out/feedings/<material>_<seed>.json`` for each material and seed; resumes (records
-    already written with this version and config are kept, others recorded again)."""
-    jobs = [(m, s) for m in cfg.materials for s in cfg.seeds]
+    """``out/feedings/<record_name>.json`` for each material and seed, steered by ``steer``
+    (the perception that decides; the other one is its shadow); resumes (records already
+    written with this version and config are kept, others recorded again)."""
+    if steer not in STEERS:
+        raise InvalidInputError(f"steer must be one of {', '.join(STEERS)}, got {steer!r}")
+    jobs = [(m, s, steer) for m in cfg.materials for s in cfg.seeds]
     return _map_episodes(_record, out, cfg, jobs, workers, progress)
