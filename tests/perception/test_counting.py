@@ -168,6 +168,22 @@ def test_sparse_false_detections_that_line_up_across_the_line_are_not_a_sheet(rn
     assert counter.count == expected
 
 
+def test_a_second_track_onto_an_edge_carried_on_unseen_is_not_a_new_sheet():
+    """A sheet end's track jumps past the line on a false box and counts, then loses the
+    edge; 5 frames later the detector finds the edge again behind the track (it slowed
+    unseen), too far behind to be the track's, and that new track crosses the line: still
+    the same sheet."""
+    counter = EdgeCounter(step=6.0, max_missed=20, coast_hits=2, back_px=6.0, same_edge=10.0)
+    for x in (-40.0, -34.0, -28.0, -22.0, -16.0, -10.0, -4.0, 8.0):
+        counter.update([[319.5 + x, 239.5]])
+    assert counter.count == 1
+    for _ in range(4):
+        counter.update([])
+    for x in (-3.0, 0.5, 3.0, 6.0, 9.0):
+        counter.update([[319.5 + x, 239.5]])
+    assert counter.count == 1
+
+
 def test_a_flicker_seen_once_is_forgotten_sooner_than_an_edge_seen_twice():
     """Tracks seen once die after ``tentative_missed`` frames: a flicker that waited
     ``max_missed`` frames could take over the detections of an edge arriving later."""

@@ -19,6 +19,7 @@ from rotipbot.geometry.checks import finite_array, unit_vector
 from rotipbot.sensor.model import RoTipModel
 
 COAST = 3  # frames: how far a lost track is extrapolated, and how long a held edge vouches for its fragments
+CARRIED = 10  # frames a held edge carried on unseen vouches for the tracks between its last sighting and it
 
 
 @dataclass
@@ -135,12 +136,15 @@ class EdgeCounter:
                 t.held = True
                 if t.start_progress > self.threshold - self.min_run:
                     continue  # it popped up next to the line: edges roll in from the back of the contact
-                # a fragment of an edge held now or a few frames ago (its boxes split) is not a new sheet
+                # a fragment of an edge held now or a few frames ago (its boxes split) is not a
+                # new sheet; nor is a second track onto an edge that is being carried on unseen
                 self.count += not any(
                     u.held
                     and u is not t
-                    and self.frame - u.last_frame <= COAST
-                    and abs(self._progress(u.centre) - self._progress(t.centre)) < self.same_edge
+                    and self.frame - u.last_frame <= (CARRIED if self.coast_hits else COAST)
+                    and self._progress(u.centre) - self.same_edge
+                    < self._progress(t.centre)
+                    < self._carried(u) + self.same_edge
                     for u in self.tracks
                 )
         once = self.max_missed if self.tentative_missed is None else self.tentative_missed
@@ -148,6 +152,13 @@ class EdgeCounter:
             t for t in self.tracks if self.frame - t.last_frame <= (self.max_missed if t.hits > 1 else once)
         ]
         return self.count
+
+    def _carried(self, t: _Track) -> float:
+        """Where an edge is now along the feed: where it was last seen, carried on at its own
+        speed since then by a counter that coasts lost edges (an edge that slowed unseen
+        lies between the two)."""
+        gap = self.frame - t.last_frame
+        return self._progress(t.centre) + (t.velocity * gap if self.coast_hits else 0.0)
 
     def _reachable(self, t: _Track, c: NDArray[np.float64], predicted: NDArray[np.float64]) -> bool:
         """Could ``t``'s edge be at ``c`` now? Near where it was predicted; or, after missed
@@ -208,7 +219,10 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     an edge counts only once detected in 3 frames, and in at least half the frames from its
     first detection to its last (false boxes line up across the line by chance: on recorded
     feedings most false counts were tracks seen 2 or 3 times over 8-24 frames, while a sheet
-    end rolling over the tip is seen in most frames).
+    end rolling over the tip is seen in most frames). A track that crosses the line between
+    where a held edge was last seen and where it has been carried to since, within 10
+    frames, is a second track onto that edge (one false box can pull a track ahead of its
+    edge, which then starts a track of its own), not a new sheet.
     Edges need not roll in from the back of the contact (``min_run``): the next sheet's end
     can appear next to the line as the sheet above it uncovers it. Such a counter's count
     can lead its sheet (an edge carried unseen at its last speed, boxes that trail the true
