@@ -55,13 +55,17 @@ def record_name(material: str, seed: int, steer: str = "oracle") -> str:
     return f"{material}_{seed:03d}" + ("" if steer == "oracle" else f"_{steer}-steered")
 
 
-def _record(out: Path, cfg: FeedRecordConfig, j: int, job: tuple[str, int, str]) -> dict[str, Any]:
-    material, seed, steer = job
+def _record(
+    out: Path, cfg: FeedRecordConfig, j: int, job: tuple[str, int, str, dict[str, Any]]
+) -> dict[str, Any]:
+    material, seed, steer, code = job
     path = out / "feedings" / f"{record_name(material, seed, steer)}.json"
     if path.is_file():  # resumed, unless it was recorded by other code or for another feeding
         kept = json.loads(path.read_text())
-        if kept.get("version") == RECORD_VERSION and kept.get("config") == json.loads(
-            json.dumps(asdict(cfg))
+        if (
+            kept.get("version") == RECORD_VERSION
+            and kept.get("config") == json.loads(json.dumps(asdict(cfg)))
+            and kept.get("code", {}) == code
         ):
             return kept
     (shadowed,) = set(STEERS) - {steer}
@@ -102,6 +106,7 @@ def _record(out: Path, cfg: FeedRecordConfig, j: int, job: tuple[str, int, str])
         "material": material,
         "seed": seed,
         "steer": steer,
+        "code": code,
         "config": asdict(cfg),
         "step_m": ep.counter.step if ep.counter is not None else None,
         "counted": res["counted"],
@@ -118,11 +123,14 @@ def record_feedings(
     workers: int = 1,
     progress: Progress = lambda x: x,
     steer: str = "oracle",
+    code: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """``out/feedings/<record_name>.json`` for each material and seed, steered by ``steer``
     (the perception that decides; the other one is its shadow); resumes (records already
-    written with this version and config are kept, others recorded again)."""
+    written with this version, config and ``code`` are kept, others recorded again).
+    ``code``: what the perceptions in the record compute, as the caller identifies it (the
+    models' digest; for a learned-steered feeding also the counter's version)."""
     if steer not in STEERS:
         raise InvalidInputError(f"steer must be one of {', '.join(STEERS)}, got {steer!r}")
-    jobs = [(m, s, steer) for m in cfg.materials for s in cfg.seeds]
+    jobs = [(m, s, steer, code or {}) for m in cfg.materials for s in cfg.seeds]
     return _map_episodes(_record, out, cfg, jobs, workers, progress)
