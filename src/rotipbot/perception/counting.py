@@ -137,14 +137,20 @@ class EdgeCounter:
                 if t.start_progress > self.threshold - self.min_run:
                     continue  # it popped up next to the line: edges roll in from the back of the contact
                 # a fragment of an edge held now or a few frames ago (its boxes split) is not a
-                # new sheet; nor is a second track onto an edge that is being carried on unseen
+                # new sheet; nor is a second track onto an edge lost near the line and carried on
                 self.count += not any(
                     u.held
                     and u is not t
-                    and self.frame - u.last_frame <= (CARRIED if self.coast_hits else COAST)
-                    and self._progress(u.centre) - self.same_edge
-                    < self._progress(t.centre)
-                    < self._carried(u) + self.same_edge
+                    and (
+                        self.frame - u.last_frame <= COAST
+                        and abs(self._progress(u.centre) - self._progress(t.centre)) < self.same_edge
+                        or self.coast_hits > 0
+                        and self.frame - u.last_frame <= CARRIED
+                        and self._progress(u.centre) < self.threshold + self.same_edge
+                        and self._progress(u.centre) - self.same_edge
+                        < self._progress(t.centre)
+                        < self._carried(u) + self.same_edge
+                    )
                     for u in self.tracks
                 )
         once = self.max_missed if self.tentative_missed is None else self.tentative_missed
@@ -154,11 +160,9 @@ class EdgeCounter:
         return self.count
 
     def _carried(self, t: _Track) -> float:
-        """Where an edge is now along the feed: where it was last seen, carried on at its own
-        speed since then by a counter that coasts lost edges (an edge that slowed unseen
-        lies between the two)."""
-        gap = self.frame - t.last_frame
-        return self._progress(t.centre) + (t.velocity * gap if self.coast_hits else 0.0)
+        """Where a lost edge would be along the feed now, carried on at its own speed since it
+        was last seen (an edge that slowed unseen lies between the two)."""
+        return self._progress(t.centre) + t.velocity * (self.frame - t.last_frame)
 
     def _reachable(self, t: _Track, c: NDArray[np.float64], predicted: NDArray[np.float64]) -> bool:
         """Could ``t``'s edge be at ``c`` now? Near where it was predicted; or, after missed
@@ -220,9 +224,10 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     first detection to its last (false boxes line up across the line by chance: on recorded
     feedings most false counts were tracks seen 2 or 3 times over 8-24 frames, while a sheet
     end rolling over the tip is seen in most frames). A track that crosses the line between
-    where a held edge was last seen and where it has been carried to since, within 10
-    frames, is a second track onto that edge (one false box can pull a track ahead of its
-    edge, which then starts a track of its own), not a new sheet.
+    where a held edge lost near the line was last seen and where it has been carried to
+    since, within 10 frames, is a second track onto that edge (one false box can pull a
+    track ahead of its edge, which then starts a track of its own), not a new sheet; an edge
+    lost far past the line is not vouched for, because there the next sheet's end appears.
     Edges need not roll in from the back of the contact (``min_run``): the next sheet's end
     can appear next to the line as the sheet above it uncovers it. Such a counter's count
     can lead its sheet (an edge carried unseen at its last speed, boxes that trail the true
