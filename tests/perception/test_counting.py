@@ -173,7 +173,9 @@ def test_a_second_track_onto_an_edge_carried_on_unseen_is_not_a_new_sheet():
     edge; 5 frames later the detector finds the edge again behind the track (it slowed
     unseen), too far behind to be the track's, and that new track crosses the line: still
     the same sheet."""
-    counter = EdgeCounter(step=6.0, max_missed=20, coast_hits=2, back_px=6.0, same_edge=10.0)
+    counter = EdgeCounter(
+        step=6.0, max_missed=20, coast_hits=2, back_px=6.0, same_edge=10.0, carried_frames=10
+    )
     for x in (-40.0, -34.0, -28.0, -22.0, -16.0, -10.0, -4.0, 8.0):
         counter.update([[319.5 + x, 239.5]])
     assert counter.count == 1

@@ -420,7 +420,7 @@ def bench_count_replay(
     materials: Annotated[str, typer.Option(help="Comma-separated materials.")] = "printer,coated,plastic",
     seeds: Annotated[str, typer.Option(help="Comma-separated episode seeds, one feeding each.")] = "1,2",
     n_sheets: Annotated[int, typer.Option(help="Sheets in the stack.")] = 15,
-    target: Annotated[int, typer.Option(help="Sheets the oracle-steered episode feeds.")] = 10,
+    target: Annotated[int, typer.Option(help="Sheets each episode is to feed.")] = 10,
     workers: Annotated[int, typer.Option("--workers", "-j", help="Feedings recorded in parallel.")] = 2,
     steer: Annotated[
         str,

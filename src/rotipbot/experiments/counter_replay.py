@@ -4,9 +4,8 @@ A feed stops when the count reaches the target (and the feed has gone on over th
 counter's stop margin), so the sheets grasped are the sheets fed then. On a recording of a
 whole feeding (``sim.feed_records``) that moment can be read off for every target at once:
 the counter stops exactly at target k when, the frame after that stop, k sheets have been
-fed. The learned
-perception's edges go through the counter for detectors that lose edges, the oracle's
-through the strict one, as in the loop.
+fed. The learned perception's edges go through the counter for detectors that lose edges,
+the oracle's through the strict one, as in the loop.
 """
 
 from __future__ import annotations

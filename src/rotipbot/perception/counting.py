@@ -19,7 +19,6 @@ from rotipbot.geometry.checks import finite_array, unit_vector
 from rotipbot.sensor.model import RoTipModel
 
 COAST = 3  # frames: how far a lost track is extrapolated, and how long a held edge vouches for its fragments
-CARRIED = 10  # frames a held edge carried on unseen vouches for the tracks between its last sighting and it
 
 
 @dataclass
@@ -57,9 +56,8 @@ class EdgeCounter:
     min_run: float = -np.inf  # a counted edge was first seen at least this far before the line
     tentative_missed: int | None = None  # frames a track seen only once survives (None: max_missed)
     min_hits: int = 1  # a track counts once it has been detected this often
-    min_density: float = (
-        0.0  # ... and in at least this share of the frames from its first to its last detection
-    )
+    min_density: float = 0.0  # ... and in this share of the frames from its first detection to its last
+    carried_frames: int = 0  # how long a held edge lost near the line vouches for tracks onto it (0: not)
     stop_margin: float = 0.0  # how far to feed on after the count reaches the target (see feed_counter)
     count: int = 0
     frame: int = -1
@@ -144,8 +142,7 @@ class EdgeCounter:
                     and (
                         self.frame - u.last_frame <= COAST
                         and abs(self._progress(u.centre) - self._progress(t.centre)) < self.same_edge
-                        or self.coast_hits > 0
-                        and self.frame - u.last_frame <= CARRIED
+                        or self.frame - u.last_frame <= self.carried_frames
                         and self._progress(u.centre) < self.threshold + self.same_edge
                         and self._progress(u.centre) - self.same_edge
                         < self._progress(t.centre)
@@ -232,9 +229,9 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     can appear next to the line as the sheet above it uncovers it. Such a counter's count
     can lead its sheet (an edge carried unseen at its last speed, boxes that trail the true
     end), so a feed stopped on it goes on for 2.5 mm more (``stop_margin``), a tenth of the
-    travel between two sheets at 90 deg/s; the oracle's counter stops at once. The rules were chosen
-    on recorded feedings (``bench count-replay``; ``bench perception`` measures them in
-    the loop)."""
+    travel between two sheets at 90 deg/s; the oracle's counter stops at once. The rules
+    were chosen on recorded feedings (``bench count-replay``; ``bench perception``
+    measures them in the loop)."""
     return EdgeCounter(
         direction=(1.0, 0.0),
         origin=(0.0, 0.0),
@@ -252,6 +249,7 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         tentative_missed=2 if refind else None,
         min_hits=3 if refind else 1,
         min_density=0.5 if refind else 0.0,
+        carried_frames=10 if refind else 0,
         stop_margin=0.0025 if refind else 0.0,
     )
 
