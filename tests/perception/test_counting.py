@@ -174,7 +174,7 @@ def test_a_second_track_onto_an_edge_carried_on_unseen_is_not_a_new_sheet():
     unseen), too far behind to be the track's, and that new track crosses the line: still
     the same sheet."""
     counter = EdgeCounter(
-        step=6.0, max_missed=20, coast_hits=2, back_px=6.0, same_edge=10.0, carried_frames=10
+        step=6.0, max_missed=20, coast_hits=2, back_px=6.0, same_edge=10.0, carried_travel=60.0
     )
     for x in (-40.0, -34.0, -28.0, -22.0, -16.0, -10.0, -4.0, 8.0):
         counter.update([[319.5 + x, 239.5]])
@@ -184,6 +184,24 @@ def test_a_second_track_onto_an_edge_carried_on_unseen_is_not_a_new_sheet():
     for x in (-3.0, 0.5, 3.0, 6.0, 9.0):
         counter.update([[319.5 + x, 239.5]])
     assert counter.count == 1
+
+
+def test_the_next_sheet_crossing_soon_after_at_high_speed_is_a_new_sheet():
+    """The window in which a held edge vouches for tracks onto it is tip travel, not frames:
+    at three times the speed the next sheet's end crosses the line 4 frames after the last
+    one was lost, 72 px of feed later, and counts (10 frames would have swallowed it)."""
+    counter = EdgeCounter(
+        step=18.0, max_missed=20, coast_hits=2, back_px=6.0, same_edge=10.0, carried_travel=60.0
+    )
+    for x in (-54.0, -36.0, -18.0, -4.0):
+        counter.update([[319.5 + x, 239.5]])
+    counter.update([[319.5 + 8.0, 239.5]])
+    assert counter.count == 1
+    for _ in range(3):
+        counter.update([])
+    for x in (-20.0, -2.0, 16.0):
+        counter.update([[319.5 + x, 239.5]])
+    assert counter.count == 2
 
 
 def test_a_flicker_seen_once_is_forgotten_sooner_than_an_edge_seen_twice():

@@ -57,7 +57,7 @@ class EdgeCounter:
     tentative_missed: int | None = None  # frames a track seen only once survives (None: max_missed)
     min_hits: int = 1  # a track counts once it has been detected this often
     min_density: float = 0.0  # ... and in this share of the frames from its first detection to its last
-    carried_frames: int = 0  # how long a held edge lost near the line vouches for tracks onto it (0: not)
+    carried_travel: float = 0.0  # feed over which a held edge lost near the line vouches for tracks onto it
     stop_margin: float = 0.0  # how far to feed on after the count reaches the target (see feed_counter)
     count: int = 0
     frame: int = -1
@@ -142,7 +142,7 @@ class EdgeCounter:
                     and (
                         self.frame - u.last_frame <= COAST
                         and abs(self._progress(u.centre) - self._progress(t.centre)) < self.same_edge
-                        or self.frame - u.last_frame <= self.carried_frames
+                        or 0 < (self.frame - u.last_frame) * self.step <= self.carried_travel
                         and self._progress(u.centre) < self.threshold + self.same_edge
                         and self._progress(u.centre) - self.same_edge
                         < self._progress(t.centre)
@@ -222,9 +222,11 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     feedings most false counts were tracks seen 2 or 3 times over 8-24 frames, while a sheet
     end rolling over the tip is seen in most frames). A track that crosses the line between
     where a held edge lost near the line was last seen and where it has been carried to
-    since, within 10 frames, is a second track onto that edge (one false box can pull a
-    track ahead of its edge, which then starts a track of its own), not a new sheet; an edge
-    lost far past the line is not vouched for, because there the next sheet's end appears.
+    since, while the tip feeds 6 mm (10 frames at 90 deg/s, 3 at 270: the next sheet's end
+    arrives after the same travel, in fewer frames), is a second track onto that edge (one
+    false box can pull a track ahead of its edge, which then starts a track of its own), not
+    a new sheet; an edge lost far past the line is not vouched for, because there the next
+    sheet's end appears.
     Edges need not roll in from the back of the contact (``min_run``): the next sheet's end
     can appear next to the line as the sheet above it uncovers it. Such a counter's count
     can lead its sheet (an edge carried unseen at its last speed, boxes that trail the true
@@ -249,7 +251,7 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         tentative_missed=2 if refind else None,
         min_hits=3 if refind else 1,
         min_density=0.5 if refind else 0.0,
-        carried_frames=10 if refind else 0,
+        carried_travel=0.006 if refind else 0.0,
         stop_margin=0.0025 if refind else 0.0,
     )
 
