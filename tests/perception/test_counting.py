@@ -97,6 +97,19 @@ def test_an_edge_lost_before_the_line_counts_once_carried_the_margin_past_it(mar
     assert counts.index(1) == frame and counts[-1] == 1
 
 
+@pytest.mark.parametrize("leap, expected", [(np.inf, 1), (4.0, 0)])
+def test_a_track_that_leapt_ahead_on_a_false_box_does_not_coast_into_a_count(leap, expected):
+    """Seen resting 40 px before the line, then one detection 28 px ahead of that (4.7
+    steps in one frame: no fed edge moves that fast) and nothing more: carried on at the
+    speed that leap gave it, it would count; with ``coast_leap`` it does not."""
+    counter = EdgeCounter(step=6.0, max_missed=20, coast_hits=2, coast_leap=leap)
+    for x in (-40.0, -41.0, -40.0, -12.0):
+        counter.update([[319.5 + x, 239.5]])
+    for _ in range(15):
+        counter.update([])
+    assert counter.count == expected
+
+
 def test_a_detection_seen_once_and_lost_does_not_coast_into_a_count():
     counter = EdgeCounter(step=6.0, max_missed=20, coast_hits=2)
     counter.update([[319.5 - 10.0, 239.5]])  # one false detection just before the line

@@ -30,6 +30,7 @@ class _Track:
     held: bool = False
     hits: int = 1  # frames in which the edge was detected
     first_frame: int = 0
+    leapt: bool = False  # its last detection lay further ahead than the tip could have fed it
 
 
 @dataclass
@@ -53,6 +54,9 @@ class EdgeCounter:
     coast_hits: int = 0  # a track seen this often counts when it rolls past the line unseen (0: never)
     coast_travel: float = 0.0  # ... if it was also seen to travel this far (a flicker near the line does not)
     coast_margin: float = 0.0  # ... once carried this far past the line (edges slow down unseen)
+    coast_leap: float = (
+        np.inf
+    )  # ... unless its last detection leapt ahead by more steps per frame (a false box)
     min_run: float = -np.inf  # a counted edge was first seen at least this far before the line
     tentative_missed: int | None = None  # frames a track seen only once survives (None: max_missed)
     min_hits: int = 1  # a track counts once it has been detected this often
@@ -105,6 +109,7 @@ class EdgeCounter:
             t = self.tracks[i]
             seen = (self._progress(c[j]) - self._progress(t.centre)) / (self.frame - t.last_frame)
             # fed edges move forward or rest, and no faster than the tip's surface drives them
+            t.leapt = self.step > 0 and seen > self.coast_leap * self.step
             t.velocity = float(
                 np.clip(0.5 * (t.velocity + seen), 0.0, 2 * self.step if self.step > 0 else np.inf)
             )
@@ -120,6 +125,7 @@ class EdgeCounter:
             seen = gap == 0 or (
                 self.coast_hits > 0
                 and t.hits >= self.coast_hits
+                and not t.leapt
                 and self._progress(t.centre) - t.start_progress >= self.coast_travel
             )
             if (
@@ -214,7 +220,9 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     where the tip presses hardest: there an edge seen twice and seen to travel 1 mm (a
     flicker near the line does not) is carried on at its own speed for up to 20 frames and
     counts when it is 2 mm past the line unseen (fed edges slow down, and one counted as
-    soon as its carried position reaches the line is counted before its sheet is in).
+    soon as its carried position reaches the line is counted before its sheet is in),
+    unless its last detection lay more than 4 steps per frame ahead of the one before (no
+    fed edge moves that fast: a false box, and the track's speed is then no edge's).
     Such a detector also flickers: a track seen once lives only two frames, so that a
     flicker ahead of an edge does not take over the edge's detections when it arrives, and
     an edge counts only once detected in 3 frames, and in at least half the frames from its
@@ -248,6 +256,7 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         coast_hits=2 if refind else 0,
         coast_travel=0.001,
         coast_margin=0.002,
+        coast_leap=4.0,
         tentative_missed=2 if refind else None,
         min_hits=3 if refind else 1,
         min_density=0.5 if refind else 0.0,

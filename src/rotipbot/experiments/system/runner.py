@@ -41,7 +41,9 @@ RESULTS_VERSION = 9  # 9: the arm stands still while a second tactile frame conf
 # The same for episodes on learned perception only: bump it when the code between the models
 # and the strategy (the segmenter's post-processing, the counter for detectors that lose
 # edges) or the simulated sensor's images change what they do; oracle episodes keep their keys.
-PERCEPTION_VERSION = 11  # 11: a held edge vouches for a second track onto it over 6 mm of feed, not 10 frames
+PERCEPTION_VERSION = (
+    12  # 12: a track whose last detection leapt ahead faster than the tip feeds does not coast into a count
+)
 # And for episodes without the tactile adjustment ("S", rigid tips): 2 since their press reads
 # the wrist's total alone, halved, as a robot without the tactile split must.
 UNTACTILE_PRESS_VERSION = 2
