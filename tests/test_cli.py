@@ -159,11 +159,9 @@ def test_count_replay_scores_stored_feedings_without_simulating_them(tmp_path, s
     from rotipbot.sim.feed_records import RECORD_VERSION, FeedRecordConfig, record_name
 
     cfg = asdict(FeedRecordConfig(materials=("printer",), seeds=(1,), n_sheets=3, target=2))
-    from rotipbot.experiments.system.runner import PERCEPTION_VERSION, learned_models_digest
+    from rotipbot.experiments.counter_replay import record_code
 
-    code: dict = {"models": learned_models_digest()}  # recorded by this code: replayed, not recorded again
-    if steer == "learned":
-        code["perception_version"] = PERCEPTION_VERSION
+    code = record_code(steer)  # recorded by this code: replayed, not recorded again
     record = {"version": RECORD_VERSION, "material": "printer", "seed": 1, "config": cfg, "step_m": 0.0006}
     record |= {"steer": steer, "code": code, "frames": frames}
     (tmp_path / "feedings").mkdir()

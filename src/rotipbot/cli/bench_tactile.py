@@ -435,8 +435,7 @@ def bench_count_replay(
     perception steers each episode, the other runs in its shadow on the same frames;
     feedings already in OUT/feedings are replayed without simulating them again."""
     from rotipbot._atomic import write_json
-    from rotipbot.experiments.counter_replay import plot_counter_replay, run_counter_replay
-    from rotipbot.experiments.system.runner import PERCEPTION_VERSION, learned_models_digest
+    from rotipbot.experiments.counter_replay import plot_counter_replay, record_code, run_counter_replay
     from rotipbot.sim.feed_records import FeedRecordConfig, record_feedings
 
     try:
@@ -451,9 +450,6 @@ def bench_count_replay(
         target=target,
     )
     out.mkdir(parents=True, exist_ok=True)
-    code: dict[str, object] = {"models": learned_models_digest()}
-    if steer == "learned":  # the counter decides when the feed stops and the arm adjusts
-        code["perception_version"] = PERCEPTION_VERSION
     records = _run(
         record_feedings,
         out,
@@ -461,7 +457,7 @@ def bench_count_replay(
         workers=workers,
         progress=_progress("recording feedings"),
         steer=steer,
-        code=code,
+        code=record_code(steer),
     )
     result = {"steer": steer, **run_counter_replay(records)}
     json_path, png_path = (

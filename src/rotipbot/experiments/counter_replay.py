@@ -23,6 +23,17 @@ from rotipbot.perception.counting import EdgeCounter, feed_counter
 PERCEPTIONS = {"learned": True, "oracle": False}  # name -> the counter re-finds lost edges
 
 
+def record_code(steer: str) -> dict[str, Any]:
+    """What the perceptions in a feeding record compute: the shipped models and, when the
+    learned perception steers (its counter decides when the feed stops), the counter's version."""
+    from rotipbot.experiments.system.runner import PERCEPTION_VERSION, learned_models_digest
+
+    code: dict[str, Any] = {"models": learned_models_digest()}
+    if steer == "learned":
+        code["perception_version"] = PERCEPTION_VERSION
+    return code
+
+
 def replay(frames: Sequence[dict[str, Any]], key: str, counter: EdgeCounter) -> list[int]:
     """The count after each frame, given the frames' edge positions under ``key``."""
     out = []

@@ -54,9 +54,7 @@ class EdgeCounter:
     coast_hits: int = 0  # a track seen this often counts when it rolls past the line unseen (0: never)
     coast_travel: float = 0.0  # ... if it was also seen to travel this far (a flicker near the line does not)
     coast_margin: float = 0.0  # ... once carried this far past the line (edges slow down unseen)
-    coast_leap: float = (
-        np.inf
-    )  # ... unless its last detection leapt ahead by more steps per frame (a false box)
+    coast_leap: float = np.inf  # ... unless it last leapt ahead more steps per frame (a false box)
     min_run: float = -np.inf  # a counted edge was first seen at least this far before the line
     tentative_missed: int | None = None  # frames a track seen only once survives (None: max_missed)
     min_hits: int = 1  # a track counts once it has been detected this often
@@ -135,7 +133,7 @@ class EdgeCounter:
                 and t.hits >= self.min_density * (t.last_frame - t.first_frame + 1)
                 and t.start_progress
                 < self.threshold
-                <= self._progress(t.centre) + t.velocity * gap - (self.coast_margin if gap else 0.0)
+                <= self._carried(t) - (self.coast_margin if gap else 0.0)
             ):
                 t.held = True
                 if t.start_progress > self.threshold - self.min_run:
@@ -256,7 +254,7 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         coast_hits=2 if refind else 0,
         coast_travel=0.001,
         coast_margin=0.002,
-        coast_leap=4.0,
+        coast_leap=4.0 if refind else np.inf,
         tentative_missed=2 if refind else None,
         min_hits=3 if refind else 1,
         min_density=0.5 if refind else 0.0,
