@@ -70,6 +70,23 @@ def test_activates_closes_on_an_object_and_caps_the_force(serial):
         RobotiqGripper(RobotiqConfig(**where, timeout_s=0.1)).connect()
 
 
+def test_a_read_after_a_command_reports_a_status_requested_after_it():
+    """Polled at 2 Hz, the newest status is up to 0.5 s old: a read right after a command
+    waits for the next poll instead of reporting the fingers before it."""
+    with FakeRobotiqServer(GripperModel()) as srv:
+        g = RobotiqGripper(RobotiqConfig(host="127.0.0.1", tcp_port=srv.port, poll_hz=2.0, stale_after_s=2.0))
+        g.connect()
+        try:
+            for width in (0.05, 0.03):
+                g.send(width)
+                t0 = time.monotonic()
+                g.read()
+                assert g.status().position_request == Calibration().count(width)
+            assert time.monotonic() - t0 < 1.0  # no longer than one poll period and a bit
+        finally:
+            g.disconnect()
+
+
 def test_a_pulled_cable_makes_the_gripper_stale():
     with FakeRobotiqServer(GripperModel()) as srv:
         g = RobotiqGripper(

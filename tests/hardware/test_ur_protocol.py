@@ -221,7 +221,9 @@ def test_a_whole_episode_runs_on_the_ur_robotiq_and_dynamixel_drivers(controller
             DynamixelConfig(port=bus_fake.path, retries=10)
         )  # a loaded CI machine is slow to answer
         motors = {n: DynamixelTipMotor(bus, n) for n in ("active", "passive")}
-        gripper = RobotiqGripper(RobotiqConfig(host="127.0.0.1", tcp_port=server.port))
+        gripper = RobotiqGripper(
+            RobotiqConfig(host="127.0.0.1", tcp_port=server.port, timeout_s=0.5, stale_after_s=2.0)
+        )  # the fake server's thread may wait its turn for a while on a loaded CI machine
         devices = [arm, gripper, *motors.values()]
         for d in devices:
             d.connect()

@@ -3,6 +3,8 @@ tool communication), with pymodbus.
 
 A poller thread reads the status registers at ``poll_hz``: the gripper faults (0x09) after
 1 s without communication, and the episode must see a stale or faulted gripper at once.
+A read after a command waits for a status requested after it, so that a poll delayed on a
+loaded computer never reports the fingers where they were before the command.
 Every position command carries the grip-force cap of the config.
 """
 
@@ -74,10 +76,12 @@ class RobotiqGripper(Gripper):
         self.config = config
         self._client = client
         self._io = threading.Lock()
+        self._fresh = threading.Condition()
+        self._sent = 0.0  # when the last command was written (monotonic, inside the bus lock)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._status: Status | None = None
-        self._stamp = 0.0
+        self._stamp = 0.0  # when the newest status was requested
         self._error: str | None = None
         self._force = (
             0.0  # the cap of the last command: the 2F-85 reports no force, only that it stopped on an object
@@ -116,15 +120,18 @@ class RobotiqGripper(Gripper):
             r = self._client.write_registers(
                 COMMAND_ADDRESS, cmd.registers(), device_id=self.config.device_id
             )
+            self._sent = time.monotonic()
         if r.isError():
             raise GripperError(f"gripper at {self._where()} refused a command: {r}")
 
-    def _read_status(self) -> Status:
+    def _read_status(self) -> tuple[Status, float]:
+        """The status and when it was requested."""
         with self._io:
+            t = time.monotonic()
             r = self._client.read_input_registers(STATUS_ADDRESS, count=3, device_id=self.config.device_id)
         if r.isError():
             raise GripperError(f"gripper at {self._where()} did not answer a status read: {r}")
-        return Status.from_registers(list(r.registers))
+        return Status.from_registers(list(r.registers)), t
 
     def connect(self) -> None:
         if self.is_connected:
@@ -139,7 +146,7 @@ class RobotiqGripper(Gripper):
             self._write(Command(activate=False, go=False))  # reset clears a fault such as 0x09
             self._write(Command(activate=True, go=False))
             t_end = time.monotonic() + c.activation_timeout_s
-            while not (s := self._read_status()).ready:
+            while not (s := self._read_status()[0]).ready:
                 if time.monotonic() > t_end:
                     raise GripperError(
                         f"gripper at {self._where()} did not activate in {c.activation_timeout_s} s (status {s.activation}, {s.fault_text})"
@@ -159,12 +166,14 @@ class RobotiqGripper(Gripper):
         period = 1.0 / self.config.poll_hz
         while not self._stop.wait(period):
             try:
-                s = self._read_status()
+                s, t = self._read_status()
             except Exception as exc:  # noqa: BLE001 - any transport failure is a stale gripper
                 self._error = str(exc)
                 continue
-            self._status, self._stamp, self._error = s, time.monotonic(), None
-            self.polls += 1
+            with self._fresh:
+                self._status, self._stamp, self._error = s, t, None
+                self.polls += 1
+                self._fresh.notify_all()
 
     def status(self) -> Status:
         """The newest status; an error when it is stale or reports a fault."""
@@ -181,6 +190,9 @@ class RobotiqGripper(Gripper):
         return self._status
 
     def read(self) -> GripperState:
+        if self._thread is not None:
+            with self._fresh:
+                self._fresh.wait_for(lambda: self._stamp > self._sent, timeout=self.config.stale_after_s)
         s = self.status()
         holding = s.object in (1, 2)
         return GripperState(
