@@ -90,7 +90,9 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
 
     out = tmp_path / "contact"
     run_jobs([j for j in contact_jobs(quick=True) if j[1][0] == "vision"][:2], out)
-    r = runner.invoke(app, ["bench", "contact", "--quick", "--stored", "--out", str(out)])
+    r = runner.invoke(
+        app, ["bench", "contact", "--quick", "--stored", "--perception", "oracle", "--out", str(out)]
+    )
     assert r.exit_code == 0, r.output
     summary = json.loads((out / "contact.json").read_text())
     assert (summary["episodes_stored"], summary["episodes_total"]) == (2, 16)
@@ -98,10 +100,24 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     spent = sum(json.loads(f.read_text())["wall_s"] for f in (out / "episodes").glob("*.json"))
     assert f"| contact | 2 of 16 | {spent:.0f} |" in r.output  # the report says what the stored trials cost
     assert len(list((out / "episodes").glob("*.json"))) == 2
-    r = runner.invoke(app, ["bench", "contact", "--quick", "--stored", "--out", str(tmp_path / "empty")])
+    r = runner.invoke(
+        app,
+        [
+            "bench",
+            "contact",
+            "--quick",
+            "--stored",
+            "--perception",
+            "oracle",
+            "--out",
+            str(tmp_path / "empty"),
+        ],
+    )
     assert r.exit_code == 2 and "no stored episodes" in r.output
     # bench all --stored: the report of what is stored, benches with nothing stored left out
-    r = runner.invoke(app, ["bench", "all", "--quick", "--stored", "--out", str(tmp_path)])
+    r = runner.invoke(
+        app, ["bench", "all", "--quick", "--stored", "--perception", "oracle", "--out", str(tmp_path)]
+    )
     assert r.exit_code == 0, r.output
     report = (tmp_path / "report.md").read_text()
     assert (
@@ -115,7 +131,19 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     # --docs: the same report as a page of the docs, its figures beside it
     docs = tmp_path / "docs" / "results" / "quick.md"
     r = runner.invoke(
-        app, ["bench", "all", "--quick", "--stored", "--out", str(tmp_path), "--docs", str(docs)]
+        app,
+        [
+            "bench",
+            "all",
+            "--quick",
+            "--stored",
+            "--perception",
+            "oracle",
+            "--out",
+            str(tmp_path),
+            "--docs",
+            str(docs),
+        ],
     )
     assert r.exit_code == 0, r.output
     page = docs.read_text()
@@ -177,3 +205,28 @@ def test_count_replay_scores_stored_feedings_without_simulating_them(tmp_path, s
     assert r.exit_code == 2 and "--seeds" in r.output
     r = runner.invoke(app, [*args, "--steer", "magic"])
     assert r.exit_code == 2 and "steer must be one of oracle, learned" in r.output
+
+
+def test_the_demo_and_the_benches_run_on_the_shipped_models_unless_told(monkeypatch):
+    import rotipbot.experiments.demo as demo_module
+    import rotipbot.experiments.system.runner as runner_module
+
+    seen: list[str] = []
+
+    class Seen(Exception):
+        pass
+
+    def take_demo(out, cfg, *a, **kw):
+        seen.append(cfg.perception)
+        raise Seen
+
+    def take_jobs(jobs, *a, **kw):
+        seen.append({c.perception for k, c in jobs if k == "episode"})
+        raise Seen
+
+    monkeypatch.setattr(demo_module, "run_demo", take_demo)
+    monkeypatch.setattr(runner_module, "run_jobs", take_jobs)
+    for args in (["demo"], ["demo", "--perception", "oracle"], ["bench", "grasp", "--quick"]):
+        r = runner.invoke(app, [*args, "--out", "unused"])
+        assert isinstance(r.exception, Seen), r.output
+    assert seen == ["learned", "oracle", {"learned"}]

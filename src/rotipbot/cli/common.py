@@ -111,21 +111,26 @@ Backend = Annotated[
 ]
 
 
+# The commands run the system as a robot would, on its own senses; the Python API's
+# EpisodeConfig keeps the oracle as its default, the fast ground truth that tests and
+# studies of the strategy alone want.
+CLI_PERCEPTION = "learned"
+
 PerceptionOpt = Annotated[
     str | None,
     typer.Option(
-        help="Tactile perception in the loop: oracle (the simulator's ground truth, the upper bound; the "
-        "default), learned (the shipped models on the rendered images) or learned-contact (learned "
+        help="Tactile perception in the loop: learned (the shipped models on the rendered images; the "
+        "default), oracle (the simulator's ground truth, the upper bound) or learned-contact (learned "
         "contact, oracle edges)."
     ),
 ]
 
 
 def _check_perception(name: str | None) -> str:
-    from rotipbot.sim.episode import DEFAULT_PERCEPTION, PERCEPTIONS
+    from rotipbot.sim.episode import PERCEPTIONS
 
     if name is None:
-        return DEFAULT_PERCEPTION
+        return CLI_PERCEPTION
     if name not in PERCEPTIONS:
         raise typer.BadParameter(f"--perception must be one of {', '.join(PERCEPTIONS)}, got {name!r}")
     return name

@@ -1,64 +1,99 @@
 """What perception costs per frame while feeding: the simulated sensor's rendering (zero on
-a real RoTip, whose camera delivers the image) and each stage of the learned pipeline."""
+a real RoTip, whose camera delivers the image) and each stage of the learned pipeline, both
+in the simulator's loop (each pair of frames perceived right after it was rendered) and on
+the same frames as a real sensor delivers them, a 30 Hz stream with the cores otherwise idle."""
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from rotipbot.perception.counting import along_feed, feed_counter
+from rotipbot.hardware.interfaces import TactileFrame
+from rotipbot.perception.counting import EdgeCounter, along_feed, feed_counter
 from rotipbot.perception.pipeline import LearnedPerception
 from rotipbot.sim.cell import CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, feed_velocity, press
 
 FRAME_BUDGET_MS = 1000.0 / 30.0  # both tips' frames arrive every 33 ms
+STAGES = ("segment (both tips)", "sheet ends (active tip)", "count")
+
+
+def _perceive(
+    perception: LearnedPerception,
+    counter: EdgeCounter,
+    model: Any,
+    pair: tuple[TactileFrame, TactileFrame, NDArray[np.float64]],
+) -> tuple[float, float, float]:
+    """Seconds of each stage for one pair of frames (active, passive, R_W_C of the active)."""
+    fa, fp, R_W_C = pair
+    t0 = time.perf_counter()
+    ma = perception.contact(fa)
+    perception.contact(fp)
+    t1 = time.perf_counter()
+    edges = perception.edges(fa, ma)
+    t2 = time.perf_counter()
+    counter.update(along_feed(model, edges, R_W_C.T @ np.array([1.0, 0.0, 0.0])))
+    return t1 - t0, t2 - t1, time.perf_counter() - t2
+
+
+def _stream(
+    perceive: Callable[[tuple[TactileFrame, TactileFrame, NDArray[np.float64]]], tuple[float, ...]],
+    pairs: list[tuple[TactileFrame, TactileFrame, NDArray[np.float64]]],
+) -> list[tuple[float, ...]]:
+    """Each pair perceived when its 30 Hz slot comes, as a sensor's frames arrive."""
+    times, t0 = [], time.perf_counter()
+    for k, pair in enumerate(pairs):
+        time.sleep(max(0.0, t0 + k / 30 - time.perf_counter()))
+        times.append(perceive(pair))
+    return times
+
+
+def _medians(times: list[tuple[float, ...]], names: tuple[str, ...]) -> dict[str, float]:
+    return {k: float(np.median([t[i] for t in times]) * 1e3) for i, k in enumerate(names)}
 
 
 def perception_cost(
     frames: int = 60, material: str = "printer", seed: int = 0, edges: str | None = None
 ) -> dict[str, Any]:
     """Median milliseconds per pair of frames (both tips) of each stage, over ``frames``
-    frames of a simulated feeding at 90 deg/s (``edges``: the sheet-end finder; None: the shipped one)."""
+    frames of a simulated feeding at 90 deg/s (``edges``: the sheet-end finder; None: the
+    shipped one): ``median_ms`` in the simulator's loop, ``stream_ms`` on the same frames
+    replayed at 30 Hz."""
     rig = SimRig.create(CellConfig(material=material, n_sheets=8, seed=seed))
     perception = LearnedPerception(edges=edges)
+    model = rig.cell.sensor_model
+    step = math.radians(90.0) * model.membrane.radius / 30
+    pairs: list[tuple[TactileFrame, TactileFrame, NDArray[np.float64]]] = []
+    in_loop: list[tuple[float, ...]] = []
     try:
         press(rig, PressRoll())
         rig.motors["passive"].hold()
         rig.motors["active"].send_velocity(feed_velocity(rig.cell, math.radians(90.0)))
-        counter = feed_counter(step=math.radians(90.0) * rig.cell.sensor_model.membrane.radius / 30)
-        stages: dict[str, list[float]] = {
-            "render (simulation only)": [],
-            "segment (both tips)": [],
-            "sheet ends (active tip)": [],
-            "count": [],
-        }
-        model = rig.cell.sensor_model
+        counter = feed_counter(step=step)
         for _ in range(frames):
             rig.clock.sleep(1 / 30)
             t0 = time.perf_counter()
             fa, fp = rig.tactile["active"].read(), rig.tactile["passive"].read()
-            t1 = time.perf_counter()
-            ma = perception.contact(fa)
-            perception.contact(fp)
-            t2 = time.perf_counter()
-            edges = perception.edges(fa, ma)
-            t3 = time.perf_counter()
-            R_W_C = (rig.arm.pose() @ fa.T_E_C)[:3, :3]
-            counter.update(along_feed(model, edges, R_W_C.T @ np.array([1.0, 0.0, 0.0])))
-            t4 = time.perf_counter()
-            for k, dt in zip(stages, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
-                stages[k].append(dt * 1e3)
+            render = time.perf_counter() - t0
+            pairs.append((fa, fp, (rig.arm.pose() @ fa.T_E_C)[:3, :3]))
+            in_loop.append((render, *_perceive(perception, counter, model, pairs[-1])))
     finally:
         rig.close()
-    med = {k: float(np.median(v)) for k, v in stages.items()}
-    learned = med["segment (both tips)"] + med["sheet ends (active tip)"] + med["count"]
+    med = _medians(in_loop, ("render (simulation only)", *STAGES))
+    replayed = feed_counter(step=step)
+    stream = _medians(_stream(lambda p: _perceive(perception, replayed, model, p), pairs), STAGES)
+    learned = sum(med[k] for k in STAGES)
     return {
         "median_ms": med,
         "perception_ms": learned,
         "with_render_ms": learned + med["render (simulation only)"],
+        "stream_ms": stream,
+        "stream_perception_ms": sum(stream.values()),
         "budget_ms": FRAME_BUDGET_MS,
         "frames": frames,
     }

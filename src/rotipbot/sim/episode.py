@@ -32,8 +32,8 @@ from rotipbot.sim.scenarios import SimRig, camera_view_pose
 
 VIEW_DISTANCES = (0.2, 0.17, 0.23, 0.15)  # m above the marker's expected place, tried in turn
 PERCEPTIONS = ("oracle", "learned", "learned-contact")
-# The shipped edge detector does not yet count sheets in the rendered feeding frames (see
-# `rotipbot bench perception`): episodes run on the labelled oracle unless asked otherwise.
+# The API's default is the labelled oracle, the fast upper bound for studies of the strategy
+# alone; the command line runs the shipped models (`rotipbot.cli.common.CLI_PERCEPTION`).
 DEFAULT_PERCEPTION = "oracle"
 _LEARNED: dict[str, LearnedPerception] = {}  # the ONNX sessions, loaded once per process
 

@@ -1,0 +1,14 @@
+import math
+
+from rotipbot.experiments.perception_cost import STAGES, perception_cost
+
+
+def test_each_stage_is_timed_in_the_loop_and_on_a_30_hz_stream_of_the_same_frames():
+    cost = perception_cost(frames=6)
+    assert set(cost["median_ms"]) == {"render (simulation only)", *STAGES}
+    assert set(cost["stream_ms"]) == set(STAGES)
+    for ms in (*cost["median_ms"].values(), *cost["stream_ms"].values()):
+        assert math.isfinite(ms) and ms > 0
+    assert math.isclose(cost["perception_ms"], sum(cost["median_ms"][k] for k in STAGES))
+    assert math.isclose(cost["stream_perception_ms"], sum(cost["stream_ms"].values()))
+    assert cost["with_render_ms"] > cost["perception_ms"] and cost["frames"] == 6
