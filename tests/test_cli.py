@@ -207,7 +207,7 @@ def test_count_replay_scores_stored_feedings_without_simulating_them(tmp_path, s
     assert r.exit_code == 2 and "steer must be one of oracle, learned" in r.output
 
 
-def test_the_demo_and_the_benches_run_on_the_shipped_models_unless_told(monkeypatch):
+def test_the_demo_and_the_benches_run_on_the_shipped_models_unless_told(monkeypatch, tmp_path):
     import rotipbot.experiments.demo as demo_module
     import rotipbot.experiments.system.runner as runner_module
 
@@ -227,6 +227,6 @@ def test_the_demo_and_the_benches_run_on_the_shipped_models_unless_told(monkeypa
     monkeypatch.setattr(demo_module, "run_demo", take_demo)
     monkeypatch.setattr(runner_module, "run_jobs", take_jobs)
     for args in (["demo"], ["demo", "--perception", "oracle"], ["bench", "grasp", "--quick"]):
-        r = runner.invoke(app, [*args, "--out", "unused"])
+        r = runner.invoke(app, [*args, "--out", str(tmp_path / "out")])
         assert isinstance(r.exception, Seen), r.output
     assert seen == ["learned", "oracle", {"learned"}]
