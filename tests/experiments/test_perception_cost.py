@@ -1,9 +1,10 @@
+import json
 import math
 
-from rotipbot.experiments.perception_cost import STAGES, perception_cost
+from rotipbot.experiments.perception_cost import STAGES, perception_cost, write_perception_cost
 
 
-def test_each_stage_is_timed_in_the_loop_and_on_a_30_hz_stream_of_the_same_frames():
+def test_each_stage_is_timed_in_the_loop_and_on_a_30_hz_stream_of_the_same_frames(tmp_path):
     cost = perception_cost(frames=6)
     assert set(cost["median_ms"]) == {"render (simulation only)", *STAGES}
     assert set(cost["stream_ms"]) == set(STAGES)
@@ -12,3 +13,7 @@ def test_each_stage_is_timed_in_the_loop_and_on_a_30_hz_stream_of_the_same_frame
     assert math.isclose(cost["perception_ms"], sum(cost["median_ms"][k] for k in STAGES))
     assert math.isclose(cost["stream_perception_ms"], sum(cost["stream_ms"].values()))
     assert cost["with_render_ms"] > cost["perception_ms"] and cost["frames"] == 6
+    json_path, png_path = write_perception_cost(cost, tmp_path)
+    stored = json.loads(json_path.read_text())
+    assert stored["stream_ms"] == cost["stream_ms"] and "versions" in stored["environment"]
+    assert png_path.read_bytes()[:4] == b"\x89PNG"

@@ -18,6 +18,29 @@ from rotipbot.cli.common import (
 )
 
 
+@bench.command("perception-cost")
+def bench_perception_cost(
+    out: OutDir = Path("results/perception-cost"),
+    frames: Annotated[int, typer.Option(min=3, help="Pairs of frames to time.")] = 60,
+    material: str = "printer",
+) -> None:
+    """Milliseconds per pair of frames of each learned-perception stage while feeding, in the
+    simulator's loop and on a 30 Hz stream of the same frames (what a real sensor gives)."""
+    from rotipbot.experiments.perception_cost import perception_cost, write_perception_cost
+
+    cost = _run(perception_cost, frames=frames, material=material)
+    table = _table("Learned perception per pair of frames (ms)", "stage", "in the loop", "30 Hz stream")
+    for stage, ms in cost["median_ms"].items():
+        table.add_row(
+            stage, f"{ms:.1f}", f"{cost['stream_ms'][stage]:.1f}" if stage in cost["stream_ms"] else "-"
+        )
+    table.add_row("learned perception", f"{cost['perception_ms']:.1f}", f"{cost['stream_perception_ms']:.1f}")
+    console.print(table)
+    console.print(
+        f"budget at 30 Hz: {cost['budget_ms']:.1f} ms; wrote {', '.join(map(str, write_perception_cost(cost, out)))}"
+    )
+
+
 @bench.command("sim-speed")
 def bench_sim_speed(
     out: OutDir = Path("results/sim-speed"),

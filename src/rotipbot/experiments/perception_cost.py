@@ -8,11 +8,15 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from rotipbot._atomic import write_json
+from rotipbot.experiments.figures import pyplot, save_figure
+from rotipbot.experiments.provenance import environment
 from rotipbot.hardware.interfaces import TactileFrame
 from rotipbot.perception.counting import EdgeCounter, along_feed, feed_counter
 from rotipbot.perception.pipeline import LearnedPerception
@@ -97,3 +101,27 @@ def perception_cost(
         "budget_ms": FRAME_BUDGET_MS,
         "frames": frames,
     }
+
+
+def plot_perception_cost(cost: dict[str, Any], path: Path) -> Path:
+    """Each stage stacked per pair of frames, in the loop and on the stream, against 30 Hz."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    rows = {
+        "in the simulator's loop": cost["median_ms"],
+        "30 Hz stream (a real sensor)": {"render (simulation only)": 0.0, **cost["stream_ms"]},
+    }
+    left = np.zeros(len(rows))
+    for stage in cost["median_ms"]:
+        ms = np.array([r[stage] for r in rows.values()])
+        ax.barh(list(rows), ms, left=left, label=stage)
+        left += ms
+    ax.axvline(cost["budget_ms"], color="k", ls=":", lw=1, label="30 Hz")
+    ax.set(xlabel="ms per pair of frames (both tips)", title="Learned perception per frame pair (2 cores)")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return save_figure(fig, path, dpi=110)
+
+
+def write_perception_cost(cost: dict[str, Any], out: Path) -> tuple[Path, Path]:
+    json_path = write_json(out / "perception-cost.json", {**cost, "environment": environment()})
+    return json_path, plot_perception_cost(cost, out / "perception-cost.png")
