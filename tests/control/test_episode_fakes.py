@@ -189,3 +189,24 @@ def test_a_touch_that_vanishes_for_good_ends_the_adjustment_by_name(model):
     # the scripted arm drives on into the stack until the true contact is implausibly large
     assert out["aborted"][1].startswith(("no contact before the phase timeout", "implausible tactile frame"))
     assert "adjust:pressed" not in out["phases"]
+
+
+def test_a_feed_that_starts_without_contact_under_the_active_tip_aborts_by_name(model):
+    """Pressed without the tactile adjustment, the active tip can end up off the stack: the
+    feed cannot tell which way to spin and ends the episode, instead of raising."""
+    from rotipbot.control.episode import Abort
+
+    world, ep = make_episode(model, target=1)
+    T_W_T = se3.make(world.T[:3, :3], [0.45, 0.0, model.membrane.radius + 0.002])
+    T_press = ep.tilt_and_press(ep.tactile_adjustment(T_W_T))
+    active = ep.rig.tactile["active"]
+
+    class Lifted(StubPerception):
+        def contact(self, frame):
+            mask = super().contact(frame)
+            return np.zeros_like(mask) if frame is active.read() else mask
+
+    ep.perception = Lifted(ep.perception.sensors)
+    ep.rig.clock.sleep(0.1)  # new frames, not the press's (their masks are kept)
+    with pytest.raises(Abort, match="no contact plane under the active tip: contact mask is empty"):
+        ep.feed(T_press, thickness=1e-4)

@@ -25,6 +25,7 @@ from rotipbot.control.adjustment import (
 from rotipbot.exceptions import (
     ImplausibleFrameError,
     InvalidInputError,
+    MaskError,
     PlaneFitError,
     RotipbotError,
 )
@@ -41,6 +42,8 @@ from rotipbot.vision.aruco import MarkerNotFoundError, detect_marker
 from rotipbot.vision.target import target_pose
 
 CONTACT_AREA_PX = 400  # segmented contact area (full-resolution pixels) that counts as touching
+# no contact plane from a segmented mask: too little of it (a tip that does not touch) or no fit
+NO_PLANE = (MaskError, PlaneFitError)
 GRIP_FORCE = (
     20.0  # N, the 2F-85's least: thin sheets need little, and more presses the stack into its support
 )
@@ -351,7 +354,7 @@ class Episode:
             f = self.readings()[touching[0]]
             try:
                 plane = estimate_contact_plane(self.contact_mask(f), self.model, rng=self.rng)
-            except PlaneFitError as exc:
+            except NO_PLANE as exc:
                 raise Abort("adjust", f"no plane from the {touching[0]} tip: {exc}") from exc
             T_W_C = self.rig.arm.pose() @ f.T_E_C
             n_W = T_W_C[:3, :3] @ plane.normal
@@ -376,7 +379,7 @@ class Episode:
         split (the elastomers are alike, so force goes with indentation)."""
         try:
             d = {n: self.indentation(f) for n, f in frames.items()}
-        except PlaneFitError:
+        except NO_PLANE:
             return {n: 0.0 for n in frames}
         total = sum(d.values())
         return {n: wrist_N * v / total if total > 0 else 0.0 for n, v in d.items()}
@@ -481,7 +484,7 @@ class Episode:
         feed_dir /= np.linalg.norm(feed_dir)
         try:
             v = self._feed_velocity(r0["active"], feed_dir)
-        except PlaneFitError as exc:
+        except NO_PLANE as exc:
             raise Abort("feed", f"no contact plane under the active tip: {exc}") from exc
         rig.motors["active"].send_velocity(v)
         surface_speed = abs(v) * self.model.membrane.radius
