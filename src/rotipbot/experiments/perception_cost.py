@@ -25,15 +25,16 @@ from rotipbot.sim.scenarios import PressRoll, SimRig, feed_velocity, press
 
 FRAME_BUDGET_MS = 1000.0 / 30.0  # both tips' frames arrive every 33 ms
 STAGES = ("segment (both tips)", "sheet ends (active tip)", "count")
+Pair = tuple[TactileFrame, TactileFrame, NDArray[np.float64]]  # active, passive, R_W_C of the active
 
 
 def _perceive(
     perception: LearnedPerception,
     counter: EdgeCounter,
     model: Any,
-    pair: tuple[TactileFrame, TactileFrame, NDArray[np.float64]],
+    pair: Pair,
 ) -> tuple[float, float, float]:
-    """Seconds of each stage for one pair of frames (active, passive, R_W_C of the active)."""
+    """Seconds of each stage for one pair of frames."""
     fa, fp, R_W_C = pair
     t0 = time.perf_counter()
     ma = perception.contact(fa)
@@ -45,10 +46,7 @@ def _perceive(
     return t1 - t0, t2 - t1, time.perf_counter() - t2
 
 
-def _stream(
-    perceive: Callable[[tuple[TactileFrame, TactileFrame, NDArray[np.float64]]], tuple[float, ...]],
-    pairs: list[tuple[TactileFrame, TactileFrame, NDArray[np.float64]]],
-) -> list[tuple[float, ...]]:
+def _stream(perceive: Callable[[Pair], tuple[float, ...]], pairs: list[Pair]) -> list[tuple[float, ...]]:
     """Each pair perceived when its 30 Hz slot comes, as a sensor's frames arrive."""
     times, t0 = [], time.perf_counter()
     for k, pair in enumerate(pairs):
@@ -72,7 +70,7 @@ def perception_cost(
     perception = LearnedPerception(edges=edges)
     model = rig.cell.sensor_model
     step = math.radians(90.0) * model.membrane.radius / 30
-    pairs: list[tuple[TactileFrame, TactileFrame, NDArray[np.float64]]] = []
+    pairs: list[Pair] = []
     in_loop: list[tuple[float, ...]] = []
     try:
         press(rig, PressRoll())
