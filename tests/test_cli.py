@@ -128,8 +128,8 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     assert "Summarised from the stored episodes" in report and "![contact](contact/contact.png)" in report
     assert len(list((out / "episodes").glob("*.json"))) == 2 and (out / "contact.png").is_file()
     assert "## The paper's trends" in report and "| not run |" in report  # nothing judged without its bench
-    # --docs: the same report as a page of the docs, its figures beside it
-    docs = tmp_path / "docs" / "results" / "quick.md"
+    # --docs: the same report as a page of the docs, its figures in the folder named like it
+    docs = tmp_path / "docs" / "results.md"
     r = runner.invoke(
         app,
         [
@@ -148,8 +148,8 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     assert r.exit_code == 0, r.output
     page = docs.read_text()
     same = lambda text: text.split("## Produced with")[0]  # noqa: E731 - below it, when each summary was made
-    assert same(page) == same(report) and "![contact](contact.png)" in page
-    assert (docs.parent / "contact.png").read_bytes() == (out / "contact.png").read_bytes()
+    assert same(page) == same(report) and "![contact](results/contact.png)" in page
+    assert (tmp_path / "docs" / "results" / "contact.png").read_bytes() == (out / "contact.png").read_bytes()
 
 
 def test_errors_keep_their_brackets_and_options_are_checked(tmp_path):

@@ -7,7 +7,7 @@ import subprocess
 
 import pytest
 
-from rotipbot.experiments.provenance import commit
+from rotipbot.experiments.provenance import commit, episodes_run
 
 pytestmark = pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 
@@ -35,3 +35,17 @@ def test_edited_docs_leave_the_commit_clean_and_edited_code_does_not(tmp_path):
 
 def test_no_checkout_no_commit(tmp_path):
     assert commit(tmp_path) is None
+
+
+def test_a_summary_of_stored_episodes_says_which_commits_ran_them_and_when():
+    env = lambda c, t: {"environment": {"commit": c, "time": t}}  # noqa: E731
+    ran = episodes_run(
+        [
+            env("b2", "2026-01-02T00:00:00Z"),
+            env("a1", "2026-01-01T00:00:00Z"),
+            env("b2", "2026-01-03T00:00:00Z"),
+        ]
+        + [{"wall_s": 1.0}]  # a result from before episodes recorded their environment
+    )
+    assert ran == {"commits": ["a1", "b2"], "first": "2026-01-01T00:00:00Z", "last": "2026-01-03T00:00:00Z"}
+    assert episodes_run([]) == {"commits": [], "first": None, "last": None}

@@ -71,10 +71,11 @@ def _system_bench(
         from rotipbot.experiments.perception_cost import perception_cost
 
         summary["cost"] = perception_cost(edges=None if edges is None else str(edges))
-    from rotipbot.experiments.provenance import environment
+    from rotipbot.experiments.provenance import environment, episodes_run
 
     summary.update(
         environment=environment(),
+        episodes_run=episodes_run(results),
         quick=quick,
         seed=seed,
         perception_mode=("all three" if perception is None else f"oracle and {perception}")
@@ -181,8 +182,8 @@ def bench_all(
         Path | None,
         typer.Option(
             "--docs",
-            help="Also write the report to this Markdown file with its figures copied beside it "
-            "(the generated results page of the docs).",
+            help="Also write the report to this Markdown file, its figures copied into the folder "
+            "of the same name (docs/results.md: docs/results/*.png), the generated results page of the docs.",
             dir_okay=False,
         ),
     ] = None,
@@ -232,9 +233,10 @@ def bench_all(
     write_atomic(out / "report.md", lambda p: p.write_text(report(lambda n: f"{n}/{n}.png")))
     console.print(f"wrote {out / 'report.md'}")
     if docs is not None:
-        docs.parent.mkdir(parents=True, exist_ok=True)
+        figures = docs.with_suffix("")
+        figures.mkdir(parents=True, exist_ok=True)
         for n in sections:
             png = out / n / f"{n}.png"
-            write_atomic(docs.parent / f"{n}.png", lambda p, png=png: p.write_bytes(png.read_bytes()))
-        write_atomic(docs, lambda p: p.write_text(report(lambda n: f"{n}.png")))
+            write_atomic(figures / f"{n}.png", lambda p, png=png: p.write_bytes(png.read_bytes()))
+        write_atomic(docs, lambda p: p.write_text(report(lambda n: f"{figures.name}/{n}.png")))
         console.print(f"wrote {docs} and its figures")

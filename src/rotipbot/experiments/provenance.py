@@ -69,3 +69,15 @@ def _static() -> dict[str, Any]:
 
 def environment() -> dict[str, Any]:
     return {**_static(), "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+def episodes_run(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Which commits and when the stored episodes of a summary ran: a summary made later from
+    stored episodes (``--stored``) says what it summarised, not only when."""
+    envs = [r["environment"] for r in results if isinstance(r.get("environment"), dict)]
+    times = sorted(str(e["time"]) for e in envs if e.get("time"))
+    return {
+        "commits": sorted({str(e["commit"]) for e in envs if e.get("commit")}),
+        "first": times[0] if times else None,
+        "last": times[-1] if times else None,
+    }

@@ -209,14 +209,18 @@ def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = Fal
         lines += [
             "## Produced with",
             "",
-            "| bench | perception | commit | rotipbot | MuJoCo | onnxruntime | machine | time |",
-            "|---|---|---|---|---|---|---|---|",
+            "| bench | perception | episodes ran on | episodes ran | summary: commit | rotipbot | MuJoCo "
+            "| onnxruntime | machine | time |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for n, r in made.items():
             e, v = r["environment"], r["environment"]["versions"]
+            ran = r.get("episodes_run") or {}
+            span = " to ".join(dict.fromkeys(t for t in (ran.get("first"), ran.get("last")) if t)) or "-"
             lines.append(
-                f"| {n} | {r.get('perception_mode', '-')} | {e['commit']} | {v['rotipbot']} | "
-                f"{v['mujoco']} | {v['onnxruntime']} | {e['machine']} | {e['time']} |"
+                f"| {n} | {r.get('perception_mode', '-')} | {', '.join(ran.get('commits', [])) or '-'} | "
+                f"{span} | {e['commit']} | {v['rotipbot']} | {v['mujoco']} | {v['onnxruntime']} | "
+                f"{e['machine']} | {e['time']} |"
             )
         lines.append("")
     return "\n".join(lines) + "\n"
