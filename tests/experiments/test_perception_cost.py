@@ -10,8 +10,9 @@ def test_each_stage_is_timed_in_the_loop_and_on_a_30_hz_stream_of_the_same_frame
     assert set(cost["stream_ms"]) == set(STAGES)
     for ms in (*cost["median_ms"].values(), *cost["stream_ms"].values()):
         assert math.isfinite(ms) and ms > 0
-    assert math.isclose(cost["perception_ms"], sum(cost["median_ms"][k] for k in STAGES))
-    assert math.isclose(cost["stream_perception_ms"], sum(cost["stream_ms"].values()))
+    assert math.isclose(cost["sequential_ms"], sum(cost["median_ms"][k] for k in STAGES))
+    assert math.isclose(cost["stream_sequential_ms"], sum(cost["stream_ms"].values()))
+    assert 0 < cost["perception_ms"] and 0 < cost["stream_perception_ms"]
     assert cost["with_render_ms"] > cost["perception_ms"] and cost["frames"] == 6
     json_path, png_path = write_perception_cost(cost, tmp_path)
     stored = json.loads(json_path.read_text())

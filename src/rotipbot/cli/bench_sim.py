@@ -34,7 +34,16 @@ def bench_perception_cost(
         table.add_row(
             stage, f"{ms:.1f}", f"{cost['stream_ms'][stage]:.1f}" if stage in cost["stream_ms"] else "-"
         )
-    table.add_row("learned perception", f"{cost['perception_ms']:.1f}", f"{cost['stream_perception_ms']:.1f}")
+    table.add_row(
+        "learned perception, one after the other",
+        f"{cost['sequential_ms']:.1f}",
+        f"{cost['stream_sequential_ms']:.1f}",
+    )
+    table.add_row(
+        "learned perception, both tips side by side (the episode's way)",
+        f"{cost['perception_ms']:.1f}",
+        f"{cost['stream_perception_ms']:.1f}",
+    )
     console.print(table)
     console.print(
         f"budget at 30 Hz: {cost['budget_ms']:.1f} ms; wrote {', '.join(map(str, write_perception_cost(cost, out)))}"

@@ -35,7 +35,7 @@ from rotipbot.hardware.rig import Rig
 from rotipbot.hardware.safety import safe_stop
 from rotipbot.perception.contact_plane import estimate_contact_plane
 from rotipbot.perception.counting import EdgeCounter, along_feed, feed_counter
-from rotipbot.perception.pipeline import TactilePerception
+from rotipbot.perception.pipeline import TactilePerception, perceive_tips
 from rotipbot.sensor.calibration import load_calibration
 from rotipbot.sensor.model import RoTipModel
 from rotipbot.vision.aruco import MarkerNotFoundError, detect_marker
@@ -177,6 +177,7 @@ class Episode:
         self.counter: EdgeCounter | None = None
         self.feed_started: float | None = None
         self._masks: list[tuple[TactileFrame, NDArray[np.bool_]]] = []
+        self._ends: tuple[TactileFrame | None, NDArray[np.float64]] = (None, np.zeros((0, 2)))
         self.phase = "vision"  # the phase running now: where a stop raised by a device lands
 
     # ---- helpers -------------------------------------------------------------------------
@@ -218,6 +219,9 @@ class Episode:
         self._masks = [*self._masks[-3:], (frame, mask)]
         return mask
 
+    def _segmented(self, frame: TactileFrame) -> bool:
+        return any(seen is frame for seen, _ in self._masks)
+
     def read_tactile(self, name: str, phase: str, timeout: float = 1.0) -> TactileFrame:
         """The newest frame of a tip, waiting through dropped ones for up to ``timeout``; a
         stream that stopped, froze or went dark ends the episode with its reason."""
@@ -232,14 +236,22 @@ class Episode:
             )
         if int(f.image[::4, ::4].max()) < DARK_LEVEL:
             raise Abort(phase, f"tactile camera dark ({name} tip: no LED light in the frame)")
-        try:
-            self.contact_mask(f)  # once per frame: later uses are cached
-        except ImplausibleFrameError as exc:
-            raise Abort(phase, f"implausible tactile frame ({name} tip): {exc}") from exc
         return f
 
-    def readings(self, phase: str = "adjust") -> dict[str, TactileFrame]:
-        return {n: self.read_tactile(n, phase) for n in ("active", "passive")}
+    def readings(self, phase: str = "adjust", ends: bool = False) -> dict[str, TactileFrame]:
+        """Both tips' newest frames, each segmented once (later uses are cached); an
+        implausible frame ends the episode. ``ends``: also find the sheet ends in a new
+        active-tip frame, while the passive tip's is segmented beside it (``perceive_tips``)."""
+        frames = {n: self.read_tactile(n, phase) for n in ("active", "passive")}
+        new = {n: f for n, f in frames.items() if not self._segmented(f)}
+        masks, centres = perceive_tips(self.perception, new, "active" if ends else None)
+        for n, mask in masks.items():
+            if isinstance(mask, ImplausibleFrameError):
+                raise Abort(phase, f"implausible tactile frame ({n} tip): {mask}") from mask
+            self._masks = [*self._masks[-3:], (new[n], mask)]
+        if centres is not None:
+            self._ends = (new["active"], centres)
+        return frames
 
     def touching(self, frames: dict[str, TactileFrame] | None = None) -> list[str]:
         """Tips whose segmented contact area exceeds CONTACT_AREA_PX (Algorithm 1)."""
@@ -462,7 +474,9 @@ class Episode:
         """Sheet edges in the active tip's frame -> position along the feed from the tip's
         axis (a sheet whose edge has rolled past the axis is held) -> counter."""
         assert self.counter is not None
-        centres = self.perception.edges(f, self.contact_mask(f))
+        seen, centres = self._ends
+        if seen is not f:
+            centres = self.perception.edges(f, self.contact_mask(f))
         R_W_C = (self.rig.arm.pose() @ f.T_E_C)[:3, :3]
         d = R_W_C.T @ feed_dir_W
         along = along_feed(self.model, centres, d)
@@ -507,7 +521,7 @@ class Episode:
                     f"stalled tip: the active tip turned {abs(spun[-1][1] - spun[0][1]):.2f} rad in "
                     f"{STALL_WINDOW_S:.0f} s (commanded {abs(v):.2f} rad/s)",
                 )
-            frames = self.readings("feed")
+            frames = self.readings("feed", ends=True)
             if frames["active"].timestamp > last_stamp:  # a new frame (30 Hz): perceive and count
                 last_stamp = frames["active"].timestamp
                 if self.touching(frames) != ["active", "passive"]:

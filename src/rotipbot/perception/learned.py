@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
@@ -67,6 +68,7 @@ CHANGE_REACH_PX = 15  # a contact's faint rim lies this close to where the membr
 
 
 _SHRUNK: dict[tuple[int, tuple[int, int]], tuple[NDArray[np.uint8], NDArray[np.float32]]] = {}
+_SHRUNK_LOCK = threading.Lock()
 
 
 def shrink(image: NDArray[np.uint8], size: tuple[int, int], reference: bool = False) -> NDArray[np.float32]:
@@ -76,14 +78,15 @@ def shrink(image: NDArray[np.uint8], size: tuple[int, int], reference: bool = Fa
     if not reference:
         return cv2.resize(image, size, interpolation=cv2.INTER_AREA).astype(np.float32)
     key = (id(image), size)
-    hit = _SHRUNK.get(key)
-    if hit is not None and hit[0] is image:
-        return hit[1]
-    out = cv2.resize(image, size, interpolation=cv2.INTER_AREA).astype(np.float32)
-    if len(_SHRUNK) >= 8:
-        _SHRUNK.pop(next(iter(_SHRUNK)))
-    _SHRUNK[key] = (image, out)  # holding the array keeps its id from being reused
-    return out
+    with _SHRUNK_LOCK:  # both tips' frames may be segmented at once
+        hit = _SHRUNK.get(key)
+        if hit is not None and hit[0] is image:
+            return hit[1]
+        out = cv2.resize(image, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+        if len(_SHRUNK) >= 8:
+            _SHRUNK.pop(next(iter(_SHRUNK)))
+        _SHRUNK[key] = (image, out)  # holding the array keeps its id from being reused
+        return out
 
 
 def changed(image: NDArray[np.uint8], reference: NDArray[np.uint8]) -> NDArray[np.bool_]:

@@ -9,6 +9,10 @@ simulator adds an oracle with the same interface, as the upper bound.
 from __future__ import annotations
 
 import os
+import threading
+from collections.abc import Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
+from functools import cache
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -43,6 +47,44 @@ class TactilePerception(Protocol):
     def edges(self, frame: TactileFrame, contact: NDArray[np.bool_]) -> NDArray[np.float64]:
         """N x 2 pixel centres (u, v) of the sheet edges and corners in the contact."""
         ...
+
+
+@cache
+def _second_thread() -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=1, thread_name_prefix="rotipbot-tip")
+
+
+def _mask_or_error(
+    perception: TactilePerception, frame: TactileFrame
+) -> NDArray[np.bool_] | ImplausibleFrameError:
+    try:
+        return perception.contact(frame)
+    except ImplausibleFrameError as exc:
+        return exc
+
+
+def perceive_tips(
+    perception: TactilePerception, frames: Mapping[str, TactileFrame], edges_of: str | None = None
+) -> tuple[dict[str, NDArray[np.bool_] | ImplausibleFrameError], NDArray[np.float64] | None]:
+    """Each tip's contact mask (or the :class:`ImplausibleFrameError` its frame raised) and
+    the sheet ends in ``edges_of``'s frame (None when that tip is not among ``frames`` or
+    its frame is implausible). That tip's frame is segmented and searched on this thread
+    while the others are segmented on a second one: on 2 cores two small ONNX models side
+    by side finish a pair of frames sooner than one after the other (onnxruntime's two
+    intra-op threads speed one model up by only about 1.4x), and each result is what the
+    call alone gives."""
+    first = edges_of if edges_of in frames else next(iter(frames), None)
+    others: dict[str, Future[NDArray[np.bool_] | ImplausibleFrameError]] = {
+        n: _second_thread().submit(_mask_or_error, perception, f) for n, f in frames.items() if n != first
+    }
+    masks: dict[str, NDArray[np.bool_] | ImplausibleFrameError] = {}
+    centres = None
+    if first is not None:
+        masks[first] = mask = _mask_or_error(perception, frames[first])
+        if first == edges_of and not isinstance(mask, ImplausibleFrameError):
+            centres = perception.edges(frames[first], mask)
+    masks.update({n: f.result() for n, f in others.items()})
+    return {n: masks[n] for n in frames}, centres
 
 
 MAX_CONTACT_SHARE = 0.5  # of the image: a RoTip's contact patch is far smaller
@@ -122,11 +164,13 @@ class LearnedPerception:
             name = Path(edges).name if edges is not None else "the shipped edges.onnx"
             self.finder = f"YOLO11n ({name}) behind the contact segmenter"
         self._recent: list[tuple[NDArray[np.uint8], NDArray[np.float32] | None]] = []  # both tips' frames
+        self._lock = threading.Lock()  # the tips' frames may be segmented on two threads (perceive_tips)
 
     def contact(self, frame: TactileFrame) -> NDArray[np.bool_]:
         """The segmented contact; :class:`ImplausibleFrameError` for a frame unlike a tactile one."""
         mask, ends = self.segmenter.predict(frame.image, frame.reference)
-        self._recent = [*self._recent[-3:], (frame.image, ends)]
+        with self._lock:
+            self._recent = [*self._recent[-3:], (frame.image, ends)]
         why = plausibility(frame.image, frame.reference, mask)
         if why is not None:
             raise ImplausibleFrameError(why)
@@ -139,7 +183,8 @@ class LearnedPerception:
         assert self.ends is not None
         prob = None
         if self.ends is self.segmenter:  # the pass that segmented this frame marked its ends too
-            prob = next((p for im, p in self._recent if im is frame.image), None)
+            with self._lock:
+                prob = next((p for im, p in self._recent if im is frame.image), None)
         if prob is None:
             prob = self.ends.predict(frame.image, frame.reference, contact_centre(contact))[1]
             assert prob is not None

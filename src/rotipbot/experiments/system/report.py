@@ -167,7 +167,8 @@ def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = Fal
             ]
             lines += [f"| {k} | {v:.1f} |" for k, v in cost["median_ms"].items()]
             lines += [
-                f"| learned perception (segment + detect + count) | {cost['perception_ms']:.1f} (budget {cost['budget_ms']:.1f} at 30 Hz) |",
+                "| learned perception (segment + detect + count), both tips side by side as the episode "
+                f"runs it | {cost['perception_ms']:.1f} (budget {cost['budget_ms']:.1f} at 30 Hz) |",
                 f"| with the simulated sensor's rendering | {cost['with_render_ms']:.1f} |",
             ]
             if "stream_ms" in cost:  # the same frames as a real sensor delivers them
@@ -176,7 +177,7 @@ def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = Fal
                     for k, v in cost["stream_ms"].items()
                 ]
                 lines.append(
-                    f"| on a 30 Hz stream: learned perception | {cost['stream_perception_ms']:.1f} (budget {cost['budget_ms']:.1f}) |"
+                    f"| on a 30 Hz stream: learned perception, side by side | {cost['stream_perception_ms']:.1f} (budget {cost['budget_ms']:.1f}) |"
                 )
             lines.append("")
     if "ablation" in sections:
