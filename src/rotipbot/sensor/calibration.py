@@ -42,7 +42,9 @@ def shipped_sensors() -> list[str]:
     return sorted(p.name for p in root.iterdir() if (p / "calibration.json").is_file())
 
 
-def _resolve(source: str | os.PathLike[str]) -> Path:
+def calibration_file(source: str | os.PathLike[str]) -> Path:
+    """The calibration file a source names: a file, a sensor folder or a shipped sensor's name
+    (the folder also holds the sensor's other files, e.g. its optics)."""
     path = Path(source)
     if path.is_file():
         return path
@@ -165,7 +167,7 @@ def to_dict(model: RoTipModel, notes: str = "") -> dict[str, Any]:
 
 def load_calibration(source: str | os.PathLike[str] = DEFAULT_SENSOR) -> RoTipModel:
     """Load a calibration from a file, a sensor folder, or the name of a shipped sensor."""
-    path = _resolve(source)
+    path = calibration_file(source)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:

@@ -56,7 +56,7 @@ class SimEdgeSetConfig:
             raise InvalidInputError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
 
 
-def _map_episodes(
+def map_episodes(
     fn: Callable[[Path, Any, int, Any], dict[str, Any]],
     out: Path,
     cfg: Any,
@@ -130,7 +130,7 @@ def write_sim_edge_set(
     """Adds ``sim_*`` frames to the YOLO dataset in ``out`` (split by episode). Resumes:
     episodes already written are kept."""
     jobs = [(m, s, q) for m in cfg.materials for s in cfg.speeds_deg_s for q in range(cfg.episodes)]
-    outcomes = _map_episodes(_edge_episode, out, cfg, jobs, workers, progress)
+    outcomes = map_episodes(_edge_episode, out, cfg, jobs, workers, progress)
     counts = {s: sum(e["windows"] for e in outcomes if e["split"] == s) for s in ("train", "val")}
     return write_edge_manifest(
         out, {"source": "sim", "counts": counts, "config": asdict(cfg), "episodes": outcomes}
@@ -241,7 +241,7 @@ def write_feeding_set(
         for t in cfg.tilts_deg
         for q in range(cfg.episodes)
     ]
-    episodes = _map_episodes(_feeding_episode, out, cfg, jobs, workers, progress)
+    episodes = map_episodes(_feeding_episode, out, cfg, jobs, workers, progress)
     counts = {s: sum(e["samples"] for e in episodes if e["split"] == s) for s in ("train", "val")}
     manifest = {
         "kind": "segmentation",

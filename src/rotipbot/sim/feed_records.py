@@ -26,7 +26,7 @@ from rotipbot.materials import get_material
 from rotipbot.perception.counting import along_feed
 from rotipbot.perception.pipeline import ShadowPerception
 from rotipbot.sim.devices import TactileTruth
-from rotipbot.sim.edge_frames import _map_episodes
+from rotipbot.sim.edge_frames import map_episodes
 from rotipbot.sim.episode import EpisodeConfig, build_episode, cell_sensor, make_perception
 from rotipbot.tactile.datasets import Progress
 
@@ -133,4 +133,4 @@ def record_feedings(
     if steer not in STEERS:
         raise InvalidInputError(f"steer must be one of {', '.join(STEERS)}, got {steer!r}")
     jobs = [(m, s, steer, code or {}) for m in cfg.materials for s in cfg.seeds]
-    return _map_episodes(_record, out, cfg, jobs, workers, progress)
+    return map_episodes(_record, out, cfg, jobs, workers, progress)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from rotipbot._atomic import write_json
 from rotipbot.exceptions import CalibrationError
-from rotipbot.sensor.calibration import _resolve
+from rotipbot.sensor.calibration import calibration_file
 
 FORMAT = "rotipbot-sensor-optics"
 
@@ -41,7 +41,7 @@ class Optics:
 
 def load_optics(sensor: str | os.PathLike[str] = "rotip_default") -> Optics:
     """Optics of a sensor folder, or of the shipped sensor of that name."""
-    path = Path(_resolve(sensor)).parent / "optics.json"
+    path = Path(calibration_file(sensor)).parent / "optics.json"
     if not path.is_file():
         raise CalibrationError(f"no optics.json beside the calibration of '{sensor}' ({path})")
     try:
