@@ -70,3 +70,31 @@ def test_the_walk_finds_known_imports_also_inside_functions():
     g = package_imports()
     assert "sim" in g["experiments"] and "hardware" in g["control"]
     assert {"experiments", "sim", "calibration"} <= g["cli"]
+
+
+def private_imports(root: Path = ROOT) -> list[str]:
+    """``from rotipbot.<other package>... import _name``: another package's private names."""
+    found = []
+    for path in root.rglob("*.py"):
+        pkg = path.relative_to(root).parts[0].removesuffix(".py")
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (
+                isinstance(node, ast.ImportFrom)
+                and node.level == 0
+                and (node.module or "").startswith("rotipbot.")
+            ):
+                other = node.module.split(".")[1]
+                found += [
+                    f"{path.relative_to(root)}: {node.module}.{a.name}"
+                    for a in node.names
+                    if other != pkg and a.name.startswith("_") and not a.name.startswith("__")
+                ]
+    return found
+
+
+def test_no_package_imports_another_packages_private_names(tmp_path):
+    assert not private_imports(), private_imports()
+    # a positive control: the walk sees such an import
+    (tmp_path / "control").mkdir()
+    (tmp_path / "control" / "m.py").write_text("from rotipbot.sensor.calibration import _hidden\n")
+    assert private_imports(tmp_path) == ["control/m.py: rotipbot.sensor.calibration._hidden"]
