@@ -112,3 +112,11 @@ def test_membrane_validation():
         Membrane(radius=0.01, cylinder_length=0.02, offset=(0.011, 0.0, 0.02))
     with pytest.raises(CalibrationError, match="positive"):
         Membrane(radius=-0.01, cylinder_length=0.02, offset=(0.0, 0.0, 0.02))
+
+
+def test_a_point_on_the_cameras_plane_has_no_pixel_and_says_so(model):
+    # far off the image but finite: a pinhole projection, however large
+    assert np.all(np.isfinite(model.project([[0.01, 0.0, 1e-300]])))
+    for p in ([0.01, 0.0, 1e-310], [0.01, 0.0, 0.0], [0.01, 0.0, -0.02]):
+        with pytest.raises(InvalidInputError, match="camera"):
+            model.project([p])

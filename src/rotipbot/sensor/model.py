@@ -167,7 +167,11 @@ class RoTipModel:
         p = finite_array(points, "points", (None, 3))
         if np.any(p[:, 2] <= 0):
             raise InvalidInputError("points must lie in front of the camera (z > 0)")
-        return self.intrinsics.denormalise(p[:, :2] / p[:, 2:3])
+        with np.errstate(over="ignore", invalid="ignore"):
+            px = self.intrinsics.denormalise(p[:, :2] / p[:, 2:3])
+        if not np.all(np.isfinite(px)):
+            raise InvalidInputError("points lie too close to the camera's plane (z ~ 0) to have a pixel")
+        return px
 
     def pixel_grid(self) -> NDArray[np.float64]:
         """Centres of every pixel, (H*W, 2) in row-major order."""
