@@ -78,7 +78,9 @@ def _system_bench(
         episodes_run=episodes_run(results),
         quick=quick,
         seed=seed,
-        perception_mode=("all three" if perception is None else f"oracle and {perception}")
+        perception_mode=(
+            "all three" if perception is None else " and ".join(dict.fromkeys(("oracle", perception)))
+        )
         if name == "perception"
         else perception,
         wall_s=sum(r.get("wall_s", 0.0) for r in results),
