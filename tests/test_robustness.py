@@ -100,3 +100,65 @@ def test_calibration_files_with_any_bytes(tmp_path_factory, blob):
     path.write_bytes(blob)
     with pytest.raises(RotipbotError):
         load_calibration(path)
+
+
+JSON_DOCS = st.recursive(
+    st.none() | st.booleans() | floats | st.text(max_size=5),
+    lambda c: st.lists(c, max_size=3) | st.dictionaries(st.text(max_size=8), c, max_size=4),
+    max_leaves=12,
+)
+
+
+@FAST
+@given(st.one_of(JSON_DOCS, st.binary(max_size=64)))
+def test_rig_calibration_and_cell_files_with_any_content(tmp_path_factory, doc):
+    from rotipbot.hardware.cell import load_cell
+    from rotipbot.hardware.rig import load_rig_calibration
+
+    path = tmp_path_factory.mktemp("cell") / "f.json"
+    path.write_bytes(doc) if isinstance(doc, bytes) else path.write_text(json.dumps(doc))
+    for load in (load_rig_calibration, load_cell):
+        with pytest.raises(RotipbotError):
+            load(path)
+
+
+@FAST
+@given(st.data())
+def test_marker_detection_on_any_frame_camera_and_length(data):
+    from rotipbot.vision.aruco import detect_marker
+
+    rgb = data.draw(
+        hnp.arrays(data.draw(dtypes), data.draw(st.sampled_from([(48, 64, 3), (48, 64), (48, 64, 4)])))
+    )
+    K = data.draw(hnp.arrays(np.float64, (3, 3), elements=floats))
+    depth = data.draw(
+        st.none() | hnp.arrays(data.draw(dtypes), data.draw(st.sampled_from([(48, 64), (24, 64)])))
+    )
+    try:
+        pose = detect_marker(rgb, K, data.draw(floats), depth=depth)
+    except RotipbotError:
+        return
+    T = np.asarray(pose.T_C_M)
+    np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6)
+
+
+@FAST
+@given(
+    st.integers(-5, 20),
+    st.integers(-5, 20),
+    floats,
+    floats,
+    st.sampled_from(["printer", "coated", "nope", ""]),
+)
+def test_episode_configs_with_any_numbers(n_sheets, target, tilt, drop, material):
+    from rotipbot.sim.episode import EpisodeConfig
+
+    try:
+        cfg = EpisodeConfig(
+            material=material, n_sheets=n_sheets, target=target, stand_tilt_deg=tilt, drop_tactile=drop
+        )
+    except RotipbotError:
+        return
+    assert (
+        1 <= cfg.target <= cfg.n_sheets and 0.0 <= cfg.drop_tactile <= 1.0 and 0 <= cfg.stand_tilt_deg <= 75
+    )
