@@ -87,19 +87,20 @@ def perception_cost(
         rig.motors["passive"].hold()
         rig.motors["active"].send_velocity(feed_velocity(rig.cell, math.radians(90.0)))
         staged, whole = feed_counter(step=step), feed_counter(step=step)
-        for _ in range(frames):
+        for k in range(frames):
             rig.clock.sleep(1 / 30)
             t0 = time.perf_counter()
             fa, fp = rig.tactile["active"].read(), rig.tactile["passive"].read()
             render = time.perf_counter() - t0
             pairs.append((fa, fp, (rig.arm.pose() @ fa.T_E_C)[:3, :3]))
-            in_loop.append(
-                (
-                    render,
-                    *_stages(perception, staged, model, pairs[-1]),
-                    *_episode_way(perception, whole, model, pairs[-1]),
-                )
-            )
+            # each way runs first, right after the render, on every other frame
+            if k % 2:
+                whole_s = _episode_way(perception, whole, model, pairs[-1])
+                stages_s = _stages(perception, staged, model, pairs[-1])
+            else:
+                stages_s = _stages(perception, staged, model, pairs[-1])
+                whole_s = _episode_way(perception, whole, model, pairs[-1])
+            in_loop.append((render, *stages_s, *whole_s))
     finally:
         rig.close()
     med = _medians(in_loop, ("render (simulation only)", *STAGES, SIDE_BY_SIDE))
