@@ -91,6 +91,52 @@ def test_perception_bench_pairs_the_same_episodes_and_scores_them():
         )
 
 
+def test_perception_bench_tells_sheets_fed_together_from_missed_ones():
+    """Two sheets whose ends pass the tip 10 ms apart lie 0.2 mm apart at 90 deg/s, inside
+    the counter's merge radius: the report puts that miss on the feed (both sheets of the
+    pair were fed two at a time). One 0.5 s behind the
+    sheet before lies 10 mm behind it: a missed count is the perception's."""
+    from rotipbot.experiments.system.perception import (
+        perception_jobs,
+        summarise_perception,
+        together_within_s,
+    )
+    from rotipbot.experiments.system.report import markdown_report
+
+    jobs = [j for j in perception_jobs(quick=True, perception="learned") if j[1].perception == "learned"]
+    cfg = jobs[0][1]
+    within = together_within_s(cfg)
+    assert 0.1 < within < 0.16  # 2.5 mm at 90 deg/s on a tip of about 12 mm radius
+    fed = [0.9 * k for k in range(cfg.target)]
+    doubled = sorted([*fed, fed[2] + 0.01])  # one sheet dragged along with the third
+    late = sorted([*fed, fed[2] + 0.5])  # one sheet that follows the third half a second later
+    results = [
+        {
+            "success_rate": 0.8,
+            "grasped": cfg.target + 1,
+            "counted": cfg.target,
+            "ppm": 10.0,
+            "aborted": None,
+            "fed_at_s": f,
+            "wall_s": 2.0,
+            "robot_time_s": 1.0,
+        }
+        for f in (doubled, late, fed)
+    ]
+    s = summarise_perception(jobs, results)
+    assert [s["perception"]["learned"][m]["together"] for m in ("printer", "coated", "plastic")] == [
+        [2],
+        [0],
+        [0],
+    ]
+    report = markdown_report({"perception": s})
+    assert "| learned | printer |" in report
+    printer = next(line for line in report.splitlines() if line.startswith("| learned | printer |"))
+    coated = next(line for line in report.splitlines() if line.startswith("| learned | coated |"))
+    assert "1 sheet(s) fed but not counted, 1 of them fed two or more at a time" in printer
+    assert "1 sheet(s) fed but not counted |" in coated
+
+
 def test_summaries_say_why_an_sr_is_below_one():
     """Exact grasps and counts that ran ahead of the sheets fed, from the episodes' ground truth."""
     from rotipbot.experiments.system.ablation import ABLATIONS, ablation_jobs, summarise_ablation

@@ -13,6 +13,14 @@ def mean_or_nan(xs: list[float]) -> float:
     return float(np.mean(xs)) if xs else float("nan")
 
 
+def fed_together(fed_at_s: list[float], within_s: float) -> int:
+    """Sheets fed past the active tip within ``within_s`` of the sheet before or after: their
+    ends arrive closer than a counter can tell apart (two sheets dragged as one), so a miss
+    there is the feed's, not the perception's. Both sheets of a pair count."""
+    gaps = np.diff(np.asarray(fed_at_s, np.float64)) < within_s
+    return int(np.sum(np.r_[gaps, False] | np.r_[False, gaps]))
+
+
 def abort_kind(aborted: dict[str, str]) -> str:
     """An abort's reason with its numbers left out, so that like aborts are counted together."""
     return re.sub(r"\d+(\.\d+)?", "#", aborted["reason"])

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rotipbot.experiments.figures import bar_figure
-from rotipbot.experiments.system.outcomes import mean_or_nan
+from rotipbot.experiments.system.outcomes import fed_together, mean_or_nan
+from rotipbot.perception.counting import feed_counter
+from rotipbot.sensor.calibration import load_calibration
 from rotipbot.sim.episode import (
     PERCEPTIONS,
     EpisodeConfig,
@@ -30,7 +33,17 @@ def perception_jobs(quick: bool, seed: int = 0, perception: str | None = None) -
     ]
 
 
+def together_within_s(cfg: EpisodeConfig) -> float:
+    """How soon after the sheet before a sheet's end must follow to lie within the feed
+    counter's merge radius of it at the episode's roll speed (about 0.13 s at 90 deg/s)."""
+    surface_speed = math.radians(cfg.strategy.roll_speed_deg_s) * load_calibration().membrane.radius
+    return feed_counter(step=0.0).merge_px / surface_speed
+
+
 def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per perception and material: SR, exact grasps, PPM, and per episode the sheets fed
+    (truth), counted and grasped, and how many of the fed ones came two or more at a time,
+    too close to be counted apart (``together``)."""
     rows: dict[str, Any] = {}
     for (_, cfg), res in zip(jobs, results):
         c = rows.setdefault(cfg.perception, {}).setdefault(
@@ -45,6 +58,7 @@ def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, An
                 "grasped": [],
                 "wall_s": [],
                 "robot_s": [],
+                "together": [],
             },
         )
         for k, v in (
@@ -53,6 +67,7 @@ def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, An
             ("grasped", res["grasped"]),
             ("wall_s", res["wall_s"]),
             ("robot_s", res["robot_time_s"]),
+            ("together", fed_together(res["fed_at_s"], together_within_s(cfg))),
         ):
             c[k].append(v)
         if res.get("press"):  # pressed at all: the wrist's estimate against the tips' true normal force
@@ -73,6 +88,7 @@ def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, An
                 "fed": c["fed"],
                 "counted": c["counted"],
                 "grasped": c["grasped"],
+                "together": c["together"],
                 "wall_per_robot_s": sum(c["wall_s"]) / max(sum(c["robot_s"]), 1e-9),
                 "press_error_N": c.get("press_error_N", []),
             }

@@ -24,14 +24,16 @@ def _outcome_cells(r: dict[str, Any]) -> str:
     return f"{r['exact']:.2f} | {r['over']} | {r['under']} | {r['counted_ahead']} | {aborts}"
 
 
-def _count_misses(fed: list[int], counted: list[int]) -> list[str]:
+def _count_misses(fed: list[int], counted: list[int], together: list[int] | None = None) -> list[str]:
     """Where the count parted from the truth: sheets fed that were never counted (the tip fed
-    on), and counts without a sheet (phantoms)."""
+    on), of them those fed two or more at a time (``together``: one end to any counter), and counts without a sheet (phantoms)."""
     behind = sum(max(0, f - c) for f, c in zip(fed, counted))
     ahead = sum(max(0, c - f) for f, c in zip(fed, counted))
-    return ([f"{behind} sheet(s) fed but not counted"] if behind else []) + (
-        [f"{ahead} count(s) without a sheet"] if ahead else []
-    )
+    joined = sum(min(max(0, f - c), t) for f, c, t in zip(fed, counted, together or [0] * len(fed)))
+    why = f"{behind} sheet(s) fed but not counted"
+    if joined:
+        why += f", {joined} of them fed two or more at a time"
+    return ([why] if behind else []) + ([f"{ahead} count(s) without a sheet"] if ahead else [])
 
 
 def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = False) -> str:
@@ -143,7 +145,7 @@ def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = Fal
                 why = (
                     "; ".join(
                         [f"{n} x {k}" for k, n in Counter(abort_kind(a) for a in c["aborts"]).items()]
-                        + _count_misses(c["fed"], c["counted"])
+                        + _count_misses(c["fed"], c["counted"], c.get("together"))
                     )
                     or "-"
                 )
