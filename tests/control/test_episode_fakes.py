@@ -108,6 +108,18 @@ def test_a_failing_stream_or_motor_aborts_the_feed_with_its_reason(model, fault,
     assert "grasp:closed" not in out["phases"]
 
 
+def test_a_device_fault_ends_the_episode_by_name_and_leaves_the_cell_safe(model):
+    """A device that fails mid-feed (here the cell's physics) ends the episode as an abort
+    with its reason; the tips are held and nothing is left moving."""
+    world, ep = make_episode(model, target=3, fault="unstable")
+    T_W_T = se3.make(world.T[:3, :3], [0.45, 0.0, ep.model.membrane.radius + 0.002])
+    out = ep.run_from_target(T_W_T, 1e-4)
+    assert out["aborted"]["phase"] == "feed", out["aborted"]
+    assert out["aborted"]["reason"].startswith("device fault: simulation unstable")
+    assert out["aborted"]["unsafe"] == [] and world.omega["active"] == 0.0
+    assert not out["lifted"]
+
+
 def test_without_counting_the_feed_lasts_the_fixed_time(model):
     world, ep = make_episode(model, target=2, strategy=Strategy(counting=False))
     out = run_from_vision_estimate(world, ep)

@@ -40,6 +40,26 @@ def test_resume_and_local_workers_give_identical_results(tmp_path):
     assert _strip(run_jobs(JOBS, tmp_path / "a", workers=1)) == _strip(a)
 
 
+def test_a_stored_episode_whose_world_restarted_runs_again(tmp_path):
+    """A result whose clock ran backwards (MuJoCo reset the world after an unstable step,
+    before the cell ended such episodes by name) is not an episode: it is set aside by name."""
+    from rotipbot.experiments.system.runner import read_stored
+
+    path = tmp_path / "episodes" / "abc.json"
+    path.parent.mkdir()
+    good = {"job": "abc", "events": [{"t": 0.6}, {"t": 5.1}, {"t": 9.2}], "fed_at_s": [1.1, 1.9]}
+    path.write_text(json.dumps(good))
+    assert read_stored(path, "abc") == good
+    for bad in (
+        {**good, "fed_at_s": [1.1, 6.0, -0.7]},
+        {**good, "events": [{"t": 5.1}, {"t": 0.2}]},
+    ):
+        path.write_text(json.dumps(bad))
+        with pytest.warns(RuntimeWarning, match="restarted"):
+            assert read_stored(path, "abc") is None
+        assert (path.parent / "corrupt" / "abc.json").is_file() and not path.exists()
+
+
 def test_ray_backend_matches_local(tmp_path):
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)

@@ -17,6 +17,7 @@ from rotipbot.hardware.interfaces import (
     Arm,
     ArmState,
     Clock,
+    DeviceFaultError,
     Gripper,
     GripperState,
     RGBDCamera,
@@ -50,6 +51,8 @@ class World:
         self.feed_t0: float | None = None
 
     def step(self, dt: float) -> None:
+        if self.fault == "unstable" and self.feed_t0 is not None and self.t > self.feed_t0 + 0.5:
+            raise DeviceFaultError(f"simulation unstable at t = {self.t:.3f} s")
         self.t += dt
         v, w = self.twist[:3], self.twist[3:]
         if np.linalg.norm(w) > 0:

@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 
 from rotipbot.exceptions import InvalidInputError, InvalidPoseError
 from rotipbot.geometry import se3
-from rotipbot.hardware import DeviceNotConnectedError, ProtectiveStopError
+from rotipbot.hardware import DeviceFaultError, DeviceNotConnectedError, ProtectiveStopError
 from rotipbot.sim.cell import CellConfig, TipSpec
 from rotipbot.sim.scenarios import PressRoll, press, roll
 
@@ -41,6 +41,18 @@ def test_unreachable_pose_and_unconnected_device(make_rig):
     rig.gripper.disconnect()
     with pytest.raises(DeviceNotConnectedError):
         rig.gripper.send(0.05)
+
+
+def test_an_unstable_step_ends_the_task_by_name_instead_of_restarting_the_world(make_rig):
+    """MuJoCo's default answer to a blown-up acceleration is to reset the world to t = 0,
+    under a strategy that would go on with a clock that ran backwards."""
+    rig = make_rig(n_sheets=2)
+    rig.cell.step(5)
+    t = rig.cell.time
+    rig.cell.data.qfrc_applied[:] = 1e30
+    with pytest.raises(DeviceFaultError, match="unstable"):
+        rig.clock.sleep(0.01)
+    assert rig.cell.time > t
 
 
 def test_sheets_rest_on_tilted_stand(make_rig):

@@ -30,7 +30,7 @@ from rotipbot.exceptions import (
     RotipbotError,
 )
 from rotipbot.geometry import rotation_about, se3
-from rotipbot.hardware.interfaces import ProtectiveStopError, TactileFrame
+from rotipbot.hardware.interfaces import DeviceFaultError, ProtectiveStopError, TactileFrame
 from rotipbot.hardware.rig import Rig
 from rotipbot.hardware.safety import safe_stop
 from rotipbot.perception.contact_plane import estimate_contact_plane
@@ -634,6 +634,8 @@ class Episode:
             out["aborted"] = {"phase": exc.phase, "reason": exc.reason}
         except ProtectiveStopError as exc:  # a device or the safety supervisor stopped the cell
             out["aborted"] = {"phase": self.phase, "reason": f"safety stop: {exc}"}
+        except DeviceFaultError as exc:
+            out["aborted"] = {"phase": self.phase, "reason": f"device fault: {exc}"}
         except KeyboardInterrupt as exc:
             out["aborted"] = {"phase": self.phase, "reason": "operator stop (Ctrl-C)"}
             self._finish(out, t0)

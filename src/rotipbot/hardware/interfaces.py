@@ -25,6 +25,11 @@ class ProtectiveStopError(RotipbotError):
     """The arm stopped itself: a force, speed or workspace limit was exceeded."""
 
 
+class DeviceFaultError(RotipbotError):
+    """A device failed in the middle of a task (a simulated cell whose physics went unstable,
+    a driver that lost its link): what it reports can no longer be trusted, so the task ends."""
+
+
 class Device(abc.ABC):
     """Lifecycle common to every device."""
 

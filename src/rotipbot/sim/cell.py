@@ -35,8 +35,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from rotipbot.exceptions import InvalidInputError, RotipbotError
+from rotipbot.exceptions import InvalidInputError
 from rotipbot.geometry import rotation_about, se3
+from rotipbot.hardware.interfaces import DeviceFaultError
 from rotipbot.materials import Material, get_material
 from rotipbot.sensor.calibration import load_calibration
 
@@ -563,15 +564,20 @@ class SimCell:
         self._hooks.append(fn)
 
     def step(self, n: int = 1) -> None:
+        bad = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
         for _ in range(n):
             for fn in self._hooks:
                 fn(self)
             mujoco.mj_step(self.model, self.data)
+            if bad.number:  # stepping on from a blown-up state can crash the engine itself
+                raise DeviceFaultError(
+                    f"simulation unstable at t = {self.time:.3f} s (MuJoCo: bad acceleration)"
+                )
             self._steps += 1
             if self._steps % self._stack_every == 0:  # every 10 ms
                 self._update_stack()
         if not np.all(np.isfinite(self.data.qpos)):
-            raise RotipbotError(f"simulation diverged at t = {self.time:.3f} s")
+            raise DeviceFaultError(f"simulation diverged at t = {self.time:.3f} s")
 
     def ee_pose(self) -> NDArray[np.float64]:
         """T_W^E of the (kinematic) end-effector."""

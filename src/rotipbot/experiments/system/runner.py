@@ -102,6 +102,8 @@ def read_stored(path: Path, key: str) -> dict[str, Any] | None:
         res = json.loads(path.read_text(encoding="utf-8"))
         if not isinstance(res, dict) or res.get("job", key) != key:
             raise ValueError("not this job's result")
+        if _restarted(res):
+            raise ValueError("its simulated world restarted at t = 0 mid-episode (an unstable step)")
         return res
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         aside = path.parent / "corrupt" / path.name
@@ -113,6 +115,13 @@ def read_stored(path: Path, key: str) -> dict[str, Any] | None:
             stacklevel=2,
         )
         return None
+
+
+def _restarted(res: dict[str, Any]) -> bool:
+    """An episode whose clock ran backwards: MuJoCo reset its world after an unstable step
+    (before the cell ended such an episode by name), so what it scored is not an episode."""
+    t = [e["t"] for e in res.get("events", [])]
+    return any(b < a for a, b in zip(t, t[1:])) or any(f < 0 for f in res.get("fed_at_s", []))
 
 
 def stored_jobs(jobs: list[tuple[str, Any]], out: Path) -> list[tuple[str, Any]]:

@@ -2,7 +2,11 @@
      gripper for its config with MjSpec. The timestep is the config's. -->
 <mujoco model="rotipbot_cell">
   <compiler angle="radian" autolimits="true"/>
-  <option integrator="implicitfast" cone="elliptic" impratio="100" solver="Newton" noslip_iterations="10"/>
+  <!-- autoreset off: an unstable step must end the task by name (SimCell.step), not restart the
+       world at t = 0 under a strategy that goes on as if nothing happened -->
+  <option integrator="implicitfast" cone="elliptic" impratio="100" solver="Newton" noslip_iterations="10">
+    <flag autoreset="disable"/>
+  </option>
   <visual><global offwidth="640" offheight="480"/><quality shadowsize="1024" offsamples="16"/><map znear="0.01"/></visual>
   <default><geom solref="0.002 1" solimp="0.999 0.99999 0.0001"/></default>
   <asset>
