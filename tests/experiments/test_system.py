@@ -60,6 +60,56 @@ def test_a_stored_episode_whose_world_restarted_runs_again(tmp_path):
         assert (path.parent / "corrupt" / "abc.json").is_file() and not path.exists()
 
 
+def test_a_bench_worker_ends_when_the_bench_is_killed(tmp_path):
+    """A bench killed from outside (SIGTERM) takes its workers with it, instead of leaving
+    them to run episodes nobody collects beside the next run."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pidfile = tmp_path / "worker.pid"
+    script = tmp_path / "bench.py"
+    script.write_text(
+        "import os, time\n"
+        "from concurrent.futures import ProcessPoolExecutor\n"
+        "from multiprocessing import get_context\n"
+        "from rotipbot.experiments.system.runner import exit_with_parent\n"
+        "def job(path):\n"
+        "    open(path, 'w').write(str(os.getpid()))\n"
+        "    time.sleep(120)\n"
+        "if __name__ == '__main__':\n"
+        "    pool = ProcessPoolExecutor(1, mp_context=get_context('spawn'),\n"
+        "                               initializer=exit_with_parent, initargs=(os.getpid(), 0.1))\n"
+        f"    pool.submit(job, {str(pidfile)!r})\n"
+        "    time.sleep(120)\n"
+    )
+    bench = subprocess.Popen([sys.executable, str(script)])
+
+    def alive(pid: int) -> bool:
+        try:
+            status = open(f"/proc/{pid}/status").read()
+        except FileNotFoundError:
+            return False
+        return "State:\tZ" not in status  # a zombie has ended; only its entry is left
+
+    try:
+        t_end = time.monotonic() + 60
+        while not pidfile.exists() or not pidfile.read_text():
+            assert time.monotonic() < t_end, "the worker never started its job"
+            time.sleep(0.1)
+        worker = int(pidfile.read_text())
+        assert alive(worker)
+        bench.send_signal(signal.SIGTERM)
+        bench.wait(10)
+        t_end = time.monotonic() + 10
+        while alive(worker) and time.monotonic() < t_end:
+            time.sleep(0.1)
+        assert not alive(worker), "the worker outlived its bench"
+    finally:
+        bench.kill()
+
+
 def test_ray_backend_matches_local(tmp_path):
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)

@@ -10,6 +10,7 @@ import functools
 import hashlib
 import json
 import os
+import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable
@@ -88,6 +89,20 @@ def _run_one(job: tuple[str, Any]) -> dict[str, Any]:
     return res
 
 
+def exit_with_parent(parent: int, every_s: float = 1.0) -> None:
+    """Watch, from a bench's worker, that the bench process ``parent`` still runs, and end
+    the worker once it is gone: a bench killed from outside (SIGTERM, an OOM kill) must not
+    leave workers running episodes whose results nobody will collect, on the cores the next
+    run needs."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(every_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="rotipbot-exit-with-parent", daemon=True).start()
+
+
 def _result_path(out: Path, job: tuple[str, Any]) -> Path:
     """Where ``run_jobs`` keeps a job's result."""
     return out / "episodes" / f"{_key(*job)}.json"
@@ -156,7 +171,9 @@ def run_jobs(
     elif workers > 1 and len(todo) > 1:
         for var in BLAS_THREAD_VARS:  # read by each worker as it loads numpy
             os.environ.setdefault(var, "1")
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        with ProcessPoolExecutor(
+            workers, mp_context=get_context("spawn"), initializer=exit_with_parent, initargs=(os.getpid(),)
+        ) as pool:
             # written as each finishes, not in job order: an interrupt loses only the running ones
             futures = {pool.submit(_run_one, jobs[i]): i for i in todo}
             done = as_completed(futures)
