@@ -26,7 +26,8 @@ def _outcome_cells(r: dict[str, Any]) -> str:
 
 def _count_misses(fed: list[int], counted: list[int], together: list[int] | None = None) -> list[str]:
     """Where the count parted from the truth: sheets fed that were never counted (the tip fed
-    on), of them those fed two or more at a time (``together``: one end to any counter), and counts without a sheet (phantoms)."""
+    on), of them those fed two or more at a time (``together``: one end to any counter), and
+    counts without a sheet (phantoms)."""
     behind = sum(max(0, f - c) for f, c in zip(fed, counted))
     ahead = sum(max(0, c - f) for f, c in zip(fed, counted))
     joined = sum(min(max(0, f - c), t) for f, c, t in zip(fed, counted, together or [0] * len(fed)))
