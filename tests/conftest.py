@@ -2,10 +2,17 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from rotipbot.sensor import load_calibration
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # torch/onnxruntime threads must not spin between tests
+
+# the same examples on every run, so that a CI verdict comes out again; HYPOTHESIS_PROFILE=explore
+# draws new ones (a failure found there becomes an explicit example)
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 
 @pytest.fixture(scope="session")

@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -150,6 +150,8 @@ def test_marker_detection_on_any_frame_camera_and_length(data):
     floats,
     st.sampled_from(["printer", "coated", "nope", ""]),
 )
+@example(1, 1, 76.0, 0.0, "printer")  # a stand tilted past what the cell holds
+@example(1, 1, float("nan"), 0.0, "printer")
 def test_episode_configs_with_any_numbers(n_sheets, target, tilt, drop, material):
     from rotipbot.sim.episode import EpisodeConfig
 

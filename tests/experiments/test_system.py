@@ -164,8 +164,8 @@ def test_perception_bench_pairs_the_same_episodes_and_scores_them():
 def test_perception_bench_tells_sheets_fed_together_from_missed_ones():
     """Two sheets whose ends pass the tip 10 ms apart lie 0.2 mm apart at 90 deg/s, inside
     the counter's merge radius: the report puts that miss on the feed (both sheets of the
-    pair were fed two at a time). One 0.5 s behind the
-    sheet before lies 10 mm behind it: a missed count is the perception's."""
+    pair were fed two at a time). One 0.5 s behind the sheet before lies 10 mm behind it: a
+    missed count is the perception's."""
     from rotipbot.experiments.system.perception import (
         perception_jobs,
         summarise_perception,

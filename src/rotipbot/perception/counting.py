@@ -206,6 +206,7 @@ def _merge_duplicates(c: NDArray[np.float64], radius: float) -> NDArray[np.float
 HELD_PAST_AXIS = (
     0.0015  # m an edge must be past the active tip's axis to count as held: a box leads the edge itself
 )
+FEED_MERGE_M = 0.0025  # m: one sheet's boxes lie within this; two ends closer are one edge to the counter
 
 
 def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_AXIS) -> EdgeCounter:
@@ -245,7 +246,7 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         origin=(0.0, 0.0),
         threshold=threshold,
         match_px=0.003,
-        merge_px=0.0025,
+        merge_px=FEED_MERGE_M,
         max_missed=20 if refind else 10,
         same_edge=0.0035,
         back_px=0.001,

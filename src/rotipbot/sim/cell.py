@@ -42,6 +42,7 @@ from rotipbot.materials import Material, get_material
 from rotipbot.sensor.calibration import load_calibration
 
 MAX_SHEETS = 15  # what the stand holds
+MAX_STAND_TILT_DEG = 75.0
 TIP_VARIANTS = ("rotip", "rigid", "tacrot")
 LOCATIONS = ("corner", "corner_edge", "edge", "centre")
 _BLOCK, _PASSIVE, _ACTIVE, _STAND = 1 << 20, 1 << 21, 1 << 22, 1 << 23
@@ -59,6 +60,16 @@ GRIP_FORCE_DEFAULT = 40.0
 GRIP_OVERDRIVE = 0.003  # m the position target lies beyond the commanded width: force builds when blocked
 TIP_AXIS_SPACING = 0.045  # m between the tip axes at slide position 0
 HALF_SPACING = TIP_AXIS_SPACING / 2
+
+
+def check_stand(n_sheets: int, stand_tilt_deg: float) -> None:
+    """The stack and stand the cell can hold, checked where a config is made, not at build."""
+    if not 1 <= n_sheets <= MAX_SHEETS:
+        raise InvalidInputError(f"n_sheets must be 1..{MAX_SHEETS} (what the stand holds), got {n_sheets}")
+    if not 0.0 <= stand_tilt_deg <= MAX_STAND_TILT_DEG:  # NaN fails too
+        raise InvalidInputError(
+            f"stand_tilt_deg must be in [0, {MAX_STAND_TILT_DEG:g}], got {stand_tilt_deg}"
+        )
 
 
 def _q_of_width(width: float, tip_radius: float) -> float:
@@ -127,12 +138,7 @@ class CellConfig:
 
     def __post_init__(self) -> None:
         get_material(self.material)
-        if not 1 <= self.n_sheets <= MAX_SHEETS:
-            raise InvalidInputError(
-                f"n_sheets must be 1..{MAX_SHEETS} (what the stand holds), got {self.n_sheets}"
-            )
-        if self.stand_tilt_deg < 0 or self.stand_tilt_deg > 75:
-            raise InvalidInputError(f"stand_tilt_deg must be in [0, 75], got {self.stand_tilt_deg}")
+        check_stand(self.n_sheets, self.stand_tilt_deg)
         if self.location not in LOCATIONS:
             raise InvalidInputError(f"unknown location '{self.location}' (known: {', '.join(LOCATIONS)})")
         if self.deformable is not None and self.deformable < 1:

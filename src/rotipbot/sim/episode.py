@@ -25,7 +25,7 @@ from rotipbot.hardware.interfaces import (
 )
 from rotipbot.materials import get_material
 from rotipbot.perception.pipeline import LearnedPerception, TactilePerception
-from rotipbot.sim.cell import MAX_SHEETS, TIP_VARIANTS, CellConfig, TipSpec
+from rotipbot.sim.cell import TIP_VARIANTS, CellConfig, TipSpec, check_stand
 from rotipbot.sim.devices import SimTactileSensor, TactileTruth
 from rotipbot.sim.oracle import MixedPerception, OraclePerception
 from rotipbot.sim.scenarios import SimRig, camera_view_pose
@@ -63,10 +63,7 @@ class EpisodeConfig:
             raise InvalidInputError(f"perception must be one of {PERCEPTIONS}, got {self.perception!r}")
         if self.tip not in TIP_VARIANTS:
             raise InvalidInputError(f"tip must be one of {TIP_VARIANTS}, got {self.tip!r}")
-        if not 1 <= self.n_sheets <= MAX_SHEETS:
-            raise InvalidInputError(
-                f"n_sheets must be 1-{MAX_SHEETS} (what the stand holds), got {self.n_sheets}"
-            )
+        check_stand(self.n_sheets, self.stand_tilt_deg)
         if not 1 <= self.target <= self.n_sheets:
             raise InvalidInputError(f"target must be 1..n_sheets ({self.n_sheets}), got {self.target}")
         if self.edges is not None:

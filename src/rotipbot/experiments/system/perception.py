@@ -10,7 +10,7 @@ import numpy as np
 
 from rotipbot.experiments.figures import bar_figure
 from rotipbot.experiments.system.outcomes import fed_together, mean_or_nan
-from rotipbot.perception.counting import feed_counter
+from rotipbot.perception.counting import FEED_MERGE_M
 from rotipbot.sensor.calibration import load_calibration
 from rotipbot.sim.episode import (
     PERCEPTIONS,
@@ -37,7 +37,7 @@ def together_within_s(cfg: EpisodeConfig) -> float:
     """How soon after the sheet before a sheet's end must follow to lie within the feed
     counter's merge radius of it at the episode's roll speed (about 0.13 s at 90 deg/s)."""
     surface_speed = math.radians(cfg.strategy.roll_speed_deg_s) * load_calibration().membrane.radius
-    return feed_counter(step=0.0).merge_px / surface_speed
+    return FEED_MERGE_M / surface_speed
 
 
 def summarise_perception(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
