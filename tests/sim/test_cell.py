@@ -18,6 +18,7 @@ from rotipbot.sim.scenarios import PressRoll, press, roll
         ({"n_sheets": 16}, "what the stand holds"),
         ({"location": "middle"}, "unknown location"),
         ({"stand_tilt_deg": 90}, "stand_tilt_deg"),
+        ({"stand_tilt_deg": float("nan")}, "stand_tilt_deg"),
         ({"timestep": -0.001}, "timestep"),
         ({"timestep": float("nan")}, "timestep"),
         ({"segment": 0.0}, "segment"),
