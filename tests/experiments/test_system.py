@@ -5,6 +5,7 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from rotipbot.exceptions import InvalidInputError  # noqa: E402
 from rotipbot.experiments.system.contact import contact_jobs  # noqa: E402
 from rotipbot.experiments.system.runner import run_jobs, stored_jobs  # noqa: E402
 
@@ -273,6 +274,27 @@ def test_benches_run_repetition_by_repetition():
         assert seeds == sorted(seeds) and len(set(seeds)) > 1, make.__name__
         first = [j for j, s in zip(jobs, seeds) if s == seeds[0]]
         assert len(jobs) == len(first) * len(set(seeds)), f"{make.__name__}: every repetition runs every cell"
+
+
+def test_fewer_repetitions_are_the_first_ones_and_their_episodes_are_reused(tmp_path):
+    """--reps 5 runs seeds 0-4 of every cell; a later full run finds those five stored."""
+    from rotipbot.experiments.system import BENCHES
+    from rotipbot.experiments.system.runner import repetitions
+
+    for name, bench in BENCHES.items():
+        full = bench.jobs(quick=False, seed=3)
+        seeds = sorted({cfg[1] if kind == "contact" else cfg.seed for kind, cfg in full})
+        few = bench.jobs(quick=False, seed=3, reps=2)
+        assert few == full[: len(few)], name
+        assert len(few) * len(seeds) == len(full) * 2, name
+        one = bench.jobs(quick=True, reps=1)
+        assert one and one == bench.jobs(quick=True)[: len(one)], name
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(InvalidInputError, match="repetitions"):
+            repetitions(bad, 10)
+    jobs = BENCHES["contact"].jobs(quick=True, reps=1)[:1]
+    run_jobs(jobs, tmp_path, workers=1)
+    assert stored_jobs(BENCHES["contact"].jobs(quick=True, reps=3), tmp_path) == jobs
 
 
 def test_learned_episodes_are_keyed_by_the_models_they_ran_with(tmp_path, monkeypatch):

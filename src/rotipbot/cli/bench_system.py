@@ -37,6 +37,7 @@ def _system_bench(
     missing_ok: bool = False,
     perception: str | None = None,
     edges: Path | None = None,
+    reps: int | None = None,
 ) -> dict | None:
     """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
     ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
@@ -49,7 +50,7 @@ def _system_bench(
     if name != "perception" or perception is not None:  # the perception bench runs all three by default
         perception = _check_perception(perception)
     bench_ = BENCHES[name]
-    jobs = bench_.jobs(quick, seed, perception)
+    jobs = bench_.jobs(quick, seed, perception, reps)
     if edges is not None:  # learned episodes find sheet ends with this model instead
         jobs = [
             (k, replace(c, edges=str(edges))) if k == "episode" and c.perception == "learned" else (k, c)
@@ -77,6 +78,7 @@ def _system_bench(
         environment=environment(),
         episodes_run=episodes_run(results),
         quick=quick,
+        reps=reps,
         seed=seed,
         perception_mode=(
             "all three" if perception is None else " and ".join(dict.fromkeys(("oracle", perception)))
@@ -97,6 +99,15 @@ def _system_bench(
     return summary
 
 
+RepsOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--reps",
+        min=1,
+        help="Episodes per cell of the table (seeds SEED, SEED+1, ...) instead of the bench's own number; "
+        "the episodes stored by a smaller run are reused.",
+    ),
+]
 EdgesOpt = Annotated[
     Path | None,
     typer.Option(
@@ -120,6 +131,7 @@ def _system_bench_command(name: str, doc: str) -> None:
         stored: Stored = False,
         perception: PerceptionOpt = None,
         edges: EdgesOpt = None,
+        reps: RepsOpt = None,
     ) -> None:
         _run(
             _system_bench,
@@ -132,6 +144,7 @@ def _system_bench_command(name: str, doc: str) -> None:
             stored,
             perception=perception,
             edges=edges,
+            reps=reps,
         )
 
     _cmd.__doc__ = doc
@@ -180,6 +193,7 @@ def bench_all(
     stored: Stored = False,
     perception: PerceptionOpt = None,
     edges: EdgesOpt = None,
+    reps: RepsOpt = None,
     docs: Annotated[
         Path | None,
         typer.Option(
@@ -212,6 +226,7 @@ def bench_all(
             missing_ok=True,
             perception=perception,
             edges=edges,
+            reps=reps,
         )
         for n in ("contact", "feeding", "grasp", "ablation", "fabrics")
     }

@@ -14,7 +14,7 @@ from rotipbot.experiments.system import ablation, contact, fabrics, feeding, gra
 
 @dataclass(frozen=True)
 class Bench:
-    """A system bench: its episodes (``jobs(quick, seed, perception)``), what they add up to
+    """A system bench: its episodes (``jobs(quick, seed, perception, reps)``), what they add up to
     (``summarise(jobs, results)``) and its figure (``plot(summary, path)``)."""
 
     jobs: Callable[..., list[tuple[str, Any]]]

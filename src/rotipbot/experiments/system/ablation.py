@@ -13,6 +13,7 @@ from rotipbot.experiments.paper import (
 )
 from rotipbot.experiments.system.grasp import SPARE_SHEETS
 from rotipbot.experiments.system.outcomes import mean_or_nan, outcomes
+from rotipbot.experiments.system.runner import repetitions
 from rotipbot.sim.episode import (
     DEFAULT_PERCEPTION,
     EpisodeConfig,
@@ -35,9 +36,12 @@ ABLATIONS = {
 }
 
 
-def ablation_jobs(quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION) -> list[tuple[str, Any]]:
+def ablation_jobs(
+    quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION, reps: int | None = None
+) -> list[tuple[str, Any]]:
     """10 sheets (8 quick: still more than the +-720 deg tip can feed) per episode."""
-    reps, n = (2, 8) if quick else (10, 10)
+    n = 8 if quick else 10
+    reps = repetitions(reps, 2 if quick else 10)
     return [
         (
             "episode",

@@ -11,13 +11,16 @@ from rotipbot.experiments.paper import (
     PAPER_TABLE_II,
 )
 from rotipbot.experiments.system.outcomes import mean_or_nan
+from rotipbot.experiments.system.runner import repetitions
 from rotipbot.sim.episode import (
     DEFAULT_PERCEPTION,
 )
 
 
-def contact_jobs(quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION) -> list[tuple[str, Any]]:
-    trials = 4 if quick else 20
+def contact_jobs(
+    quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION, reps: int | None = None
+) -> list[tuple[str, Any]]:
+    trials = repetitions(reps, 4 if quick else 20)
     return [("contact", (m, seed + t, 5.0, 5, perception)) for t in range(trials) for m in CONTACT_METHODS]
 
 

@@ -10,6 +10,7 @@ import numpy as np
 from rotipbot.control.episode import Strategy
 from rotipbot.experiments.figures import bar_figure
 from rotipbot.experiments.system.outcomes import mean_or_nan
+from rotipbot.experiments.system.runner import repetitions
 from rotipbot.sim.episode import (
     DEFAULT_PERCEPTION,
     EpisodeConfig,
@@ -25,9 +26,11 @@ FABRICS = (
 )  # the last two: the paper's failure cases
 
 
-def fabrics_jobs(quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION) -> list[tuple[str, Any]]:
+def fabrics_jobs(
+    quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION, reps: int | None = None
+) -> list[tuple[str, Any]]:
     """Single-layer (1 of 3) and multi-layer (3 of 5) grasps of each fabric and failure case."""
-    reps = 1 if quick else 5
+    reps = repetitions(reps, 1 if quick else 5)
     strategy = Strategy(
         feed_timeout_s=12.0 if quick else 40.0
     )  # a layer that does not move within it will not

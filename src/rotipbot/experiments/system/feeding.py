@@ -13,14 +13,18 @@ from rotipbot.experiments.paper import (
     PAPER_TABLE_III,
 )
 from rotipbot.experiments.system.outcomes import mean_or_nan
+from rotipbot.experiments.system.runner import repetitions
 from rotipbot.sim.episode import (
     DEFAULT_PERCEPTION,
     EpisodeConfig,
 )
 
 
-def feeding_jobs(quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION) -> list[tuple[str, Any]]:
-    n, reps = (8, 1) if quick else (15, 3)
+def feeding_jobs(
+    quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION, reps: int | None = None
+) -> list[tuple[str, Any]]:
+    n = 8 if quick else 15
+    reps = repetitions(reps, 1 if quick else 3)
     return [
         (
             "episode",

@@ -14,6 +14,7 @@ from rotipbot.experiments.paper import (
     PAPER_TABLE_IV,
 )
 from rotipbot.experiments.system.outcomes import mean_or_nan, outcomes
+from rotipbot.experiments.system.runner import repetitions
 from rotipbot.sim.episode import (
     DEFAULT_PERCEPTION,
     EpisodeConfig,
@@ -25,10 +26,13 @@ GRASP_METHODS = ("RoTipBot", "RoTipBot (w/o counting)", "single sheet per closur
 SPARE_SHEETS = 5
 
 
-def grasp_jobs(quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION) -> list[tuple[str, Any]]:
+def grasp_jobs(
+    quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION, reps: int | None = None
+) -> list[tuple[str, Any]]:
     """Each method x material x tilt; the single-sheet baseline (FlipBot / Flex&Flip are
     limited to one page per grasp closure) grasps one sheet per episode."""
-    reps, n = (1, 3) if quick else (10, 10)
+    n = 3 if quick else 10
+    reps = repetitions(reps, 1 if quick else 10)
     tilts = (0.0, 60.0) if quick else (0.0, 30.0, 60.0)
     strategies = {
         "RoTipBot": (Strategy(), n),

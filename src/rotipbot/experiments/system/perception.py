@@ -10,6 +10,7 @@ import numpy as np
 
 from rotipbot.experiments.figures import bar_figure
 from rotipbot.experiments.system.outcomes import fed_together, mean_or_nan
+from rotipbot.experiments.system.runner import repetitions
 from rotipbot.perception.counting import FEED_MERGE_M
 from rotipbot.sensor.calibration import load_calibration
 from rotipbot.sim.episode import (
@@ -18,12 +19,15 @@ from rotipbot.sim.episode import (
 )
 
 
-def perception_jobs(quick: bool, seed: int = 0, perception: str | None = None) -> list[tuple[str, Any]]:
+def perception_jobs(
+    quick: bool, seed: int = 0, perception: str | None = None, reps: int | None = None
+) -> list[tuple[str, Any]]:
     """The same episodes with each perception: the oracle, the shipped models, and the
     learned contact with the oracle's edges (which tells a segmentation failure from a
     detection one); ``perception``: only the oracle and that one. Target 10 from 15 sheets,
     0 deg."""
-    reps, (n, target) = (1, (8, 5)) if quick else (10, (15, 10))
+    n, target = (8, 5) if quick else (15, 10)
+    reps = repetitions(reps, 1 if quick else 10)
     which = PERCEPTIONS if perception is None else tuple(dict.fromkeys(("oracle", perception)))
     return [
         ("episode", EpisodeConfig(material=m, n_sheets=n, target=target, perception=p, seed=seed + r))

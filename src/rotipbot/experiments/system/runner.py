@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from rotipbot._atomic import write_json
-from rotipbot.exceptions import RotipbotError
+from rotipbot.exceptions import InvalidInputError, RotipbotError
 from rotipbot.experiments.provenance import environment
 from rotipbot.perception.edges import shipped_detector
 from rotipbot.perception.learned import shipped_model
@@ -34,6 +34,17 @@ Progress = Callable[[Iterable[Any]], Iterable[Any]]
 # thread spins on a core the other workers need (measured: a worker's main thread at 50-70 %
 # of a core beside its spinning BLAS thread, with two workers on two cores).
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def repetitions(reps: int | None, default: int) -> int:
+    """Episodes per cell of a bench's table: ``reps``, or the bench's own number. Seeds
+    ``seed .. seed + reps - 1`` and jobs in repetition order, so a bench run with more
+    repetitions later reuses every stored episode of the smaller run."""
+    if reps is None:
+        return default
+    if isinstance(reps, bool) or not isinstance(reps, int) or reps < 1:
+        raise InvalidInputError(f"repetitions per cell must be a whole number >= 1, got {reps!r}")
+    return reps
 
 
 # Part of every stored result's key: bump it when a change alters what an episode does, so
