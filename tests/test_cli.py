@@ -152,6 +152,26 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     assert (tmp_path / "docs" / "results" / "contact.png").read_bytes() == (out / "contact.png").read_bytes()
 
 
+def test_a_stored_squeeze_without_its_figure_is_drawn_again(tmp_path):
+    """Stored results unpacked from an archive hold the squeeze study's JSON only: bench all
+    --stored judges its trends and draws its figure for the docs from it."""
+    from rotipbot._atomic import write_json
+    from rotipbot.experiments.squeeze import SqueezeConfig, run_squeeze
+
+    cfg = SqueezeConfig(squeeze_time=0.3, feed_sheets=2, feed_time=0.3)
+    write_json(tmp_path / "squeeze" / "squeeze.json", run_squeeze(cfg))
+    docs = tmp_path / "docs" / "results.md"
+    r = runner.invoke(
+        app,
+        ["bench", "all", "--stored", "--perception", "oracle", "--out", str(tmp_path), "--docs", str(docs)],
+    )
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "squeeze" / "squeeze.png").is_file() and (
+        docs.parent / "results" / "squeeze.png"
+    ).is_file()
+    assert "![squeeze](results/squeeze.png)" in docs.read_text()
+
+
 def test_errors_keep_their_brackets_and_options_are_checked(tmp_path):
     import cv2
     import numpy as np

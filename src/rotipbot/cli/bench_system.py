@@ -170,14 +170,19 @@ for _name, _doc in (
 
 def _squeeze_section(out: Path, seed: int, stored: bool) -> dict[str, Any] | None:
     """The squeeze study (half a minute) beside the episode benches: the report judges its
-    force ordering too. ``stored``: what an earlier run left under OUT, if anything."""
+    force ordering too. ``stored``: what an earlier run left under OUT, if anything, its
+    figure drawn again from it (as the episode benches' are)."""
     import json
 
-    from rotipbot.experiments.squeeze import SqueezeConfig, run_squeeze, write_squeeze
+    from rotipbot.experiments.squeeze import SqueezeConfig, plot_squeeze, run_squeeze, write_squeeze
 
     path = out / "squeeze.json"
     if stored:
-        return json.loads(path.read_text()) if path.exists() else None
+        if not path.exists():
+            return None
+        stored_result: dict[str, Any] = json.loads(path.read_text())
+        plot_squeeze(stored_result, out / "squeeze.png")
+        return stored_result
     result = _run(run_squeeze, SqueezeConfig(seed=seed), progress=_progress("squeezing"))
     write_squeeze(result, out)
     return result
