@@ -250,3 +250,24 @@ def test_the_demo_and_the_benches_run_on_the_shipped_models_unless_told(monkeypa
         r = runner.invoke(app, [*args, "--out", str(tmp_path / "out")])
         assert isinstance(r.exception, Seen), r.output
     assert seen == ["learned", "oracle", {"learned"}]
+
+
+def test_edge_conf_reaches_the_learned_episodes_only_and_a_bad_one_is_named(monkeypatch, tmp_path):
+    import rotipbot.experiments.system.runner as runner_module
+
+    seen: list[set] = []
+
+    class Seen(Exception):
+        pass
+
+    def take_jobs(jobs, *a, **kw):
+        seen.append({(c.perception, c.edge_conf) for k, c in jobs if k == "episode"})
+        raise Seen
+
+    monkeypatch.setattr(runner_module, "run_jobs", take_jobs)
+    args = ["bench", "perception", "--quick", "--perception", "learned", "--out", str(tmp_path)]
+    r = runner.invoke(app, [*args, "--edge-conf", "0.35"])
+    assert isinstance(r.exception, Seen), r.output
+    assert seen == [{("oracle", None), ("learned", 0.35)}]
+    r = runner.invoke(app, [*args, "--edge-conf", "1.5"])
+    assert r.exit_code == 2 and "edge_conf is a detector score in (0, 1), got 1.5" in r.output

@@ -56,3 +56,14 @@ def test_a_false_edge_next_to_the_line_is_scored_as_a_count_without_a_sheet(tmp_
     r = run_counter_replay([feeding(4, flicker_at=[52])], counter=rolled_in_only)
     assert r["episodes"][0]["learned"]["stop_errors"] == [0, 0, 0, 0]
     assert plot_counter_replay(r, tmp_path / "c.png").stat().st_size > 0
+
+
+def test_a_replay_keeps_only_the_edges_scored_at_least_its_threshold():
+    """The false edge of the test above, recorded with a low score beside the sheets' ends:
+    replayed at the default threshold it is gone, replayed down to its score it counts."""
+    rec = feeding(4, flicker_at=[52])
+    for f in rec["frames"]:
+        f["learned_scores"] = [0.1 if x not in f["oracle"] else 0.8 for x in f["learned"]]
+    assert run_counter_replay([rec])["episodes"][0]["learned"]["stop_errors"] == [0, 0, 0, 0]
+    low = run_counter_replay([rec], conf=0.1)
+    assert low["conf"] == 0.1 and low["episodes"][0]["learned"]["stop_errors"] == [0, 0, -1, -1]

@@ -356,6 +356,22 @@ def test_a_learned_episode_with_another_sheet_end_finder_is_another_job(tmp_path
         EpisodeConfig(perception="learned", edges=str(tmp_path / "missing.onnx"))
 
 
+def test_a_learned_episode_at_another_detector_threshold_is_another_job(tmp_path):
+    """``EpisodeConfig.edge_conf`` keys the job when given and leaves the shipped episodes'
+    keys as they were when not; it is a score, for learned perception only."""
+    from rotipbot.experiments.system import runner
+    from rotipbot.sim.episode import EpisodeConfig
+
+    key = lambda **kw: runner._result_path(tmp_path, ("episode", EpisodeConfig(perception="learned", **kw)))  # noqa: E731
+    assert "edge_conf" not in EpisodeConfig().to_dict()
+    assert len({key(), key(edge_conf=0.35), key(edge_conf=0.4)}) == 3
+    for bad in (0.0, 1.0, float("nan")):
+        with pytest.raises(InvalidInputError, match="edge_conf is a detector score"):
+            EpisodeConfig(perception="learned", edge_conf=bad)
+    with pytest.raises(InvalidInputError, match="edge_conf is for learned perception"):
+        EpisodeConfig(perception="learned-contact", edge_conf=0.3)
+
+
 def test_the_perception_report_says_why_each_material_missed():
     from rotipbot.experiments.system.report import markdown_report
 

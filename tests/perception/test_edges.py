@@ -84,3 +84,34 @@ def test_the_perception_takes_each_kind_of_sheet_end_finder_for_what_it_is():
         pytest.skip("this checkout ships no models")
     for p in (LearnedPerception(edges=shipped_detector()), LearnedPerception()):
         assert p.detector is not None and p.ends is None and "YOLO11n" in p.finder
+        assert p.detector.conf == 0.25  # the detector's own threshold unless told
+    tuned = LearnedPerception(edge_conf=0.4)
+    assert tuned.detector is not None and tuned.detector.conf == 0.4
+
+
+@pytest.mark.skipif(
+    shipped_detector() is None or shipped_model() is None, reason="no shipped models in this checkout"
+)
+def test_scored_edges_are_the_edges_with_their_scores_and_a_lower_threshold_only_adds(model):
+    """On rendered sheet ends: at its own threshold the perception's edges are the scored
+    ones without their scores, every score reaches 0.25, and asking down to 0.05 keeps
+    all of those and adds only lower-scored ones (NMS never lets a weaker box remove one)."""
+    from rotipbot.hardware.interfaces import TactileFrame
+    from rotipbot.perception.pipeline import LearnedPerception
+    from rotipbot.tactile import TactileRenderer, load_optics
+    from rotipbot.tactile.datasets import edge_sequence
+
+    rng = np.random.default_rng(5)
+    renderer = TactileRenderer(model, load_optics())
+    ref = renderer.reference(rng)
+    p = LearnedPerception()
+    seq = edge_sequence(model, renderer, "printer", 90.0, 4, rng)
+    seen = extra = 0
+    for i, img in enumerate(seq.images):
+        f = TactileFrame(img, i / 30, 0.0, np.eye(4), ref)
+        contact = p.contact(f)
+        own, low = p.scored_edges(f, contact), p.scored_edges(f, contact, conf=0.05)
+        assert np.array_equal(p.edges(f, contact), own[:, :2]) and np.all(own[:, 2] >= 0.25)
+        assert np.array_equal(low[low[:, 2] >= 0.25], own) and np.all(low[:, 2] >= 0.05)
+        seen, extra = seen + len(own), extra + len(low) - len(own)
+    assert seen > 0 and extra > 0

@@ -38,6 +38,7 @@ def _system_bench(
     perception: str | None = None,
     edges: Path | None = None,
     reps: int | None = None,
+    edge_conf: float | None = None,
 ) -> dict | None:
     """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
     ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
@@ -51,9 +52,11 @@ def _system_bench(
         perception = _check_perception(perception)
     bench_ = BENCHES[name]
     jobs = bench_.jobs(quick, seed, perception, reps)
-    if edges is not None:  # learned episodes find sheet ends with this model instead
+    if edges is not None or edge_conf is not None:  # learned episodes find sheet ends this way instead
         jobs = [
-            (k, replace(c, edges=str(edges))) if k == "episode" and c.perception == "learned" else (k, c)
+            (k, replace(c, edges=None if edges is None else str(edges), edge_conf=edge_conf))
+            if k == "episode" and c.perception == "learned"
+            else (k, c)
             for k, c in jobs
         ]
     n_jobs = len(jobs)
@@ -87,6 +90,7 @@ def _system_bench(
         else perception,
         wall_s=sum(r.get("wall_s", 0.0) for r in results),
         edges=None if edges is None else str(edges),
+        edge_conf=edge_conf,
         episodes_stored=len(jobs),
         episodes_total=n_jobs,
     )
@@ -117,6 +121,13 @@ EdgesOpt = Annotated[
         dir_okay=False,
     ),
 ]
+EdgeConfOpt = Annotated[
+    float | None,
+    typer.Option(
+        help="The score the YOLO detector's sheet ends must reach in the learned episodes (default: the "
+        "detector's own, 0.25); choose it on recorded feedings with `bench count-replay --conf`.",
+    ),
+]
 
 
 def _system_bench_command(name: str, doc: str) -> None:
@@ -131,6 +142,7 @@ def _system_bench_command(name: str, doc: str) -> None:
         stored: Stored = False,
         perception: PerceptionOpt = None,
         edges: EdgesOpt = None,
+        edge_conf: EdgeConfOpt = None,
         reps: RepsOpt = None,
     ) -> None:
         _run(
@@ -145,6 +157,7 @@ def _system_bench_command(name: str, doc: str) -> None:
             perception=perception,
             edges=edges,
             reps=reps,
+            edge_conf=edge_conf,
         )
 
     _cmd.__doc__ = doc
@@ -198,6 +211,7 @@ def bench_all(
     stored: Stored = False,
     perception: PerceptionOpt = None,
     edges: EdgesOpt = None,
+    edge_conf: EdgeConfOpt = None,
     reps: RepsOpt = None,
     docs: Annotated[
         Path | None,
@@ -232,6 +246,7 @@ def bench_all(
             perception=perception,
             edges=edges,
             reps=reps,
+            edge_conf=edge_conf,
         )
         for n in ("contact", "feeding", "grasp", "ablation", "fabrics")
     }

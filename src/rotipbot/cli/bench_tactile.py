@@ -21,6 +21,7 @@ from rotipbot.cli.common import (
     console,
 )
 from rotipbot.exceptions import RotipbotError
+from rotipbot.perception.edges import DETECTOR_CONF
 from rotipbot.sensor.calibration import (
     DEFAULT_SENSOR,
     load_calibration,
@@ -430,6 +431,13 @@ def bench_count_replay(
             "in its shadow)."
         ),
     ] = "oracle",
+    conf: Annotated[
+        float,
+        typer.Option(
+            help="The score the learned detector's edges must reach in the replay (the oracle-steered "
+            "recordings keep them down to 0.05), to choose the detector's threshold."
+        ),
+    ] = DETECTOR_CONF,
 ) -> None:
     """The tactile counter on recorded feedings, at every target up to TARGET: one
     perception steers each episode, the other runs in its shadow on the same frames;
@@ -459,13 +467,14 @@ def bench_count_replay(
         steer=steer,
         code=record_code(steer),
     )
-    result = {"steer": steer, **run_counter_replay(records)}
+    result = {"steer": steer, **_run(run_counter_replay, records, conf=conf)}
     json_path, png_path = (
         write_json(out / "count-replay.json", result),
         plot_counter_replay(result, out / "count-replay.png"),
     )
     table = _table(
-        f"Targets 1-{target} stopped on the right sheet ({steer}-steered feedings)",
+        f"Targets 1-{target} stopped on the right sheet ({steer}-steered feedings, learned edges "
+        f"scored >= {conf:g})",
         "material",
         "learned",
         "oracle",

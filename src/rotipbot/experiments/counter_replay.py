@@ -19,6 +19,7 @@ import numpy as np
 
 from rotipbot.experiments.figures import pyplot
 from rotipbot.perception.counting import EdgeCounter, feed_counter
+from rotipbot.perception.edges import DETECTOR_CONF
 
 PERCEPTIONS = {"learned": True, "oracle": False}  # name -> the counter re-finds lost edges
 
@@ -34,11 +35,16 @@ def record_code(steer: str) -> dict[str, Any]:
     return code
 
 
-def replay(frames: Sequence[dict[str, Any]], key: str, counter: EdgeCounter) -> list[int]:
-    """The count after each frame, given the frames' edge positions under ``key``."""
+def replay(
+    frames: Sequence[dict[str, Any]], key: str, counter: EdgeCounter, conf: float | None = None
+) -> list[int]:
+    """The count after each frame, given the frames' edge positions under ``key``; ``conf``:
+    only the edges scored at least this (where the record keeps ``<key>_scores``)."""
     out = []
     for f in frames:
         along = np.asarray(f[key], np.float64)
+        if conf is not None and f"{key}_scores" in f:
+            along = along[np.asarray(f[f"{key}_scores"], np.float64) >= conf]
         out.append(counter.update(np.column_stack([along, np.zeros(len(along))])))
     return out
 
@@ -60,14 +66,17 @@ def stop_errors(
 def run_counter_replay(
     records: Sequence[dict[str, Any]],
     counter: Callable[[float, bool], EdgeCounter] = feed_counter,
+    conf: float = DETECTOR_CONF,
 ) -> dict[str, Any]:
+    """``conf``: the score the learned detector's edges must reach (recorded down to
+    ``sim.feed_records.SCORE_FLOOR``), so that its threshold is chosen on the recordings."""
     episodes, by_material = [], {}
     for r in records:
         target = int(r["config"]["target"])
         row: dict[str, Any] = {"material": r["material"], "seed": r["seed"], "fed": r["frames"][-1]["fed"]}
         for name, refind in PERCEPTIONS.items():
             c = counter(float(r["step_m"]), refind)
-            counts = replay(r["frames"], name, c)
+            counts = replay(r["frames"], name, c, conf)
             settle = math.ceil(c.stop_margin / float(r["step_m"]) - 1e-9)
             err = stop_errors(r["frames"], counts, target, settle)
             row[name] = {"final_count": counts[-1], "stop_errors": err, "exact": sum(e == 0 for e in err)}
@@ -78,7 +87,7 @@ def run_counter_replay(
     for m in by_material.values():
         for p in m.values():
             p["share"] = p["exact"] / p["targets"]
-    return {"materials": by_material, "episodes": episodes}
+    return {"conf": conf, "materials": by_material, "episodes": episodes}
 
 
 def plot_counter_replay(result: dict[str, Any], path: Path) -> Path:

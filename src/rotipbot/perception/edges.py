@@ -73,6 +73,7 @@ def edge_centres(
     return np.array(out, np.float64).reshape(-1, 2)
 
 
+DETECTOR_CONF = 0.25  # the score a detection must reach by default
 CROP = 320  # px: the window around the contact the detector sees, at the sensor's full resolution
 
 
@@ -124,7 +125,7 @@ class OnnxEdgeDetector:
     def __init__(
         self,
         path: str | os.PathLike[str] | None = None,
-        conf: float = 0.25,
+        conf: float | None = None,
         iou: float = 0.6,
         threads: int = 2,
     ) -> None:
@@ -146,7 +147,7 @@ class OnnxEdgeDetector:
         self.input_name = self.session.get_inputs()[0].name
         self.size = int(self.card["imgsz"])
         self.shape = tuple(self.card["image_shape"])
-        self.conf, self.iou = conf, iou
+        self.conf, self.iou = DETECTOR_CONF if conf is None else conf, iou
 
     def __call__(
         self, image: NDArray[np.uint8], centre: tuple[float, float] | None = None, conf: float | None = None

@@ -19,7 +19,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from rotipbot.exceptions import ImplausibleFrameError
+from rotipbot.exceptions import ImplausibleFrameError, InvalidInputError
 from rotipbot.hardware.interfaces import TactileFrame
 from rotipbot.perception.edges import OnnxEdgeDetector, edge_centres
 from rotipbot.perception.learned import (
@@ -46,6 +46,17 @@ class TactilePerception(Protocol):
 
     def edges(self, frame: TactileFrame, contact: NDArray[np.bool_]) -> NDArray[np.float64]:
         """N x 2 pixel centres (u, v) of the sheet edges and corners in the contact."""
+        ...
+
+
+@runtime_checkable
+class ScoresEdges(Protocol):
+    """A perception whose edge finder scores each edge, so a threshold can be chosen later."""
+
+    def scored_edges(
+        self, frame: TactileFrame, contact: NDArray[np.bool_], conf: float | None = None
+    ) -> NDArray[np.float64]:
+        """N x 3: (u, v, score) of the edges scored at least ``conf`` (None: its own threshold)."""
         ...
 
 
@@ -126,13 +137,17 @@ class LearnedPerception:
     ``edges``: a segmenter with a sheet-end channel (its card lists ``edge``; a second pass
     on the active tip's frames, on the whole frame or on a window around the contact) or a
     YOLO11 detector (``.onnx``); by default the contact segmenter itself when it has that
-    channel (one pass per frame), else the shipped detector."""
+    channel (one pass per frame), else the shipped detector. ``edge_conf``: the score a YOLO
+    detector's sheet ends must reach (None: the detector's default)."""
 
     name = "learned"
     loses_edges = True
 
     def __init__(
-        self, segmenter: str | os.PathLike[str] | None = None, edges: str | os.PathLike[str] | None = None
+        self,
+        segmenter: str | os.PathLike[str] | None = None,
+        edges: str | os.PathLike[str] | None = None,
+        edge_conf: float | None = None,
     ) -> None:
         seg = segmenter if segmenter is not None else shipped_model()
         if seg is None:
@@ -151,11 +166,16 @@ class LearnedPerception:
             if self.segmenter.finds_edges:
                 self.ends = self.segmenter
             else:
-                self.detector = OnnxEdgeDetector()
+                self.detector = OnnxEdgeDetector(conf=edge_conf)
         elif _segments_ends(read_card(Path(edges).with_suffix(".json"))):
             self.ends = OnnxSegmenter(edges)
         else:
-            self.detector = OnnxEdgeDetector(edges)
+            self.detector = OnnxEdgeDetector(edges, conf=edge_conf)
+        if edge_conf is not None and self.detector is None:
+            raise InvalidInputError(
+                f"edge_conf is a YOLO detector's score threshold; {self.ends.name if self.ends else edges} "
+                "is a segmenter with a fixed edge threshold"
+            )
         if self.ends is self.segmenter:
             self.finder = f"{self.segmenter.name}, contact and ends in one pass"
         elif self.ends is not None:
@@ -177,9 +197,17 @@ class LearnedPerception:
         return mask
 
     def edges(self, frame: TactileFrame, contact: NDArray[np.bool_]) -> NDArray[np.float64]:
+        return self.scored_edges(frame, contact)[:, :2]
+
+    def scored_edges(
+        self, frame: TactileFrame, contact: NDArray[np.bool_], conf: float | None = None
+    ) -> NDArray[np.float64]:
+        """N x 3: each sheet end's centre (u, v) and the detector's score, down to ``conf``
+        (None: the detector's own threshold), so that a recording made at a low ``conf``
+        can be replayed at any higher one. A segmenter's ends score 1: its threshold is fixed."""
         if self.detector is not None:
-            dets = self.detector(frame.image, contact_centre(contact))
-            return np.array([d.centre for d in dets], np.float64).reshape(-1, 2)
+            dets = self.detector(frame.image, contact_centre(contact), conf=conf)
+            return np.array([(*d.centre, d.score) for d in dets], np.float64).reshape(-1, 3)
         assert self.ends is not None
         prob = None
         if self.ends is self.segmenter:  # the pass that segmented this frame marked its ends too
@@ -188,7 +216,8 @@ class LearnedPerception:
         if prob is None:
             prob = self.ends.predict(frame.image, frame.reference, contact_centre(contact))[1]
             assert prob is not None
-        return edge_centres(prob, contact, float(self.ends.card["edge_threshold"]))
+        c = edge_centres(prob, contact, float(self.ends.card["edge_threshold"]))
+        return np.column_stack([c, np.ones(len(c))])
 
 
 class ShadowPerception:
@@ -197,8 +226,12 @@ class ShadowPerception:
     the frames of episodes it does not steer, so that any counter can be replayed on what
     it saw at every sheet, not only up to where it would have stopped the feed."""
 
-    def __init__(self, primary: TactilePerception, shadow: TactilePerception) -> None:
-        self.primary, self.shadow = primary, shadow
+    def __init__(
+        self, primary: TactilePerception, shadow: TactilePerception, score_floor: float | None = None
+    ) -> None:
+        """``score_floor``: for a shadow that scores its edges (``scored_edges``), keep every
+        edge down to this score, as N x 3 rows (u, v, score)."""
+        self.primary, self.shadow, self.score_floor = primary, shadow, score_floor
         self.name = f"{primary.name} (shadowed by {shadow.name})"
         self.loses_edges = primary.loses_edges
         self.shadowed: dict[float, NDArray[np.float64]] = {}
@@ -207,9 +240,15 @@ class ShadowPerception:
         return self.primary.contact(frame)
 
     def edges(self, frame: TactileFrame, contact: NDArray[np.bool_]) -> NDArray[np.float64]:
+        scored = self.score_floor is not None and isinstance(self.shadow, ScoresEdges)
         try:
-            found = self.shadow.edges(frame, self.shadow.contact(frame))
+            mask = self.shadow.contact(frame)
+            if scored:
+                assert isinstance(self.shadow, ScoresEdges)
+                found = self.shadow.scored_edges(frame, mask, self.score_floor)
+            else:
+                found = self.shadow.edges(frame, mask)
         except ImplausibleFrameError:  # the shadow would have aborted here: it saw nothing
-            found = np.zeros((0, 2))
+            found = np.zeros((0, 3 if scored else 2))
         self.shadowed[frame.timestamp] = found
         return self.primary.edges(frame, contact)

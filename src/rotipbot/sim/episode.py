@@ -35,7 +35,7 @@ PERCEPTIONS = ("oracle", "learned", "learned-contact")
 # The API's default is the labelled oracle, the fast upper bound for studies of the strategy
 # alone; the command line runs the shipped models (`rotipbot.cli.common.CLI_PERCEPTION`).
 DEFAULT_PERCEPTION = "oracle"
-_LEARNED: dict[str, LearnedPerception] = {}  # the ONNX sessions, loaded once per process
+_LEARNED: dict[tuple[str, float | None], LearnedPerception] = {}  # the ONNX sessions, loaded once per process
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,7 @@ class EpisodeConfig:
     # truth (the upper bound); "learned-contact": learned contact, the oracle's edges
     perception: str = DEFAULT_PERCEPTION
     edges: str | None = None  # learned perception's sheet-end finder (.onnx); None: the shipped one
+    edge_conf: float | None = None  # the score its YOLO detections must reach; None: the detector's own
     seed: int = 0
     occlude_marker: bool = False  # fault injection
     stall_tip: bool = False  # fault injection: the active tip's motor stops turning
@@ -73,22 +74,30 @@ class EpisodeConfig:
                 )
             if not Path(self.edges).is_file():
                 raise InvalidInputError(f"edges: no sheet-end model at {self.edges}")
+        if self.edge_conf is not None:
+            if self.perception != "learned":
+                raise InvalidInputError(f"edge_conf is for learned perception, not {self.perception!r}")
+            if not 0.0 < self.edge_conf < 1.0:
+                raise InvalidInputError(f"edge_conf is a detector score in (0, 1), got {self.edge_conf}")
         if not 0.0 <= self.drop_tactile <= 1.0:
             raise InvalidInputError(f"drop_tactile is a share of frames in [0, 1], got {self.drop_tactile}")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
-        if d["edges"] is None:  # the shipped finder: stored episodes keep the keys they had before the field
-            del d["edges"]
+        for k in ("edges", "edge_conf"):  # the shipped finder as shipped: stored episodes keep their keys
+            if d[k] is None:
+                del d[k]
         return d
 
 
-def make_perception(name: str, rig: SimRig, edges: str | None = None) -> TactilePerception:
+def make_perception(
+    name: str, rig: SimRig, edges: str | None = None, edge_conf: float | None = None
+) -> TactilePerception:
     if name == "oracle":
         return OraclePerception(rig.tactile)
-    key = edges or "shipped"
+    key = (edges or "shipped", edge_conf)
     if key not in _LEARNED:
-        _LEARNED[key] = LearnedPerception(edges=edges)
+        _LEARNED[key] = LearnedPerception(edges=edges, edge_conf=edge_conf)
     if name == "learned-contact":
         return MixedPerception(contact=_LEARNED[key], edges=OraclePerception(rig.tactile))
     return _LEARNED[key]
@@ -138,7 +147,7 @@ def build_episode(
     cell = rig.cell
     ep = Episode(
         rig,
-        make_perception(cfg.perception, rig, cfg.edges),
+        make_perception(cfg.perception, rig, cfg.edges, cfg.edge_conf),
         cfg.strategy,
         cfg.target,
         on_event,

@@ -30,7 +30,8 @@ from rotipbot.sim.edge_frames import map_episodes
 from rotipbot.sim.episode import EpisodeConfig, build_episode, cell_sensor, make_perception
 from rotipbot.tactile.datasets import Progress
 
-RECORD_VERSION = 1  # bump when a record's content changes meaning
+RECORD_VERSION = 2  # bump when a record's content changes meaning
+SCORE_FLOOR = 0.05  # the learned shadow's edges are kept down to this score (replayed at any higher one)
 STEERS = ("oracle", "learned")
 
 
@@ -78,7 +79,9 @@ def _record(
         seed=seed,
     )
     rig, ep, views = build_episode(ep_cfg)
-    shadow = ShadowPerception(ep.perception, make_perception(shadowed, rig))
+    shadow = ShadowPerception(
+        ep.perception, make_perception(shadowed, rig), SCORE_FLOOR if shadowed == "learned" else None
+    )
     ep.perception = shadow
     fed: dict[float, int] = {}
 
@@ -93,14 +96,16 @@ def _record(
     frames = []
     for f in ep.log.feed_frames:
         px = shadow.shadowed.get(f.timestamp, np.zeros((0, 2)))
-        frames.append(
-            {
-                "t": f.timestamp,
-                "fed": fed.get(f.timestamp, 0),
-                steer: list(f.edges),
-                shadowed: along_feed(rig.cell.sensor_model, px, f.feed_dir_C)[:, 0].tolist(),
-            }
-        )
+        frame: dict[str, Any] = {
+            "t": f.timestamp,
+            "fed": fed.get(f.timestamp, 0),
+            steer: list(f.edges),
+            shadowed: along_feed(rig.cell.sensor_model, px[:, :2], f.feed_dir_C)[:, 0].tolist(),
+        }
+        if px.shape[1] == 3:  # scored edges: the scores of those along_feed keeps (on the membrane)
+            on = rig.cell.sensor_model.backproject(px[:, :2]).valid
+            frame[f"{shadowed}_scores"] = px[on, 2].tolist()
+        frames.append(frame)
     record = {
         "version": RECORD_VERSION,
         "material": material,
