@@ -215,14 +215,20 @@ def test_count_replay_scores_stored_feedings_without_simulating_them(tmp_path, s
     (tmp_path / "feedings").mkdir()
     (tmp_path / "feedings" / f"{record_name('printer', 1, steer)}.json").write_text(json.dumps(record))
     args = ["bench", "count-replay", "--out", str(tmp_path), "--materials", "printer", "--seeds", "1"]
-    r = runner.invoke(app, [*args, "--target", "2", "--n-sheets", "3", "--steer", steer])
+    r = runner.invoke(
+        app, [*args, "--target", "2", "--n-sheets", "3", "--steer", steer, "--conf", "0.25,0.4"]
+    )
     assert r.exit_code == 0, r.output
     result = json.loads((tmp_path / "count-replay.json").read_text())
-    assert result["steer"] == steer
-    assert result["materials"]["printer"]["learned"] == {"exact": 2, "targets": 2, "share": 1.0}
+    assert result["steer"] == steer and [x["conf"] for x in result["replays"]] == [0.25, 0.4]
+    for x in result["replays"]:  # the record keeps no scores: every threshold replays the same edges
+        assert x["materials"]["printer"]["learned"] == {"exact": 2, "targets": 2, "share": 1.0}
     assert (tmp_path / "count-replay.png").is_file()
     r = runner.invoke(app, ["bench", "count-replay", "--out", str(tmp_path), "--seeds", "one"])
     assert r.exit_code == 2 and "--seeds" in r.output
+    for bad in ("high", "0.25,1.5"):
+        r = runner.invoke(app, [*args, "--conf", bad])
+        assert r.exit_code == 2 and "--conf" in r.output
     r = runner.invoke(app, [*args, "--steer", "magic"])
     assert r.exit_code == 2 and "steer must be one of oracle, learned" in r.output
 

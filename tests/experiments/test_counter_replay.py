@@ -55,7 +55,7 @@ def test_a_false_edge_next_to_the_line_is_scored_as_a_count_without_a_sheet(tmp_
 
     r = run_counter_replay([feeding(4, flicker_at=[52])], counter=rolled_in_only)
     assert r["episodes"][0]["learned"]["stop_errors"] == [0, 0, 0, 0]
-    assert plot_counter_replay(r, tmp_path / "c.png").stat().st_size > 0
+    assert plot_counter_replay({"replays": [r, r]}, tmp_path / "c.png").stat().st_size > 0
 
 
 def test_a_replay_keeps_only_the_edges_scored_at_least_its_threshold():

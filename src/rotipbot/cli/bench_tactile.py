@@ -432,12 +432,12 @@ def bench_count_replay(
         ),
     ] = "oracle",
     conf: Annotated[
-        float,
+        str,
         typer.Option(
-            help="The score the learned detector's edges must reach in the replay (the oracle-steered "
-            "recordings keep them down to 0.05), to choose the detector's threshold."
+            help="Comma-separated scores the learned detector's edges must reach, one replay each (the "
+            "oracle-steered recordings keep them down to 0.05): the detector's threshold chosen on them."
         ),
-    ] = DETECTOR_CONF,
+    ] = str(DETECTOR_CONF),
 ) -> None:
     """The tactile counter on recorded feedings, at every target up to TARGET: one
     perception steers each episode, the other runs in its shadow on the same frames;
@@ -450,6 +450,12 @@ def bench_count_replay(
         seed_list = tuple(int(s) for s in seeds.split(","))
     except ValueError:
         _fail(f"--seeds must be comma-separated integers, got {seeds!r}")
+    try:
+        confs = [float(c) for c in conf.split(",")]
+    except ValueError:
+        _fail(f"--conf must be comma-separated scores, got {conf!r}")
+    if not all(0.0 < c < 1.0 for c in confs):
+        _fail(f"--conf: each score must lie in (0, 1), got {conf!r}")
     cfg = _run(
         FeedRecordConfig,
         materials=tuple(m.strip() for m in materials.split(",")),
@@ -467,24 +473,28 @@ def bench_count_replay(
         steer=steer,
         code=record_code(steer),
     )
-    result = {"steer": steer, **_run(run_counter_replay, records, conf=conf)}
+    result = {"steer": steer, "replays": [run_counter_replay(records, conf=c) for c in confs]}
     json_path, png_path = (
         write_json(out / "count-replay.json", result),
         plot_counter_replay(result, out / "count-replay.png"),
     )
     table = _table(
-        f"Targets 1-{target} stopped on the right sheet ({steer}-steered feedings, learned edges "
-        f"scored >= {conf:g})",
+        f"Targets 1-{target} stopped on the right sheet ({steer}-steered feedings)",
         "material",
-        "learned",
         "oracle",
+        *[f"learned >= {c:g}" for c in confs],
         "episodes",
     )
-    for mat, by in result["materials"].items():
+    first = result["replays"][0]
+    for mat, by in first["materials"].items():
         table.add_row(
             mat,
-            *[f"{by[p]['exact']} of {by[p]['targets']}" for p in ("learned", "oracle")],
-            str(sum(e["material"] == mat for e in result["episodes"])),
+            f"{by['oracle']['exact']} of {by['oracle']['targets']}",
+            *[
+                f"{r['materials'][mat]['learned']['exact']} of {by['learned']['targets']}"
+                for r in result["replays"]
+            ],
+            str(sum(e["material"] == mat for e in first["episodes"])),
         )
     console.print(table)
     console.print(f"wrote {json_path} and {png_path}")

@@ -91,18 +91,23 @@ def run_counter_replay(
 
 
 def plot_counter_replay(result: dict[str, Any], path: Path) -> Path:
+    """Per material, the oracle's share of targets stopped on the right sheet and the learned
+    perception's at each threshold replayed (``result["replays"]``, one per threshold)."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(5.5, 3.4))
-    mats = list(result["materials"])
+    replays = result["replays"]
+    fig, ax = plt.subplots(figsize=(6.5 + 0.4 * len(replays), 3.4))
+    mats = list(replays[0]["materials"])
     x = np.arange(len(mats))
-    for k, name in enumerate(PERCEPTIONS):
-        share = [result["materials"][m][name]["share"] for m in mats]
-        ax.bar(x + (k - 0.5) * 0.38, share, 0.36, label=name)
+    bars = [("oracle", replays[0], "oracle")] + [(f"learned >= {r['conf']:g}", r, "learned") for r in replays]
+    width = 0.8 / len(bars)
+    for k, (label, r, name) in enumerate(bars):
+        share = [r["materials"][m][name]["share"] for m in mats]
+        ax.bar(x + (k - (len(bars) - 1) / 2) * width, share, width * 0.95, label=label)
     ax.set_xticks(x, mats)
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("targets stopped on the right sheet")
     ax.set_title("counter replayed on recorded feedings")
-    ax.legend(loc="lower right")
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
