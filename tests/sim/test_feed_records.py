@@ -8,7 +8,7 @@ import pytest
 from rotipbot.exceptions import InvalidInputError
 from rotipbot.experiments.counter_replay import replay
 from rotipbot.perception.counting import feed_counter
-from rotipbot.sim.feed_records import FeedRecordConfig, record_feedings
+from rotipbot.sim.feed_records import SCORE_FLOOR, FeedRecordConfig, record_feedings
 
 
 @pytest.mark.slow
@@ -20,6 +20,9 @@ def test_a_recorded_feeding_replays_to_the_oracles_counts_and_resumes(tmp_path):
     fed = [f["fed"] for f in frames]
     assert np.all(np.diff(fed) >= 0) and fed[-1] >= 2  # the truth: sheets only ever enter the gap
     assert any(f["learned"] for f in frames)  # the shadow saw edges on some frames
+    # ... each with its score, down to the floor, so that any higher threshold can be replayed
+    assert all(len(f["learned_scores"]) == len(f["learned"]) for f in frames)
+    assert min(s for f in frames for s in f["learned_scores"]) >= SCORE_FLOOR
     # the oracle's logged edges, replayed through its counter, stop where the episode stopped
     counts = replay(frames, "oracle", feed_counter(r["step_m"], refind=False))
     assert counts[-1] == 2 and counts[-2] < 2
