@@ -395,3 +395,19 @@ def test_the_perception_report_says_why_each_material_missed():
     assert "5 sheet(s) fed but not counted" in coated and "feed timeout" in coated  # 1 + 4 behind
     printer = next(line for line in text.splitlines() if line.startswith("| learned | printer"))
     assert "1 count(s) without a sheet" in printer and "fed but not counted" not in printer
+
+
+def test_the_report_says_which_sheet_end_finder_and_threshold_the_learned_episodes_used():
+    from rotipbot.experiments.system.report import markdown_report
+
+    env = {
+        "commit": "abc1234",
+        "time": "2026-12-22T00:00:00Z",
+        "machine": "x86_64, 2 cores, Linux",
+        "versions": {"rotipbot": "0.1.0", "mujoco": "4.1.0", "onnxruntime": "1.32.0"},
+    }
+    made = {"environment": env, "perception_mode": "oracle and learned"}
+    plain = markdown_report({"unknown": made})
+    tuned = markdown_report({"unknown": {**made, "edge_conf": 0.35, "edges": "/m/ends.onnx"}})
+    assert "| unknown | oracle and learned | " in plain and "threshold" not in plain
+    assert "| unknown | oracle and learned; sheet ends: ends.onnx; detector threshold 0.35 | " in tuned

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -221,8 +222,13 @@ def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = Fal
             e, v = r["environment"], r["environment"]["versions"]
             ran = r.get("episodes_run") or {}
             span = " to ".join(dict.fromkeys(t for t in (ran.get("first"), ran.get("last")) if t)) or "-"
+            how = str(r.get("perception_mode", "-"))
+            if r.get("edges"):
+                how += f"; sheet ends: {Path(r['edges']).name}"
+            if r.get("edge_conf") is not None:
+                how += f"; detector threshold {r['edge_conf']:g}"
             lines.append(
-                f"| {n} | {r.get('perception_mode', '-')} | {', '.join(ran.get('commits', [])) or '-'} | "
+                f"| {n} | {how} | {', '.join(ran.get('commits', [])) or '-'} | "
                 f"{span} | {e['commit']} | {v['rotipbot']} | {v['mujoco']} | {v['onnxruntime']} | "
                 f"{e['machine']} | {e['time']} |"
             )
