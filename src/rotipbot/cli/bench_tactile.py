@@ -21,7 +21,7 @@ from rotipbot.cli.common import (
     console,
 )
 from rotipbot.exceptions import RotipbotError
-from rotipbot.perception.edges import DETECTOR_CONF
+from rotipbot.perception.edges import DETECTOR_CONF, check_score
 from rotipbot.sensor.calibration import (
     DEFAULT_SENSOR,
     load_calibration,
@@ -454,8 +454,8 @@ def bench_count_replay(
         confs = [float(c) for c in conf.split(",")]
     except ValueError:
         _fail(f"--conf must be comma-separated scores, got {conf!r}")
-    if not all(0.0 < c < 1.0 for c in confs):
-        _fail(f"--conf: each score must lie in (0, 1), got {conf!r}")
+    for c in confs:  # before any feeding is recorded
+        _run(check_score, c, "--conf")
     cfg = _run(
         FeedRecordConfig,
         materials=tuple(m.strip() for m in materials.split(",")),
@@ -473,7 +473,7 @@ def bench_count_replay(
         steer=steer,
         code=record_code(steer),
     )
-    result = {"steer": steer, "replays": [run_counter_replay(records, conf=c) for c in confs]}
+    result = {"steer": steer, "replays": [_run(run_counter_replay, records, conf=c) for c in confs]}
     json_path, png_path = (
         write_json(out / "count-replay.json", result),
         plot_counter_replay(result, out / "count-replay.png"),

@@ -19,7 +19,7 @@ import numpy as np
 
 from rotipbot.experiments.figures import pyplot
 from rotipbot.perception.counting import EdgeCounter, feed_counter
-from rotipbot.perception.edges import DETECTOR_CONF
+from rotipbot.perception.edges import DETECTOR_CONF, check_score
 
 PERCEPTIONS = {"learned": True, "oracle": False}  # name -> the counter re-finds lost edges
 
@@ -70,6 +70,7 @@ def run_counter_replay(
 ) -> dict[str, Any]:
     """``conf``: the score the learned detector's edges must reach (recorded down to
     ``sim.feed_records.SCORE_FLOOR``), so that its threshold is chosen on the recordings."""
+    check_score(conf, "conf")
     episodes, by_material = [], {}
     for r in records:
         target = int(r["config"]["target"])

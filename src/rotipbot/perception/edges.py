@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rotipbot._atomic import write_atomic, write_json
-from rotipbot.exceptions import RotipbotError
+from rotipbot.exceptions import InvalidInputError, RotipbotError
 from rotipbot.perception.learned import (
     ModelNotFoundError,
     OnnxSegmenter,
@@ -74,6 +74,15 @@ def edge_centres(
 
 
 DETECTOR_CONF = 0.25  # the score a detection must reach by default
+
+
+def check_score(value: float, name: str) -> float:
+    """A detector's score threshold, refused by ``name`` outside (0, 1) or when NaN."""
+    if not 0.0 < value < 1.0:
+        raise InvalidInputError(f"{name} is a detector score in (0, 1), got {value}")
+    return value
+
+
 CROP = 320  # px: the window around the contact the detector sees, at the sensor's full resolution
 
 
@@ -147,7 +156,7 @@ class OnnxEdgeDetector:
         self.input_name = self.session.get_inputs()[0].name
         self.size = int(self.card["imgsz"])
         self.shape = tuple(self.card["image_shape"])
-        self.conf, self.iou = DETECTOR_CONF if conf is None else conf, iou
+        self.conf, self.iou = DETECTOR_CONF if conf is None else check_score(conf, "conf"), iou
 
     def __call__(
         self, image: NDArray[np.uint8], centre: tuple[float, float] | None = None, conf: float | None = None

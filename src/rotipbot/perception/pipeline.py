@@ -232,6 +232,7 @@ class ShadowPerception:
         """``score_floor``: for a shadow that scores its edges (``scored_edges``), keep every
         edge down to this score, as N x 3 rows (u, v, score)."""
         self.primary, self.shadow, self.score_floor = primary, shadow, score_floor
+        self._scorer = shadow if score_floor is not None and isinstance(shadow, ScoresEdges) else None
         self.name = f"{primary.name} (shadowed by {shadow.name})"
         self.loses_edges = primary.loses_edges
         self.shadowed: dict[float, NDArray[np.float64]] = {}
@@ -240,15 +241,13 @@ class ShadowPerception:
         return self.primary.contact(frame)
 
     def edges(self, frame: TactileFrame, contact: NDArray[np.bool_]) -> NDArray[np.float64]:
-        scored = self.score_floor is not None and isinstance(self.shadow, ScoresEdges)
         try:
             mask = self.shadow.contact(frame)
-            if scored:
-                assert isinstance(self.shadow, ScoresEdges)
-                found = self.shadow.scored_edges(frame, mask, self.score_floor)
+            if self._scorer is not None:
+                found = self._scorer.scored_edges(frame, mask, self.score_floor)
             else:
                 found = self.shadow.edges(frame, mask)
         except ImplausibleFrameError:  # the shadow would have aborted here: it saw nothing
-            found = np.zeros((0, 3 if scored else 2))
+            found = np.zeros((0, 2 if self._scorer is None else 3))
         self.shadowed[frame.timestamp] = found
         return self.primary.edges(frame, contact)

@@ -24,6 +24,7 @@ from rotipbot.hardware.interfaces import (
     Wrapped,
 )
 from rotipbot.materials import get_material
+from rotipbot.perception.edges import check_score
 from rotipbot.perception.pipeline import LearnedPerception, TactilePerception
 from rotipbot.sim.cell import TIP_VARIANTS, CellConfig, TipSpec, check_stand
 from rotipbot.sim.devices import SimTactileSensor, TactileTruth
@@ -77,8 +78,7 @@ class EpisodeConfig:
         if self.edge_conf is not None:
             if self.perception != "learned":
                 raise InvalidInputError(f"edge_conf is for learned perception, not {self.perception!r}")
-            if not 0.0 < self.edge_conf < 1.0:
-                raise InvalidInputError(f"edge_conf is a detector score in (0, 1), got {self.edge_conf}")
+            check_score(self.edge_conf, "edge_conf")
         if not 0.0 <= self.drop_tactile <= 1.0:
             raise InvalidInputError(f"drop_tactile is a share of frames in [0, 1], got {self.drop_tactile}")
 
