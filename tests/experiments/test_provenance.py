@@ -7,7 +7,7 @@ import subprocess
 
 import pytest
 
-from rotipbot.experiments.provenance import commit, episodes_run
+from rotipbot.experiments.provenance import commit, cpu_model, episodes_run
 
 pytestmark = pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 
@@ -49,3 +49,13 @@ def test_a_summary_of_stored_episodes_says_which_commits_ran_them_and_when():
     )
     assert ran == {"commits": ["a1", "b2"], "first": "2026-01-01T00:00:00Z", "last": "2026-01-03T00:00:00Z"}
     assert episodes_run([]) == {"commits": [], "first": None, "last": None}
+
+
+def test_the_cpu_is_named_with_its_clock(tmp_path):
+    info = tmp_path / "cpuinfo"
+    info.write_text(
+        "processor\t: 0\nmodel name\t: AMD EPYC 7B13\ncpu MHz\t\t: 2449.998\n"
+        "processor\t: 1\nmodel name\t: AMD EPYC 7B13\ncpu MHz\t\t: 2449.998\n"
+    )
+    assert cpu_model(info) == "AMD EPYC 7B13, 2450 MHz"
+    assert cpu_model(tmp_path / "missing")  # another OS: whatever the platform says, never empty

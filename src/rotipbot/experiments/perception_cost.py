@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
-from rotipbot.experiments.provenance import environment
+from rotipbot.experiments.provenance import environment, host
 from rotipbot.hardware.interfaces import TactileFrame
 from rotipbot.perception.counting import EdgeCounter, along_feed, feed_counter
 from rotipbot.perception.pipeline import LearnedPerception, perceive_tips
@@ -76,6 +76,7 @@ def perception_cost(
     the same frames replayed at 30 Hz), and the whole pair as the episode perceives it, the
     passive tip segmented beside the active tip's segmentation and sheet ends
     (``perception_ms``, ``stream_perception_ms``)."""
+    machine = host()  # before the timing, on the idle cores
     rig = SimRig.create(CellConfig(material=material, n_sheets=8, seed=seed))
     perception = LearnedPerception(edges=edges)
     model = rig.cell.sensor_model
@@ -120,6 +121,7 @@ def perception_cost(
         "stream_perception_ms": stream_whole[SIDE_BY_SIDE],
         "budget_ms": FRAME_BUDGET_MS,
         "frames": frames,
+        "host": machine,
     }
 
 

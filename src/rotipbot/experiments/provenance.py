@@ -11,6 +11,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 PACKAGES = (
     "rotipbot",
     "numpy",
@@ -64,7 +66,43 @@ def _static() -> dict[str, Any]:
         "commit": commit(),
         "python": platform.python_version(),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()}",
+        "cpu": cpu_model(),
     }
+
+
+def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The processor as the OS names it, with its clock where the OS reports one."""
+    try:
+        lines = cpuinfo.read_text().splitlines()
+    except OSError:
+        return platform.processor() or "unknown"
+    field = lambda key: [ln.split(":", 1)[1].strip() for ln in lines if ln.split(":", 1)[0].strip() == key]
+    name = (field("model name") or [platform.processor() or "unknown"])[0]
+    mhz = field("cpu MHz")
+    return f"{name}, {float(mhz[0]):.0f} MHz" if mhz else name
+
+
+def reference_workload_ms(repeats: int = 7) -> float:
+    """Median milliseconds of one fixed mix of interpreted Python and vectorised numpy on
+    one core, the kind of work the timed benches do: recorded beside their timings so that
+    a slower host can be told from slower code (the same host has given timings 1.7x apart
+    on different days)."""
+    a = np.random.default_rng(0).random((480, 640, 3), dtype=np.float32)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        total = 0
+        for i in range(200_000):
+            total += i
+        for _ in range(10):
+            np.sqrt(a * a + 1.0).sum(axis=2)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3)
+
+
+def host() -> dict[str, Any]:
+    """The machine a timing was taken on and how fast it was then."""
+    return {"cpu": cpu_model(), "cores": os.cpu_count(), "reference_ms": reference_workload_ms()}
 
 
 def environment() -> dict[str, Any]:

@@ -19,6 +19,7 @@ import numpy as np
 
 from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
+from rotipbot.experiments.provenance import host
 from rotipbot.sim.cell import CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 
@@ -99,7 +100,7 @@ def run_sim_speed(
         + [("episode", cfg.episode_sheets)]
         + [(kind, k) for k in seeds for kind in ("reduced", "full")]
     )
-    out: dict[str, Any] = {"real_time_factor": {}, "runs": {}}
+    out: dict[str, Any] = {"host": host(), "real_time_factor": {}, "runs": {}}
     for kind, n in progress(jobs):
         key = f"{kind}-{n}"
         if kind == "speed":
