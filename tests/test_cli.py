@@ -258,22 +258,56 @@ def test_the_demo_and_the_benches_run_on_the_shipped_models_unless_told(monkeypa
     assert seen == ["learned", "oracle", {"learned"}]
 
 
-def test_edge_conf_reaches_the_learned_episodes_only_and_a_bad_one_is_named(monkeypatch, tmp_path):
+class JobsSeen(Exception):
+    """Raised instead of running a bench's episodes, once the jobs it was given were noted."""
+
+
+@pytest.fixture
+def perception_jobs(monkeypatch, tmp_path):
+    """``jobs(note, *extra)``: ``note`` of each episode config that `bench perception --quick
+    --perception learned EXTRA` would run, none of them run; or, for a refused command, its
+    exit code and output (whitespace joined: rich wraps long lines)."""
     import rotipbot.experiments.system.runner as runner_module
 
     seen: list[set] = []
-
-    class Seen(Exception):
-        pass
+    notes: list = []
 
     def take_jobs(jobs, *a, **kw):
-        seen.append({(c.perception, c.edge_conf) for k, c in jobs if k == "episode"})
-        raise Seen
+        seen.append({notes[-1](c) for kind, c in jobs if kind == "episode"})
+        raise JobsSeen
 
     monkeypatch.setattr(runner_module, "run_jobs", take_jobs)
-    args = ["bench", "perception", "--quick", "--perception", "learned", "--out", str(tmp_path)]
-    r = runner.invoke(app, [*args, "--edge-conf", "0.35"])
-    assert isinstance(r.exception, Seen), r.output
-    assert seen == [{("oracle", None), ("learned", 0.35)}]
-    r = runner.invoke(app, [*args, "--edge-conf", "1.5"])
-    assert r.exit_code == 2 and "edge_conf is a detector score in (0, 1), got 1.5" in r.output
+
+    def jobs(note, *extra: str):
+        notes.append(note)
+        base = ["bench", "perception", "--quick", "--perception", "learned", "--out", str(tmp_path)]
+        r = runner.invoke(app, [*base, *extra])
+        if isinstance(r.exception, JobsSeen):
+            return seen.pop()
+        return r.exit_code, " ".join(r.output.split())
+
+    return jobs
+
+
+def test_edge_conf_reaches_the_learned_episodes_only_and_a_bad_one_is_named(perception_jobs):
+    assert perception_jobs(lambda c: (c.perception, c.edge_conf), "--edge-conf", "0.35") == {
+        ("oracle", None),
+        ("learned", 0.35),
+    }
+    code, said = perception_jobs(None, "--edge-conf", "1.5")
+    assert code == 2 and "edge_conf is a detector score in (0, 1), got 1.5" in said
+
+
+def test_materials_keep_only_their_episodes_and_a_bench_without_them_is_told_so(perception_jobs, tmp_path):
+    assert perception_jobs(lambda c: (c.perception, c.material), "--materials", "coated, plastic") == {
+        (p, m) for p in ("oracle", "learned") for m in ("coated", "plastic")
+    }
+    code, said = perception_jobs(None, "--materials", "cardboard")
+    assert code == 2 and "unknown material 'cardboard'" in said
+    code, said = perception_jobs(None, "--materials", "silk")
+    assert (
+        code == 2
+        and "bench perception has no episodes of silk (its materials: coated, plastic, printer)" in said
+    )
+    r = runner.invoke(app, ["bench", "contact", "--quick", "--out", str(tmp_path), "--materials", "printer"])
+    assert r.exit_code == 2 and "its trials are not per material" in " ".join(r.output.split())

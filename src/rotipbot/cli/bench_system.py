@@ -39,6 +39,7 @@ def _system_bench(
     edges: Path | None = None,
     reps: int | None = None,
     edge_conf: float | None = None,
+    materials: str | None = None,
 ) -> dict | None:
     """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
     ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
@@ -46,12 +47,14 @@ def _system_bench(
     from rotipbot._atomic import write_atomic, write_json
     from rotipbot.experiments.system import BENCHES
     from rotipbot.experiments.system.report import markdown_report
-    from rotipbot.experiments.system.runner import run_jobs, stored_jobs
+    from rotipbot.experiments.system.runner import only_materials, run_jobs, stored_jobs
 
     if name != "perception" or perception is not None:  # the perception bench runs all three by default
         perception = _check_perception(perception)
     bench_ = BENCHES[name]
     jobs = bench_.jobs(quick, seed, perception, reps)
+    if materials is not None:
+        jobs = only_materials(jobs, tuple(m.strip() for m in materials.split(",")), name)
     if edges is not None or edge_conf is not None:  # learned episodes find sheet ends this way instead
         jobs = [
             (k, replace(c, edges=None if edges is None else str(edges), edge_conf=edge_conf))
@@ -91,6 +94,7 @@ def _system_bench(
         wall_s=sum(r.get("wall_s", 0.0) for r in results),
         edges=None if edges is None else str(edges),
         edge_conf=edge_conf,
+        materials=materials,
         episodes_stored=len(jobs),
         episodes_total=n_jobs,
     )
@@ -121,6 +125,13 @@ EdgesOpt = Annotated[
         dir_okay=False,
     ),
 ]
+MaterialsOpt = Annotated[
+    str | None,
+    typer.Option(
+        help="Comma-separated materials: only their episodes run and are reported (default: every "
+        "material of the bench's table).",
+    ),
+]
 EdgeConfOpt = Annotated[
     float | None,
     typer.Option(
@@ -144,6 +155,7 @@ def _system_bench_command(name: str, doc: str) -> None:
         edges: EdgesOpt = None,
         edge_conf: EdgeConfOpt = None,
         reps: RepsOpt = None,
+        materials: MaterialsOpt = None,
     ) -> None:
         _run(
             _system_bench,
@@ -158,6 +170,7 @@ def _system_bench_command(name: str, doc: str) -> None:
             edges=edges,
             reps=reps,
             edge_conf=edge_conf,
+            materials=materials,
         )
 
     _cmd.__doc__ = doc

@@ -22,6 +22,7 @@ from typing import Any
 from rotipbot._atomic import write_json
 from rotipbot.exceptions import InvalidInputError, RotipbotError
 from rotipbot.experiments.provenance import environment
+from rotipbot.materials import get_material
 from rotipbot.perception.edges import shipped_detector
 from rotipbot.perception.learned import shipped_model
 from rotipbot.sim.episode import (
@@ -45,6 +46,23 @@ def repetitions(reps: int | None, default: int) -> int:
     if isinstance(reps, bool) or not isinstance(reps, int) or reps < 1:
         raise InvalidInputError(f"repetitions per cell must be a whole number >= 1, got {reps!r}")
     return reps
+
+
+def only_materials(
+    jobs: list[tuple[str, Any]], materials: tuple[str, ...], bench: str
+) -> list[tuple[str, Any]]:
+    """The episodes of ``jobs`` on ``materials``, so that a question about one material does
+    not pay for the others; a name no material has, or none of the bench's, is refused."""
+    for m in materials:
+        get_material(m)
+    kept = [(k, c) for k, c in jobs if getattr(c, "material", None) in materials]
+    if not kept:
+        have = sorted({c.material for _, c in jobs if hasattr(c, "material")})
+        raise InvalidInputError(
+            f"bench {bench} has no episodes of {', '.join(materials)}"
+            + (f" (its materials: {', '.join(have)})" if have else " (its trials are not per material)")
+        )
+    return kept
 
 
 # Part of every stored result's key: bump it when a change alters what an episode does, so
