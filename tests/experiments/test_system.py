@@ -397,7 +397,7 @@ def test_the_perception_report_says_why_each_material_missed():
     assert "1 count(s) without a sheet" in printer and "fed but not counted" not in printer
 
 
-def test_the_report_says_which_sheet_end_finder_and_threshold_the_learned_episodes_used():
+def test_the_report_says_which_sheet_end_finder_threshold_and_materials_the_learned_episodes_used():
     from rotipbot.experiments.system.report import markdown_report
 
     env = {
@@ -411,3 +411,10 @@ def test_the_report_says_which_sheet_end_finder_and_threshold_the_learned_episod
     tuned = markdown_report({"unknown": {**made, "edge_conf": 0.35, "edges": "/m/ends.onnx"}})
     assert "| unknown | oracle and learned | " in plain and "threshold" not in plain
     assert "| unknown | oracle and learned; sheet ends: ends.onnx; detector threshold 0.35 | " in tuned
+    some = markdown_report(
+        {"unknown": {**made, "materials": "coated", "environment": {**env, "cpu": "AMD EPYC"}}}
+    )
+    assert "| unknown | oracle and learned; only coated | " in some
+    assert (
+        "| x86_64, 2 cores, Linux, AMD EPYC | " in some and "Linux | " in plain
+    )  # the CPU where it was recorded

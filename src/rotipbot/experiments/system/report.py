@@ -232,7 +232,7 @@ def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = Fal
             lines.append(
                 f"| {n} | {how} | {', '.join(ran.get('commits', [])) or '-'} | "
                 f"{span} | {e['commit']} | {v['rotipbot']} | {v['mujoco']} | {v['onnxruntime']} | "
-                f"{e['machine']} | {e['time']} |"
+                f"{e['machine']}{', ' + e['cpu'] if e.get('cpu') else ''} | {e['time']} |"
             )
         lines.append("")
     return "\n".join(lines) + "\n"
