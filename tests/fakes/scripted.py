@@ -263,14 +263,15 @@ class _NoCamera(_Dev, RGBDCamera):
 def run_from_vision_estimate(world: World, ep: Episode) -> dict:
     """The phases after vision, as ``Episode.run`` chains them, from a level pose 5 mm above the stack."""
     T_W_T = se3.make(world.T[:3, :3], [0.45, 0.0, ep.model.membrane.radius + 0.002])
-    from rotipbot.control.episode import Abort
+    from rotipbot.control.episode import Abort, frozen_heap
 
     out = {"aborted": None, "counted": 0}
     try:
-        T_c = ep.tactile_adjustment(T_W_T)
-        T_p = ep.tilt_and_press(T_c)
-        out["counted"] = ep.feed(T_p, thickness=1e-4)
-        ep.grasp()
+        with frozen_heap():  # as Episode.run holds it
+            T_c = ep.tactile_adjustment(T_W_T)
+            T_p = ep.tilt_and_press(T_c)
+            out["counted"] = ep.feed(T_p, thickness=1e-4)
+            ep.grasp()
     except Abort as exc:
         out["aborted"] = (exc.phase, exc.reason)
     out["phases"] = [e["phase"] + ":" + e["what"] for e in ep.log.events]

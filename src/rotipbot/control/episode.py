@@ -9,8 +9,10 @@ sensors' RGB images, never a simulator's ground truth. Every phase has a time li
 
 from __future__ import annotations
 
+import gc
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -609,6 +611,10 @@ class Episode:
     def _run(self, locate: Callable[[], NDArray[np.float64]], sheet_thickness: float) -> dict[str, Any]:
         if not (math.isfinite(sheet_thickness) and 0 < sheet_thickness < 0.005):
             raise InvalidInputError(f"sheet_thickness must be 0-5 mm (metres), got {sheet_thickness}")
+        with frozen_heap():
+            return self._phases(locate, sheet_thickness)
+
+    def _phases(self, locate: Callable[[], NDArray[np.float64]], sheet_thickness: float) -> dict[str, Any]:
         out: dict[str, Any] = {
             "target": self.target,
             "aborted": None,
@@ -649,6 +655,19 @@ class Episode:
             out["aborted"]["unsafe"] = safe_stop(self.rig)  # empty: the cell was left safe
         out.update(robot_time_s=self.t - t0, count_at_s=self.log.count_at, events=self.log.events)
         return out
+
+
+@contextmanager
+def frozen_heap() -> Iterator[None]:
+    """Keep what the process allocated before the control loop out of the garbage
+    collector while the loop runs (``gc.freeze``): a full collection of a large heap stops
+    every thread, the arm's streaming thread too, for as long as it takes (0.7 s over the
+    220 000 objects the test suite leaves). Objects made in the loop are still collected."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def episode_summary(result: dict[str, Any]) -> dict[str, Any]:
