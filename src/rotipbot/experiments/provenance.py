@@ -102,7 +102,7 @@ def reference_workload_ms(repeats: int = 7) -> float:
 
 def host() -> dict[str, Any]:
     """The machine a timing was taken on and how fast it was then."""
-    return {"cpu": cpu_model(), "cores": os.cpu_count(), "reference_ms": reference_workload_ms()}
+    return {"cpu": _static()["cpu"], "cores": os.cpu_count(), "reference_ms": reference_workload_ms()}
 
 
 def environment() -> dict[str, Any]:

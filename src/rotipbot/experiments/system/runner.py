@@ -55,14 +55,14 @@ def only_materials(
     not pay for the others; a name no material has, or none of the bench's, is refused."""
     for m in materials:
         get_material(m)
-    kept = [(k, c) for k, c in jobs if getattr(c, "material", None) in materials]
-    if not kept:
+    chosen = [(k, c) for k, c in jobs if getattr(c, "material", None) in materials]
+    if not chosen:
         have = sorted({c.material for _, c in jobs if hasattr(c, "material")})
         raise InvalidInputError(
             f"bench {bench} has no episodes of {', '.join(materials)}"
             + (f" (its materials: {', '.join(have)})" if have else " (its trials are not per material)")
         )
-    return kept
+    return chosen
 
 
 # Part of every stored result's key: bump it when a change alters what an episode does, so
