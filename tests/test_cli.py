@@ -152,6 +152,12 @@ def test_stored_summarises_only_the_episodes_on_disk(tmp_path):
     assert (tmp_path / "docs" / "results" / "contact.png").read_bytes() == (out / "contact.png").read_bytes()
 
 
+def test_the_squeeze_bench_names_an_unknown_sheet_model(tmp_path):
+    r = runner.invoke(app, ["bench", "squeeze", "--sheet", "cloth", "--out", str(tmp_path)])
+    assert r.exit_code == 2 and "unknown sheet model 'cloth'" in r.output
+    assert not any(tmp_path.iterdir())
+
+
 def test_a_stored_squeeze_without_its_figure_is_drawn_again(tmp_path):
     """Stored results unpacked from an archive hold the squeeze study's JSON only: bench all
     --stored judges its trends and draws its figure for the docs from it."""

@@ -87,3 +87,11 @@ def test_benches_not_run_are_said_so_and_the_report_shows_the_verdicts():
     assert "## The paper's trends" in text
     assert "| ablation | S and TAS at least 0.25 below RoTipBot | 0.95 / 0.60 / 0.30 / 0.00 |" in text
     assert "not run" in text and "**not reproduced**" not in text
+
+
+def test_the_squeeze_trend_names_the_sheet_model_it_was_measured_on():
+    s = _squeeze([1.0, 0.9, 0.8, 0.7], [1.0, 0.9, 0.8, 0.7])
+    strip = [t for t in paper_trends({"squeeze": s}) if t.bench == "squeeze"]
+    shell = [t for t in paper_trends({"squeeze": {**s, "sheet": "3d"}}) if t.bench == "squeeze"]
+    assert strip[0].ours.endswith("N (strip)") and shell[0].ours.endswith("N (3-D sheet)")
+    assert [t.reproduced for t in strip] == [t.reproduced for t in shell]

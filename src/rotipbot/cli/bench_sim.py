@@ -96,6 +96,16 @@ def bench_squeeze(
     mass_scale: Annotated[
         float, typer.Option(help="The sheets' mass scale (the cell's 1e4; lower is closer to quasi-static).")
     ] = 1e4,
+    sheet: Annotated[
+        str,
+        typer.Option(
+            help="The force study's sheet: the cell's strip, or a whole 3-D shell (about 8 min; "
+            "the strip's forces are reported beside it)."
+        ),
+    ] = "strip",
+    fine: Annotated[
+        float, typer.Option(min=0.002, help="The 3-D mesh's spacing around the tips (m).")
+    ] = 0.004,
 ) -> None:
     """Squeezing force by location and sheets fed in 5 s (paper Figs. 7-8, Appendix C)."""
     from rotipbot.experiments.squeeze import (
@@ -105,15 +115,17 @@ def bench_squeeze(
         write_squeeze,
     )
 
-    result = _run(
-        run_squeeze, SqueezeConfig(seed=seed, mass_scale=mass_scale), progress=_progress("squeezing")
-    )
+    cfg = _run(SqueezeConfig, seed=seed, mass_scale=mass_scale, sheet=sheet, fine=fine)
+    result = _run(run_squeeze, cfg, progress=_progress("squeezing"))
     json_path, png_path = write_squeeze(result, out)
+    strip = result.get("strip_mean_force_n")
     table = _table(
-        "Squeezing one sheet: force on the active tip (N), and sheets fed in 5 s",
+        f"Squeezing one sheet ({'3-D shell' if strip else 'strip'}): force on the active tip (N), "
+        "and sheets fed in 5 s",
         "location",
         "peak (sim)",
         "mean (sim)",
+        *(("strip peak", "strip mean") if strip else ()),
         "paper peak",
         "sheets fed",
     )
@@ -122,6 +134,7 @@ def bench_squeeze(
             LABELS[loc],
             f"{result['max_force_n'][loc]:.3f}",
             f"{result['mean_force_n'][loc]:.3f}",
+            *((f"{result['strip_max_force_n'][loc]:.3f}", f"{strip[loc]:.3f}") if strip else ()),
             f"{result['paper_max_force_n'][loc]:.3f}",
             str(result["sheets_fed"][loc]),
         )

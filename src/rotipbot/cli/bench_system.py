@@ -194,10 +194,11 @@ for _name, _doc in (
     _system_bench_command(_name, _doc)
 
 
-def _squeeze_section(out: Path, seed: int, stored: bool) -> dict[str, Any] | None:
-    """The squeeze study (half a minute) beside the episode benches: the report judges its
-    force ordering too. ``stored``: what an earlier run left under OUT, if anything, its
-    figure drawn again from it (as the episode benches' are)."""
+def _squeeze_section(out: Path, seed: int, stored: bool, quick: bool) -> dict[str, Any] | None:
+    """The squeeze study beside the episode benches: the report judges its force ordering
+    too, on the 3-D sheet in a full run (8 min) and on the strip in a quick one (half a
+    minute). ``stored``: what an earlier run left under OUT, if anything, its figure drawn
+    again from it (as the episode benches' are)."""
     import json
 
     from rotipbot.experiments.squeeze import SqueezeConfig, plot_squeeze, run_squeeze, write_squeeze
@@ -209,7 +210,8 @@ def _squeeze_section(out: Path, seed: int, stored: bool) -> dict[str, Any] | Non
         stored_result: dict[str, Any] = json.loads(path.read_text())
         plot_squeeze(stored_result, out / "squeeze.png")
         return stored_result
-    result = _run(run_squeeze, SqueezeConfig(seed=seed), progress=_progress("squeezing"))
+    cfg = SqueezeConfig(seed=seed, sheet="strip" if quick else "3d")
+    result = _run(run_squeeze, cfg, progress=_progress("squeezing"))
     write_squeeze(result, out)
     return result
 
@@ -264,7 +266,7 @@ def bench_all(
         for n in ("contact", "feeding", "grasp", "ablation", "fabrics")
     }
     sections = {n: r for n, r in runs.items() if r is not None}
-    squeeze = _squeeze_section(out / "squeeze", seed, stored)
+    squeeze = _squeeze_section(out / "squeeze", seed, stored, quick)
     if squeeze is not None:
         sections["squeeze"] = squeeze
     done = (

@@ -2,26 +2,34 @@
 
 Force study: both tips press one 30 x 30 cm printer sheet with 4 N, then the active tip
 turns at 2 rad/s for 1 s (Appendix B's load) and the tangential force the sheet exerts on
-it is recorded (peak of its 50 ms running mean after spin-up), at the centre, an edge, a corner along the edge (case 1) and a corner along
-its bisector (case 2). Feeding study (Fig. 8): a 10-sheet stack, the active tip turning
-at 90 deg/s for 5 s; how many sheets were fed between the fingers.
+it is recorded (peak of its 50 ms running mean after spin-up), at the centre, an edge, a
+corner along the edge (case 1) and a corner along its bisector (case 2). The sheet is the
+cell's strip (``sheet="strip"``) or a whole 3-D shell (``sheet="3d"``, `rotipbot.sim.sheet3d`),
+which then also reports the strip's forces beside its own: the strip's w(x) checked against
+a sheet that bends where it will. Feeding study (Fig. 8): a 10-sheet stack of strips, the
+active tip turning at 90 deg/s for 5 s; how many sheets were fed between the fingers.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from rotipbot._atomic import write_json
+from rotipbot.exceptions import InvalidInputError
 from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.experiments.paper import PAPER_MAX_FORCE_N
 from rotipbot.sim.cell import HALF_SPACING, CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
+from rotipbot.sim.sheet3d import SheetSqueeze, SheetSqueezeConfig
+
+SHEET_MODELS = ("strip", "3d")
 
 LABELS = {
     "centre": "centre",
@@ -44,6 +52,12 @@ class SqueezeConfig:
     material: str = "printer"
     seed: int = 0
     mass_scale: float = 1e4  # the cell's: its inertia in the 1 s squeeze is part of the force
+    sheet: str = "strip"  # the force study's sheet: the cell's strip or a 3-D shell
+    fine: float = 0.004  # m, the 3-D mesh's spacing around the tips
+
+    def __post_init__(self) -> None:
+        if self.sheet not in SHEET_MODELS:
+            raise InvalidInputError(f"unknown sheet model '{self.sheet}' (known: {', '.join(SHEET_MODELS)})")
 
 
 def _cell(cfg: SqueezeConfig, location: str, n_sheets: int) -> tuple[CellConfig, float]:
@@ -60,7 +74,41 @@ def _cell(cfg: SqueezeConfig, location: str, n_sheets: int) -> tuple[CellConfig,
     ), offset
 
 
+def _summary(cfg: SqueezeConfig, trace: list[tuple[float, float]], **extra: Any) -> dict[str, Any]:
+    t = np.array([v for v, _ in trace])
+    f = np.array([v for _, v in trace])
+    # the peak of the 50 ms running mean once the tip is up to speed: the start-up jerk
+    # accelerates the (mass-scaled) sheet and is not the squeezing force
+    smooth = np.convolve(f, np.ones(5) / 5, mode="same")
+    steady = smooth[(t > cfg.spin_up) & (t < t[-1] - 0.03)]
+    return {
+        "max_force_n": float(steady.max()),
+        "mean_force_n": float(steady.mean()),
+        "time_s": t.tolist(),
+        "force_n": f.tolist(),
+        **extra,
+    }
+
+
 def squeeze_force(cfg: SqueezeConfig, location: str) -> dict[str, Any]:
+    return (_sheet_force if cfg.sheet == "3d" else _strip_force)(cfg, location)
+
+
+def _sheet_force(cfg: SqueezeConfig, location: str) -> dict[str, Any]:
+    scene = SheetSqueeze(SheetSqueezeConfig(location=location, material=cfg.material, fine=cfg.fine))
+    scene.press()
+    trace: list[tuple[float, float]] = []
+    heights: list[float] = []
+
+    def sample(t: float, force: NDArray[np.float64], top: float) -> None:
+        trace.append((t, float(abs(force[:2] @ scene.u))))
+        heights.append(top)
+
+    scene.squeeze(cfg.squeeze_speed, cfg.squeeze_time, sample)
+    return _summary(cfg, trace, contact_height_m=heights, vertices=scene.n_vertices)
+
+
+def _strip_force(cfg: SqueezeConfig, location: str) -> dict[str, Any]:
     cell_cfg, offset = _cell(cfg, location, 1)
     rig = SimRig.create(cell_cfg)
     try:
@@ -76,18 +124,7 @@ def squeeze_force(cfg: SqueezeConfig, location: str) -> dict[str, Any]:
                 (r.cell.time - t0, float(abs((R @ r.cell.tip_contact_force("active"))[0])))
             ),
         )
-        t = np.array([v for v, _ in trace])
-        f = np.array([v for _, v in trace])
-        # the peak of the 50 ms running mean once the tip is up to speed: the start-up jerk
-        # accelerates the (mass-scaled) sheet and is not the squeezing force
-        smooth = np.convolve(f, np.ones(5) / 5, mode="same")
-        steady = smooth[(t > cfg.spin_up) & (t < t[-1] - 0.03)]
-        return {
-            "max_force_n": float(steady.max()),
-            "mean_force_n": float(steady.mean()),
-            "time_s": t.tolist(),
-            "force_n": f.tolist(),
-        }
+        return _summary(cfg, trace)
     finally:
         rig.close()
 
@@ -107,21 +144,37 @@ def sheets_fed(cfg: SqueezeConfig, location: str) -> int:
 def run_squeeze(
     cfg: SqueezeConfig = SqueezeConfig(), progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x
 ) -> dict[str, Any]:
-    forces, fed = {}, {}
-    for kind, loc in progress(
-        [("force", loc) for loc in cfg.locations] + [("feed", loc) for loc in cfg.locations]
-    ):
+    """The force study on ``cfg.sheet`` (with the strip's beside a 3-D sheet's) and the
+    feeding study on strips."""
+    jobs = [("force", loc) for loc in cfg.locations]
+    if cfg.sheet == "3d":
+        jobs += [("strip", loc) for loc in cfg.locations]
+    jobs += [("feed", loc) for loc in cfg.locations]
+    forces, strip, fed = {}, {}, {}
+    for kind, loc in progress(jobs):
         if kind == "force":
             forces[loc] = squeeze_force(cfg, loc)
+        elif kind == "strip":
+            strip[loc] = squeeze_force(replace(cfg, sheet="strip"), loc)
         else:
             fed[loc] = sheets_fed(cfg, loc)
     paper_order = sorted(cfg.locations, key=lambda loc: -PAPER_MAX_FORCE_N[loc])
     order = {
         k: sorted(cfg.locations, key=lambda loc: -forces[loc][k]) for k in ("max_force_n", "mean_force_n")
     }
+    fidelity = (
+        {
+            "strip_max_force_n": {loc: strip[loc]["max_force_n"] for loc in cfg.locations},
+            "strip_mean_force_n": {loc: strip[loc]["mean_force_n"] for loc in cfg.locations},
+        }
+        if strip
+        else {}
+    )
     return {
+        "sheet": cfg.sheet,
         "max_force_n": {loc: forces[loc]["max_force_n"] for loc in cfg.locations},
         "mean_force_n": {loc: forces[loc]["mean_force_n"] for loc in cfg.locations},
+        **fidelity,
         "paper_max_force_n": {loc: PAPER_MAX_FORCE_N[loc] for loc in cfg.locations},
         "paper_force_order": paper_order,
         "force_order": order["max_force_n"],
@@ -130,7 +183,8 @@ def run_squeeze(
         "mean_ordering_reproduced": order["mean_force_n"] == paper_order,
         "sheets_fed": fed,
         "traces": {
-            loc: {"time_s": forces[loc]["time_s"], "force_n": forces[loc]["force_n"]} for loc in cfg.locations
+            loc: {k: v for k, v in forces[loc].items() if k not in ("max_force_n", "mean_force_n")}
+            for loc in cfg.locations
         },
         "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
     }
@@ -145,7 +199,7 @@ def plot_squeeze(result: dict[str, Any], path: Path) -> Path:
     a0.set(
         xlabel="time since the squeeze began (s)",
         ylabel="force on the active tip (N), 50 ms mean",
-        title="Squeezing one sheet (sim)",
+        title=f"Squeezing one sheet (sim, {'3-D shell' if result.get('sheet') == '3d' else 'strip'})",
     )
     a0.legend(fontsize=7)
     locs = list(result["sheets_fed"])

@@ -48,19 +48,20 @@ def _squeeze(s: dict[str, Any] | None) -> list[Trend]:
         ]
     fed = s["sheets_fed"]
     peaks, means = s["max_force_n"], s["mean_force_n"]
+    model = "3-D sheet" if s.get("sheet") == "3d" else "strip"
     ratio = peaks["corner"] / peaks["centre"]
     return [
         Trend(
             "squeeze",
             f"peak force {order}",
-            " / ".join(f"{peaks[k]:.2f}" for k in peaks) + " N",
+            " / ".join(f"{peaks[k]:.2f}" for k in peaks) + f" N ({model})",
             paper_peaks + " N",
             bool(s["ordering_reproduced"]),
         ),
         Trend(
             "squeeze",
             f"mean force {order}",
-            " / ".join(f"{means[k]:.2f}" for k in means) + " N",
+            " / ".join(f"{means[k]:.2f}" for k in means) + f" N ({model})",
             "(peaks only)",
             bool(s["mean_ordering_reproduced"]),
         ),
