@@ -29,6 +29,8 @@ def test_the_3d_study_reports_the_strip_beside_it_for_the_same_locations():
     assert len(trace["time_s"]) == len(trace["force_n"]) == len(trace["contact_height_m"]) > 10
     assert trace["vertices"] > 50
     assert 0.0 < r["mean_force_n"]["corner_edge"] <= r["max_force_n"]["corner_edge"]
+    # the table's share: mu_table = 0.1 under the tip's 4 N press, below the whole force
+    assert 0.36 < r["table_friction_n"]["corner_edge"] < min(0.44, r["mean_force_n"]["corner_edge"])
 
 
 @pytest.mark.slow
@@ -40,3 +42,10 @@ def test_on_the_3d_sheet_the_centre_is_hardest_to_squeeze_then_the_edge_then_the
     mean = {loc: squeeze_force(cfg, loc)["mean_force_n"] for loc in cfg.locations}
     assert mean["centre"] > mean["edge"] > max(mean["corner_edge"], mean["corner"])
     assert mean["corner"] < 0.85 * mean["centre"]
+
+
+def test_a_press_that_is_not_a_force_is_named():
+    with pytest.raises(InvalidInputError, match="normal_force"):
+        SqueezeConfig(normal_force=float("nan"))
+    with pytest.raises(InvalidInputError, match="normal_force"):
+        SqueezeConfig(normal_force=0.0)

@@ -103,6 +103,9 @@ def bench_squeeze(
             "the strip's forces are reported beside it)."
         ),
     ] = "strip",
+    normal_force: Annotated[
+        float, typer.Option(min=0.1, max=20.0, help="Each tip's press in the force study (N).")
+    ] = 4.0,
     fine: Annotated[
         float, typer.Option(min=0.002, help="The 3-D mesh's spacing around the tips (m).")
     ] = 0.004,
@@ -115,7 +118,9 @@ def bench_squeeze(
         write_squeeze,
     )
 
-    cfg = _run(SqueezeConfig, seed=seed, mass_scale=mass_scale, sheet=sheet, fine=fine)
+    cfg = _run(
+        SqueezeConfig, seed=seed, mass_scale=mass_scale, sheet=sheet, fine=fine, normal_force=normal_force
+    )
     result = _run(run_squeeze, cfg, progress=_progress("squeezing"))
     json_path, png_path = write_squeeze(result, out)
     strip = result.get("strip_mean_force_n")
@@ -125,7 +130,7 @@ def bench_squeeze(
         "location",
         "peak (sim)",
         "mean (sim)",
-        *(("strip peak", "strip mean") if strip else ()),
+        *(("table friction", "strip peak", "strip mean") if strip else ()),
         "paper peak",
         "sheets fed",
     )
@@ -134,7 +139,15 @@ def bench_squeeze(
             LABELS[loc],
             f"{result['max_force_n'][loc]:.3f}",
             f"{result['mean_force_n'][loc]:.3f}",
-            *((f"{result['strip_max_force_n'][loc]:.3f}", f"{strip[loc]:.3f}") if strip else ()),
+            *(
+                (
+                    f"{result['table_friction_n'][loc]:.3f}",
+                    f"{result['strip_max_force_n'][loc]:.3f}",
+                    f"{strip[loc]:.3f}",
+                )
+                if strip
+                else ()
+            ),
             f"{result['paper_max_force_n'][loc]:.3f}",
             str(result["sheets_fed"][loc]),
         )

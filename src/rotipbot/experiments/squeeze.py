@@ -1,6 +1,6 @@
 """Where to squeeze a sheet (paper Sec. V-A, Appendix B/C, Figs. 7-8), in the simulated cell.
 
-Force study: both tips press one 30 x 30 cm printer sheet with 4 N, then the active tip
+Force study: both tips press one 30 x 30 cm printer sheet (4 N each by default), then the active tip
 turns at 2 rad/s for 1 s (Appendix B's load) and the tangential force the sheet exerts on
 it is recorded (peak of its 50 ms running mean after spin-up), at the centre, an edge, a
 corner along the edge (case 1) and a corner along its bisector (case 2). The sheet is the
@@ -25,6 +25,7 @@ from rotipbot._atomic import write_json
 from rotipbot.exceptions import InvalidInputError
 from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.experiments.paper import PAPER_MAX_FORCE_N
+from rotipbot.materials import get_material
 from rotipbot.sim.cell import HALF_SPACING, CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 from rotipbot.sim.sheet3d import SheetSqueeze, SheetSqueezeConfig
@@ -45,6 +46,7 @@ class SqueezeConfig:
     sheet_halfwidth: float = 0.15  # a 30 cm sheet (Appendix C)
     squeeze_speed: float = 2.0  # rad/s (Appendix B)
     squeeze_time: float = 1.0
+    normal_force: float = 4.0  # N per tip in the force study (the cell's press; the paper gives none)
     spin_up: float = 0.15  # s excluded from the peak (see squeeze_force)
     feed_sheets: int = 10
     feed_speed: float = math.radians(90.0)
@@ -56,6 +58,8 @@ class SqueezeConfig:
     fine: float = 0.004  # m, the 3-D mesh's spacing around the tips
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.normal_force) and 0.0 < self.normal_force <= 20.0):
+            raise InvalidInputError(f"normal_force must be in (0, 20] N, got {self.normal_force}")
         if self.sheet not in SHEET_MODELS:
             raise InvalidInputError(f"unknown sheet model '{self.sheet}' (known: {', '.join(SHEET_MODELS)})")
 
@@ -74,13 +78,17 @@ def _cell(cfg: SqueezeConfig, location: str, n_sheets: int) -> tuple[CellConfig,
     ), offset
 
 
+def _steady(cfg: SqueezeConfig, t: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Once the tip is up to speed: the start-up jerk accelerates the (mass-scaled) sheet and
+    is not the squeezing force."""
+    return (t > cfg.spin_up) & (t < t[-1] - 0.03)
+
+
 def _summary(cfg: SqueezeConfig, trace: list[tuple[float, float]], **extra: Any) -> dict[str, Any]:
     t = np.array([v for v, _ in trace])
     f = np.array([v for _, v in trace])
-    # the peak of the 50 ms running mean once the tip is up to speed: the start-up jerk
-    # accelerates the (mass-scaled) sheet and is not the squeezing force
-    smooth = np.convolve(f, np.ones(5) / 5, mode="same")
-    steady = smooth[(t > cfg.spin_up) & (t < t[-1] - 0.03)]
+    # the peak of the 50 ms running mean
+    steady = np.convolve(f, np.ones(5) / 5, mode="same")[_steady(cfg, t)]
     return {
         "max_force_n": float(steady.max()),
         "mean_force_n": float(steady.mean()),
@@ -95,24 +103,46 @@ def squeeze_force(cfg: SqueezeConfig, location: str) -> dict[str, Any]:
 
 
 def _sheet_force(cfg: SqueezeConfig, location: str) -> dict[str, Any]:
-    scene = SheetSqueeze(SheetSqueezeConfig(location=location, material=cfg.material, fine=cfg.fine))
+    scene = SheetSqueeze(
+        SheetSqueezeConfig(
+            location=location, material=cfg.material, fine=cfg.fine, normal_force=cfg.normal_force
+        )
+    )
     scene.press()
     trace: list[tuple[float, float]] = []
+    normal: list[float] = []
     heights: list[float] = []
 
     def sample(t: float, force: NDArray[np.float64], top: float) -> None:
         trace.append((t, float(abs(force[:2] @ scene.u))))
+        normal.append(float(force[2]))
         heights.append(top)
 
     scene.squeeze(cfg.squeeze_speed, cfg.squeeze_time, sample)
-    return _summary(cfg, trace, contact_height_m=heights, vertices=scene.n_vertices)
+    # Appendix C's F_f2: what dragging the sheet under the pressed tip over the table costs
+    # wherever the tip presses; the rest of the force depends on the location
+    table = (
+        get_material(cfg.material).mu_table * np.array(normal)[_steady(cfg, np.array([t for t, _ in trace]))]
+    )
+    return _summary(
+        cfg,
+        trace,
+        table_friction_n=float(table.mean()),
+        contact_height_m=heights,
+        vertices=scene.n_vertices,
+    )
 
 
 def _strip_force(cfg: SqueezeConfig, location: str) -> dict[str, Any]:
     cell_cfg, offset = _cell(cfg, location, 1)
     rig = SimRig.create(cell_cfg)
     try:
-        p = PressRoll(active_offset=offset, roll_time=cfg.squeeze_time, roll_speed=cfg.squeeze_speed)
+        p = PressRoll(
+            active_offset=offset,
+            roll_time=cfg.squeeze_time,
+            roll_speed=cfg.squeeze_speed,
+            normal_force=cfg.normal_force,
+        )
         press(rig, p)
         R = rig.cell.T_S_W[:3, :3]
         t0 = rig.cell.time
@@ -166,6 +196,7 @@ def run_squeeze(
         {
             "strip_max_force_n": {loc: strip[loc]["max_force_n"] for loc in cfg.locations},
             "strip_mean_force_n": {loc: strip[loc]["mean_force_n"] for loc in cfg.locations},
+            "table_friction_n": {loc: forces[loc]["table_friction_n"] for loc in cfg.locations},
         }
         if strip
         else {}
@@ -183,7 +214,11 @@ def run_squeeze(
         "mean_ordering_reproduced": order["mean_force_n"] == paper_order,
         "sheets_fed": fed,
         "traces": {
-            loc: {k: v for k, v in forces[loc].items() if k not in ("max_force_n", "mean_force_n")}
+            loc: {
+                k: v
+                for k, v in forces[loc].items()
+                if k not in ("max_force_n", "mean_force_n", "table_friction_n")
+            }
             for loc in cfg.locations
         },
         "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
