@@ -12,6 +12,7 @@ from rotipbot.sim.sheet3d import (
     SheetSqueeze,
     SheetSqueezeConfig,
     graded_nodes,
+    planar_motion,
     sheet_mesh,
     squeeze_line,
 )
@@ -79,3 +80,32 @@ def test_pressed_tips_carry_their_force_and_the_squeeze_obeys_both_frictions():
     n = normal[steady]
     assert np.all(-along[steady] >= 0.9 * mat.mu_table * n)
     assert np.all(-along[steady] <= 1.02 * mat.mu_finger * n)
+
+
+def test_planar_motion_recovers_a_known_rotation_and_shift():
+    rng = np.random.default_rng(3)
+    p = rng.uniform(0, 0.3, (40, 3))
+    th = math.radians(-4.0)
+    R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    q = p.copy()
+    q[:, :2] = p[:, :2] @ R.T + [0.002, 0.005]
+    angle, shift = planar_motion(p, q)
+    assert angle == pytest.approx(-4.0, abs=1e-9)
+    assert shift == pytest.approx(q[:, :2].mean(0) - p[:, :2].mean(0))
+
+
+def test_a_yaw_error_turns_the_tips_line_about_the_active_tip_and_each_tip_has_its_press():
+    cfg = SheetSqueezeConfig(
+        location="corner", fine=0.012, coarse=0.06, yaw_error_deg=20.0, passive_force=1.0
+    )
+    scene = SheetSqueeze(cfg)
+    u0, pa = squeeze_line("corner", cfg.sheet_size, cfg.active_offset)
+    assert scene.p_active == pytest.approx(pa)
+    cross = u0[0] * scene.u[1] - u0[1] * scene.u[0]
+    assert math.degrees(math.atan2(cross, u0 @ scene.u)) == pytest.approx(20.0)
+    assert np.linalg.norm(scene.p_passive - pa) == pytest.approx(2 * HALF_SPACING)
+    scene.press()
+    force, _ = scene.tip_contacts()
+    assert force[2] == pytest.approx(4.0, rel=0.03)
+    with pytest.raises(InvalidInputError, match="passive_force"):
+        SheetSqueezeConfig(passive_force=0.0)

@@ -160,6 +160,41 @@ def bench_squeeze(
     console.print(f"wrote {json_path} and {png_path}")
 
 
+@bench.command("sheet-slip")
+def bench_sheet_slip(
+    out: OutDir = Path("results/sheet-slip"),
+    fine: Annotated[
+        float, typer.Option(min=0.002, help="The 3-D mesh's spacing around the tips (m).")
+    ] = 0.006,
+) -> None:
+    """A corner squeeze on the 3-D sheet, aligned and with the errors Algorithm 1 corrects (one
+    tip pressing less, the tips' line off the bisector): how the sheet buckles, turns and slides."""
+    from rotipbot.experiments.sheet_slip import SheetSlipConfig, run_sheet_slip, write_sheet_slip
+
+    result = _run(run_sheet_slip, SheetSlipConfig(fine=fine), progress=_progress("squeezing"))
+    json_path, png_path = write_sheet_slip(result, out)
+    table = _table(
+        "Corner squeeze on the 3-D sheet, 1 s at 2 rad/s",
+        "case",
+        "buckle (mm)",
+        "sheet turned (deg)",
+        "shift along / across (mm)",
+        "slid under passive (mm)",
+        "force (N)",
+    )
+    for name, r in result["cases"].items():
+        table.add_row(
+            name,
+            f"{r['buckle_mm']:.1f}",
+            f"{r['sheet_yaw_deg']:.2f}",
+            f"{r['sheet_shift_along_mm']:.1f} / {r['sheet_shift_across_mm']:.1f}",
+            f"{r['passive_slip_mm']:.1f}",
+            f"{r['mean_force_n']:.2f}",
+        )
+    console.print(table)
+    console.print(f"wrote {json_path} and {png_path}")
+
+
 @bench.command("feed-force")
 def bench_feed_force(
     out: OutDir = Path("results/feed-force"),

@@ -42,6 +42,8 @@ class SheetSqueezeConfig:
     sheet_size: float = 0.30  # m, square (Appendix B's 30 x 30 cm shell)
     active_offset: float = 0.015  # m from the corner / edge to the active tip, as the strip study's
     normal_force: float = 4.0  # N per tip
+    passive_force: float | None = None  # N, the passive tip's press if not ``normal_force``
+    yaw_error_deg: float = 0.0  # the tips' line turned about the active tip off the squeeze line
     tilt_deg: float = 60.0  # the gripper's tilt about the squeeze line (the cell's press pose)
     fine: float = 0.004  # m, mesh spacing within ``refine`` of the tips (6 mm: forces within 5 %)
     coarse: float = 0.04  # m, the largest spacing elsewhere
@@ -57,6 +59,7 @@ class SheetSqueezeConfig:
         for name, lo, hi in (
             ("sheet_size", 0.1, 1.0),
             ("normal_force", 0.1, 20.0),
+            ("yaw_error_deg", -90.0, 90.0),
             ("fine", 1e-3, 0.05),
             ("coarse", 1e-3, 0.2),
             ("refine", 0.0, 0.3),
@@ -66,6 +69,12 @@ class SheetSqueezeConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
                 raise InvalidInputError(f"SheetSqueezeConfig.{name} must be in [{lo}, {hi}], got {v!r}")
+        if self.passive_force is not None and not (
+            isinstance(self.passive_force, (int, float)) and 0.1 <= self.passive_force <= 20.0
+        ):
+            raise InvalidInputError(
+                f"SheetSqueezeConfig.passive_force must be in [0.1, 20], got {self.passive_force!r}"
+            )
         if self.coarse < self.fine:
             raise InvalidInputError(f"coarse spacing {self.coarse} is below the fine one {self.fine}")
 
@@ -156,9 +165,12 @@ class SheetSqueeze:
         self.cfg = cfg
         mat = get_material(cfg.material)
         membrane = load_calibration(cfg.sensor).membrane
-        self.u, self.p_active = squeeze_line(cfg.location, cfg.sheet_size, cfg.active_offset)
+        u, self.p_active = squeeze_line(cfg.location, cfg.sheet_size, cfg.active_offset)
+        c, s = math.cos(math.radians(cfg.yaw_error_deg)), math.sin(math.radians(cfg.yaw_error_deg))
+        self.u = np.array([c * u[0] - s * u[1], s * u[0] + c * u[1]])
         self.p_passive = self.p_active + self.u * 2 * HALF_SPACING
         verts, tris = sheet_mesh(cfg, np.stack([self.p_active, self.p_passive]))
+        self.rest = verts  # the flat sheet as meshed
         r, cyl = membrane.radius, membrane.cylinder_length
         mu_f = cfg.tip.friction if cfg.tip.friction is not None else mat.mu_finger
         yaw = math.degrees(math.atan2(self.u[1], self.u[0]))
@@ -195,6 +207,9 @@ class SheetSqueeze:
         self._tip = self.model.geom("tip_active").id
         self._finger_weight = (TIP_MASS + 0.01) * float(-self.model.opt.gravity[2])
         self._f6 = np.zeros(6)
+        self._forces = np.array(
+            [cfg.normal_force, cfg.normal_force if cfg.passive_force is None else cfg.passive_force]
+        )
         mujoco.mj_forward(self.model, self.data)
 
     @property
@@ -223,7 +238,8 @@ class SheetSqueeze:
         return total, top
 
     def _step(self, press: float, spin: float) -> None:
-        self.data.ctrl[:2] = self._finger_weight - press
+        """``press``: the share of each tip's press force applied (ramped from 0 to 1)."""
+        self.data.ctrl[:2] = self._finger_weight - press * self._forces
         self.data.ctrl[2] = spin
         mujoco.mj_step(self.model, self.data)
         if self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number or not np.all(
@@ -232,10 +248,10 @@ class SheetSqueeze:
             raise DeviceFaultError(f"3-D sheet simulation diverged at t = {self.time:.3f} s")
 
     def press(self, ramp: float = 0.2, settle: float = 0.2) -> None:
-        """Bring both tips down onto the sheet and up to ``normal_force``."""
+        """Bring both tips down onto the sheet and up to their press forces."""
         n = int(round((ramp + settle) / self.cfg.timestep))
         for k in range(n):
-            self._step(self.cfg.normal_force * min(1.0, (k + 1) * self.cfg.timestep / ramp), 0.0)
+            self._step(min(1.0, (k + 1) * self.cfg.timestep / ramp), 0.0)
 
     def squeeze(
         self,
@@ -249,6 +265,17 @@ class SheetSqueeze:
         t0, dt = self.time, self.cfg.timestep
         stride = max(1, int(round(every / dt)))
         for k in range(int(round(duration / dt))):
-            self._step(self.cfg.normal_force, -speed * min(1.0, (k + 1) * dt / 0.1))
+            self._step(1.0, -speed * min(1.0, (k + 1) * dt / 0.1))
             if (k + 1) % stride == 0:
                 on_sample(self.time - t0, *self.tip_contacts())
+
+
+def planar_motion(
+    before: NDArray[np.float64], after: NDArray[np.float64]
+) -> tuple[float, NDArray[np.float64]]:
+    """The rigid in-plane motion (rotation in degrees, counter-clockwise; translation of the
+    points' centroid, m) that best maps ``before`` onto ``after`` (n x 2 or n x 3; Kabsch)."""
+    a, b = before[:, :2] - before[:, :2].mean(0), after[:, :2] - after[:, :2].mean(0)
+    h = a.T @ b
+    angle = math.atan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
+    return math.degrees(angle), after[:, :2].mean(0) - before[:, :2].mean(0)
