@@ -1,7 +1,8 @@
 """Sheet materials with documented parameters.
 
 Mechanics enter the strip model through the bending rigidity per unit width
-D = E h^3 / 12 and the areal density; friction is given per pair of surfaces.
+D = E h^3 / 12 and the areal density, the 3-D sheet (`rotipbot.sim.sheet3d`) through E, nu
+and h themselves; friction is given per pair of surfaces.
 Sources: printer paper from the paper's Appendix C (E = 828 MPa, nu = 0.3, after Lee et
 al. 2016) and Appendix B (finger-sheet 0.5, sheet-table 0.1, after Skedung et al. 2011);
 paper-on-paper friction ~0.3-0.4 (TAPPI T 549 ranges); coated paper: thinner and denser,
