@@ -412,7 +412,7 @@ def test_the_report_says_which_sheet_end_finder_threshold_and_materials_the_lear
     assert "| unknown | oracle and learned | " in plain and "threshold" not in plain
     assert "| unknown | oracle and learned; sheet ends: ends.onnx; detector threshold 0.35 | " in tuned
     some = markdown_report(
-        {"unknown": {**made, "materials": "coated", "environment": {**env, "cpu": "AMD EPYC"}}}
+        {"unknown": {**made, "only_materials": "coated", "environment": {**env, "cpu": "AMD EPYC"}}}
     )
     assert "| unknown | oracle and learned; only coated | " in some
     assert (

@@ -94,7 +94,7 @@ def _system_bench(
         wall_s=sum(r.get("wall_s", 0.0) for r in results),
         edges=None if edges is None else str(edges),
         edge_conf=edge_conf,
-        materials=materials,
+        only_materials=materials,  # not "materials": the fabrics summary's own key
         episodes_stored=len(jobs),
         episodes_total=n_jobs,
     )

@@ -227,8 +227,8 @@ def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = Fal
                 how += f"; sheet ends: {Path(r['edges']).name}"
             if r.get("edge_conf") is not None:
                 how += f"; detector threshold {r['edge_conf']:g}"
-            if r.get("materials"):
-                how += f"; only {r['materials']}"
+            if r.get("only_materials"):
+                how += f"; only {r['only_materials']}"
             lines.append(
                 f"| {n} | {how} | {', '.join(ran.get('commits', [])) or '-'} | "
                 f"{span} | {e['commit']} | {v['rotipbot']} | {v['mujoco']} | {v['onnxruntime']} | "
