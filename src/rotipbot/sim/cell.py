@@ -60,6 +60,7 @@ GRIP_FORCE_DEFAULT = 40.0
 GRIP_OVERDRIVE = 0.003  # m the position target lies beyond the commanded width: force builds when blocked
 TIP_AXIS_SPACING = 0.045  # m between the tip axes at slide position 0
 HALF_SPACING = TIP_AXIS_SPACING / 2
+CORNER_EDGE_MARGIN = 0.012  # m from the sheet's edge to the tips in corner case 1 (along the edge)
 
 
 def check_stand(n_sheets: int, stand_tilt_deg: float) -> None:
@@ -178,7 +179,7 @@ def width_profile(
     if location == "corner":
         return np.clip(2.0 * x, 2.0 * seg, full)
     if location == "corner_edge":
-        return np.full_like(x, halfwidth + 0.012)
+        return np.full_like(x, halfwidth + CORNER_EDGE_MARGIN)
     return np.full_like(x, full)
 
 

@@ -30,9 +30,14 @@ from rotipbot.exceptions import InvalidInputError
 from rotipbot.hardware.interfaces import DeviceFaultError
 from rotipbot.materials import get_material
 from rotipbot.sensor.calibration import load_calibration
-from rotipbot.sim.cell import HALF_SPACING, LOCATIONS, TIP_MASS, TipSpec
-
-EDGE_MARGIN = 0.012  # m from the sheet's edge to the tip axis in corner case 1 (as the strip's w(x))
+from rotipbot.sim.cell import (
+    CORNER_EDGE_MARGIN,
+    HALF_SPACING,
+    LOCATIONS,
+    ROLL_ARMATURE,
+    TIP_MASS,
+    TipSpec,
+)
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,7 @@ def squeeze_line(
         u = np.array([1.0, 1.0]) / math.sqrt(2.0)
         return u, u * active_offset
     if location == "corner_edge":  # case 1: along the edge, next to it
-        return np.array([1.0, 0.0]), np.array([active_offset, EDGE_MARGIN])
+        return np.array([1.0, 0.0]), np.array([active_offset, CORNER_EDGE_MARGIN])
     if location == "edge":  # into the sheet from the middle of an edge
         return np.array([0.0, 1.0]), np.array([size / 2, active_offset])
     u = np.array([1.0, 0.0])  # centre: the two tips either side of it
@@ -142,7 +147,7 @@ def _tip_xml(
     roll: bool,
 ) -> str:
     joint = (
-        f'<joint name="{name}_roll" type="hinge" axis="0 0 1" damping="0.002" armature="1e-4"/>'
+        f'<joint name="{name}_roll" type="hinge" axis="0 0 1" damping="0.002" armature="{ROLL_ARMATURE}"/>'
         if roll
         else ""
     )
