@@ -145,3 +145,24 @@ def test_a_spinning_tips_frame_integrates_its_exposure(make_rig):
     assert len(truth.exposure) == sensor.EXPOSURE_SAMPLES - 1
     for d in truth.exposure:
         assert d.shape == truth.depth.shape and np.abs(d - truth.depth).max() > 1e-5
+
+
+def test_an_exposure_instant_is_kept_as_it_was(make_rig):
+    """A frame's exposure is rendered when the frame is read, from what the membrane touched
+    at each earlier instant: that snapshot must not follow the simulation on (the sheets and
+    the tip move while the tip rolls), so it indents exactly as the scene did then."""
+    from rotipbot.sim.scenarios import PressRoll, press, roll
+
+    rig = make_rig(n_sheets=3, material="printer")
+    press(rig, PressRoll())
+    sensor = rig.tactile["active"]
+    roll(rig, PressRoll(roll_time=0.1))
+    pose = sensor.undeformed_pose()
+    scene, (depth, ids) = sensor.scene(pose), sensor.indentation(pose)
+    assert (depth > 0).sum() > 80
+    roll(rig, PressRoll(roll_time=0.1))
+    later, _ = sensor.indentation(sensor.undeformed_pose())
+    assert np.abs(later - depth).max() > 1e-5  # the scene moved on
+    again, again_ids = sensor.indent(scene)
+    np.testing.assert_array_equal(again, depth)
+    np.testing.assert_array_equal(again_ids, ids)

@@ -392,6 +392,17 @@ class TactileTruth:
     exposure: tuple[NDArray[np.float32], ...] = ()  # the indentation earlier in the frame's exposure
 
 
+@dataclass(frozen=True)
+class TouchScene:
+    """What a membrane can touch at one instant (tip pose, the sheets' joints in the stand
+    frame, the block's top): an exposure keeps these and renders only the frames that are
+    read, so a simulation nobody watches pays nothing for its sensors."""
+
+    T_W_tip: NDArray[np.float64]
+    joints: dict[int, NDArray[np.float64]]
+    block_top: float
+
+
 SMOOTHING_PASSES = 3  # corner-cutting passes: 8 points per 6 mm segment
 
 
@@ -450,32 +461,47 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         self._roll_v = m.jnt_dofadr[cell.roll_joint[finger]]
         self._tick = -1
         self._slot = -1
-        self._exposure: list[tuple[float, NDArray[np.float32]]] = []  # (time, indentation) while spinning
+        self._exposure: list[
+            tuple[float, TouchScene]
+        ] = []  # (time, what the membrane touched) while spinning
         cell.add_hook(self._expose)
         self._recent: list[tuple[TactileFrame, TactileTruth]] = []
         self.listeners: list[
             Callable[[TactileFrame, TactileTruth], None]
         ] = []  # each new frame with its truth (dataset recording)
 
-    def _undeformed_pose(self) -> NDArray[np.float64]:
+    def undeformed_pose(self) -> NDArray[np.float64]:
+        """T_W of the tip as if its membrane had not yielded (the compliance taken out)."""
         d = self.cell.data
         T_W_F = se3.make(d.xmat[self._finger_body].reshape(3, 3), d.xpos[self._finger_body])
         return T_W_F @ se3.make(rotation_about("z", float(d.qpos[self._roll_q])))
 
-    def indentation(self, T_W_tip: NDArray[np.float64]) -> tuple[NDArray[np.float32], NDArray[np.int16]]:
+    def scene(self, T_W_tip: NDArray[np.float64]) -> TouchScene:
+        """What the membrane can touch now, with the tip at ``T_W_tip``."""
         cell = self.cell
+        return TouchScene(
+            T_W_tip.copy(),
+            {i: cell.sheet_polyline(i) for i in cell.sheets_touching(self.finger)},
+            cell.block_top(),
+        )
+
+    def indentation(self, T_W_tip: NDArray[np.float64]) -> tuple[NDArray[np.float32], NDArray[np.int16]]:
+        return self.indent(self.scene(T_W_tip))
+
+    def indent(self, scene: TouchScene) -> tuple[NDArray[np.float32], NDArray[np.int16]]:
+        """Indentation (m) and what causes it, on the membrane's ``stride`` grid."""
+        cell, T_W_tip, joints = self.cell, scene.T_W_tip, scene.joints
         p_S = cell.to_stand(self._tip_frame_pts @ T_W_tip[:3, :3].T + T_W_tip[:3, 3])
         h = cell.material.thickness
-        joints = {i: cell.sheet_polyline(i) for i in cell.sheets_touching(self.finger)}
         sheets = [(i, smooth_polyline(j, self.smoothing_passes)) for i, j in joints.items()]
-        z_max = max([cell.block_top(), *(float(poly[:, 2].max()) + h for _, poly in sheets)])
+        z_max = max([scene.block_top, *(float(poly[:, 2].max()) + h for _, poly in sheets)])
         near = np.flatnonzero(p_S[:, 2] < z_max)  # only the membrane's lowest part can touch anything
         q = p_S[near]
         surface = np.full(len(q), -np.inf)
         owner = np.full(len(q), -1, dtype=np.int16)
         lateral = np.abs(q[:, 1])
         on_block = lateral < 0.16
-        surface[on_block] = cell.block_top()
+        surface[on_block] = scene.block_top
         owner[on_block] = -2
         lay, mid = cell.layout, cell.cfg.segment / 2
         below = surface.copy()  # the top of what lies under each point so far, sheets bottom first
@@ -513,7 +539,7 @@ class SimTactileSensor(_SimDevice, TactileSensor):
             return
         self._exposure = [
             *self._exposure[-(self.EXPOSURE_SAMPLES - 1) :],
-            (cell.time, self.indentation(self._undeformed_pose())[0]),
+            (cell.time, self.scene(self.undeformed_pose())),
         ]
 
     def read(self) -> TactileFrame:
@@ -523,11 +549,14 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         if tick == self._tick:
             return self._recent[-1][0]
         self._tick = tick
-        T = self._undeformed_pose()
+        T = self.undeformed_pose()
         depth, ids = self.indentation(T)
-        earlier = tuple(d for t, d in self._exposure if cell.time - 1.0 / self.RATE < t < cell.time)[
-            -(self.EXPOSURE_SAMPLES - 1) :
-        ]
+        earlier = tuple(
+            self.indent(sc)[0]
+            for sc in [sc for t, sc in self._exposure if cell.time - 1.0 / self.RATE < t < cell.time][
+                -(self.EXPOSURE_SAMPLES - 1) :
+            ]
+        )
         image = self.renderer.render(depth, during=earlier, rng=self.rng).image
         T_E_C = se3.inverse(cell.ee_pose()) @ T @ se3.make(p=-cell.sensor_model.membrane.centre)
         frame = TactileFrame(
