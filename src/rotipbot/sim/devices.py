@@ -491,12 +491,17 @@ class SimTactileSensor(_SimDevice, TactileSensor):
     def indent(self, scene: TouchScene) -> tuple[NDArray[np.float32], NDArray[np.int16]]:
         """Indentation (m) and what causes it, on the membrane's ``stride`` grid."""
         cell, T_W_tip, joints = self.cell, scene.T_W_tip, scene.joints
-        p_S = cell.to_stand(self._tip_frame_pts @ T_W_tip[:3, :3].T + T_W_tip[:3, 3])
         h = cell.material.thickness
         sheets = [(i, smooth_polyline(j, self.smoothing_passes)) for i, j in joints.items()]
         z_max = max([scene.block_top, *(float(poly[:, 2].max()) + h for _, poly in sheets)])
-        near = np.flatnonzero(p_S[:, 2] < z_max)  # only the membrane's lowest part can touch anything
-        q = p_S[near]
+        # only the membrane's lowest part can touch anything: find it from each point's height
+        # alone (with a margin far above rounding), then place just those points exactly
+        pts, T_S_W = self._tip_frame_pts, cell.T_S_W
+        R_z = T_S_W[2, :3] @ T_W_tip[:3, :3]
+        low = np.flatnonzero(pts @ R_z + (T_S_W[2, :3] @ T_W_tip[:3, 3] + T_S_W[2, 3]) < z_max + 1e-6)
+        p_low = cell.to_stand(pts[low] @ T_W_tip[:3, :3].T + T_W_tip[:3, 3])
+        below_top = p_low[:, 2] < z_max
+        near, q = low[below_top], p_low[below_top]
         surface = np.full(len(q), -np.inf)
         owner = np.full(len(q), -1, dtype=np.int16)
         lateral = np.abs(q[:, 1])
@@ -517,8 +522,8 @@ class SimTactileSensor(_SimDevice, TactileSensor):
             top = inside & (z > surface)
             surface[top] = z[top]
             owner[top] = i
-        depth = np.zeros(len(p_S))
-        ids = np.full(len(p_S), -1, dtype=np.int16)
+        depth = np.zeros(len(pts))
+        ids = np.full(len(pts), -1, dtype=np.int16)
         depth[near] = np.clip(surface - q[:, 2], 0.0, None)
         ids[near] = np.where(depth[near] > 0, owner, -1)
         dmap = np.zeros(self._valid.shape, np.float32)
