@@ -67,3 +67,29 @@ def test_a_replay_keeps_only_the_edges_scored_at_least_its_threshold():
     assert run_counter_replay([rec])["episodes"][0]["learned"]["stop_errors"] == [0, 0, 0, 0]
     low = run_counter_replay([rec], conf=0.1)
     assert low["conf"] == 0.1 and low["episodes"][0]["learned"]["stop_errors"] == [0, 0, -1, -1]
+
+
+def test_the_detectors_recall_is_read_where_each_end_lies_along_the_feed():
+    """A detector blind within 3 mm before the tip's axis, and below its threshold past
+    9 mm: those bins find nothing, every other bin finds every end the oracle saw; one
+    false edge in 5 frames is counted against it."""
+    from rotipbot.experiments.counter_replay import detector_recall
+
+    r = feeding(3)
+    for f in r["frames"]:
+        f["learned"] = [x for x in f["oracle"] if not -0.003 <= x < 0.0]
+        f["learned_scores"] = [0.1 if x >= 0.009 else 0.9 for x in f["learned"]]
+    for f in r["frames"][::5]:
+        f["learned"].append(0.02)
+        f["learned_scores"].append(0.9)
+    d = detector_recall([r], conf=0.25)["materials"]["printer"]
+    bins = detector_recall([r])["bins_m"]
+    want = {(-0.003, 0.0): 0.0, (0.009, 0.012): 0.0}
+    for (lo, hi), got, n in zip(zip(bins[:-1], bins[1:]), d["recall"], d["ends"]):
+        if lo < -0.006:
+            assert n == 0 and got is None  # ends enter 6 mm before the axis
+        else:
+            assert n > 0 and got == want.get((round(lo, 6), round(hi, 6)), 1.0)
+    assert d["recall_at_line"] == 1.0  # the line, 1.5 mm past the axis, lies in 0-3 mm
+    n_learned = sum(sum(s >= 0.25 for s in f["learned_scores"]) for f in r["frames"])
+    assert d["false_share"] == len(r["frames"][::5]) / n_learned

@@ -497,4 +497,23 @@ def bench_count_replay(
             str(sum(e["material"] == mat for e in first["episodes"])),
         )
     console.print(table)
+    recall = _table(
+        "The learned sheet ends beside the oracle's: found at the counter's line / anywhere; false",
+        "material",
+        *[f"learned >= {c:g}" for c in confs],
+    )
+    for mat in first["materials"]:
+        recall.add_row(
+            mat,
+            *[
+                "{} / {}; {}".format(
+                    *(
+                        "-" if v is None else f"{v:.2f}"
+                        for v in (d["recall_at_line"], d["recall_all"], d["false_share"])
+                    )
+                )
+                for d in (r["detector"]["materials"][mat] for r in result["replays"])
+            ],
+        )
+    console.print(recall)
     console.print(f"wrote {json_path} and {png_path}")

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from rotipbot.experiments.figures import pyplot
-from rotipbot.perception.counting import EdgeCounter, feed_counter
+from rotipbot.perception.counting import FEED_MERGE_M, HELD_PAST_AXIS, EdgeCounter, feed_counter
 from rotipbot.perception.edges import DETECTOR_CONF, check_score
 
 PERCEPTIONS = {"learned": True, "oracle": False}  # name -> the counter re-finds lost edges
@@ -63,6 +63,51 @@ def stop_errors(
     return out
 
 
+RECALL_BINS_M = tuple(np.round(np.arange(-0.012, 0.0121, 0.003), 6))  # along the feed, from the tip's axis
+
+
+def detector_recall(
+    records: Sequence[dict[str, Any]], conf: float | None = None, bins: Sequence[float] = RECALL_BINS_M
+) -> dict[str, Any]:
+    """Per material, how often the learned perception found the sheet ends the oracle saw,
+    by where each end was along the feed: the share of the oracle's ends (between
+    consecutive ``bins``, metres from the tip's axis) with a learned edge scored at least
+    ``conf`` within the counter's merge radius, and the share of learned edges that lie
+    near no oracle end. The counter decides at its line (``HELD_PAST_AXIS``), so a
+    detector that loses ends there miscounts however well it does elsewhere."""
+    edges = np.asarray(bins, np.float64)
+    out: dict[str, Any] = {}
+    for r in records:
+        m = out.setdefault(
+            r["material"],
+            {"found": np.zeros(len(edges) - 1), "ends": np.zeros(len(edges) - 1), "false": 0, "learned": 0},
+        )
+        for f in r["frames"]:
+            truth = np.asarray(f["oracle"], np.float64)
+            seen = np.asarray(f["learned"], np.float64)
+            if conf is not None and "learned_scores" in f:
+                seen = seen[np.asarray(f["learned_scores"], np.float64) >= conf]
+            k = np.searchsorted(edges, truth, side="right") - 1
+            inside = (k >= 0) & (k < len(edges) - 1)
+            near = np.abs(truth[:, None] - seen[None, :]) < FEED_MERGE_M
+            np.add.at(m["ends"], k[inside], 1)
+            np.add.at(m["found"], k[inside], near.any(axis=1)[inside])
+            m["learned"] += len(seen)
+            m["false"] += int((~near.any(axis=0)).sum())
+    line = int(np.searchsorted(edges, HELD_PAST_AXIS, side="right") - 1)
+    result: dict[str, Any] = {"bins_m": edges.tolist(), "line_m": HELD_PAST_AXIS, "materials": {}}
+    for mat, m in out.items():
+        share = np.divide(m["found"], m["ends"], out=np.full(len(m["ends"]), np.nan), where=m["ends"] > 0)
+        result["materials"][mat] = {
+            "recall": [None if np.isnan(x) else float(x) for x in share],
+            "ends": m["ends"].astype(int).tolist(),
+            "recall_at_line": None if np.isnan(share[line]) else float(share[line]),
+            "recall_all": float(m["found"].sum() / m["ends"].sum()) if m["ends"].sum() else None,
+            "false_share": m["false"] / m["learned"] if m["learned"] else None,
+        }
+    return result
+
+
 def run_counter_replay(
     records: Sequence[dict[str, Any]],
     counter: Callable[[float, bool], EdgeCounter] = feed_counter,
@@ -88,7 +133,12 @@ def run_counter_replay(
     for m in by_material.values():
         for p in m.values():
             p["share"] = p["exact"] / p["targets"]
-    return {"conf": conf, "materials": by_material, "episodes": episodes}
+    return {
+        "conf": conf,
+        "materials": by_material,
+        "episodes": episodes,
+        "detector": detector_recall(records, conf),
+    }
 
 
 def plot_counter_replay(result: dict[str, Any], path: Path) -> Path:
@@ -96,7 +146,7 @@ def plot_counter_replay(result: dict[str, Any], path: Path) -> Path:
     perception's at each threshold replayed (``result["replays"]``, one per threshold)."""
     plt = pyplot()
     replays = result["replays"]
-    fig, ax = plt.subplots(figsize=(6.5 + 0.4 * len(replays), 3.4))
+    fig, (ax, rax) = plt.subplots(1, 2, figsize=(11 + 0.4 * len(replays), 3.4))
     mats = list(replays[0]["materials"])
     x = np.arange(len(mats))
     bars = [("oracle", replays[0], "oracle")] + [(f"learned >= {r['conf']:g}", r, "learned") for r in replays]
@@ -108,7 +158,18 @@ def plot_counter_replay(result: dict[str, Any], path: Path) -> Path:
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("targets stopped on the right sheet")
     ax.set_title("counter replayed on recorded feedings")
-    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
+    ax.legend(loc="lower left", fontsize=7)
+    det = replays[0]["detector"]
+    b = np.asarray(det["bins_m"]) * 1e3
+    for mat in mats:
+        rec = [np.nan if v is None else v for v in det["materials"][mat]["recall"]]
+        rax.plot((b[:-1] + b[1:]) / 2, rec, "o-", label=mat)
+    rax.axvline(det["line_m"] * 1e3, color="k", ls="--", lw=0.8, label="the counter's line")
+    rax.set_xlabel("sheet end along the feed from the tip's axis (mm)")
+    rax.set_ylabel(f"oracle's ends found (learned >= {replays[0]['conf']:g})")
+    rax.set_ylim(0, 1.05)
+    rax.set_title("where the detector finds the sheet ends")
+    rax.legend(fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
