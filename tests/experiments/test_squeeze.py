@@ -33,12 +33,12 @@ def test_the_3d_study_reports_the_strip_beside_it_for_the_same_locations():
     assert 0.36 < r["table_friction_n"]["corner_edge"] < min(0.44, r["mean_force_n"]["corner_edge"])
 
 
-@pytest.mark.slow
 def test_on_the_3d_sheet_the_centre_is_hardest_to_squeeze_then_the_edge_then_the_corners():
-    """Fig. 7's order of the mean force, on a mesh 1.5x coarser than the bench's and a
-    0.6 s squeeze (the steady part): the strip cannot show it (it bends the same width at
-    the centre and at an edge)."""
-    cfg = SqueezeConfig(sheet="3d", fine=0.006, squeeze_time=0.6)
+    """Fig. 7's order of the mean force, on a reduced configuration of the bench: a mesh 1.5x
+    coarser than the bench's and a 0.25 s squeeze (its steady 70 ms after the spin-up gives the
+    6 mm bench's mean forces within 7 %), about a minute.
+    The strip cannot show it (it bends the same width at the centre and at an edge)."""
+    cfg = SqueezeConfig(sheet="3d", fine=0.006, squeeze_time=0.25)
     mean = {loc: squeeze_force(cfg, loc)["mean_force_n"] for loc in cfg.locations}
     assert mean["centre"] > mean["edge"] > max(mean["corner_edge"], mean["corner"])
     assert mean["corner"] < 0.85 * mean["centre"]
