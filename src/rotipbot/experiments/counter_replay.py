@@ -75,27 +75,27 @@ def detector_recall(
     ``conf`` within the counter's merge radius, and the share of learned edges that lie
     near no oracle end. The counter decides at its line (``HELD_PAST_AXIS``), so a
     detector that loses ends there miscounts however well it does elsewhere."""
-    edges = np.asarray(bins, np.float64)
+    bounds = np.asarray(bins, np.float64)
     out: dict[str, Any] = {}
     for r in records:
         m = out.setdefault(
             r["material"],
-            {"found": np.zeros(len(edges) - 1), "ends": np.zeros(len(edges) - 1), "false": 0, "learned": 0},
+            {"found": np.zeros(len(bounds) - 1), "ends": np.zeros(len(bounds) - 1), "false": 0, "learned": 0},
         )
         for f in r["frames"]:
             truth = np.asarray(f["oracle"], np.float64)
             seen = np.asarray(f["learned"], np.float64)
             if conf is not None and "learned_scores" in f:
                 seen = seen[np.asarray(f["learned_scores"], np.float64) >= conf]
-            k = np.searchsorted(edges, truth, side="right") - 1
-            inside = (k >= 0) & (k < len(edges) - 1)
+            k = np.searchsorted(bounds, truth, side="right") - 1
+            inside = (k >= 0) & (k < len(bounds) - 1)
             near = np.abs(truth[:, None] - seen[None, :]) < FEED_MERGE_M
             np.add.at(m["ends"], k[inside], 1)
             np.add.at(m["found"], k[inside], near.any(axis=1)[inside])
             m["learned"] += len(seen)
             m["false"] += int((~near.any(axis=0)).sum())
-    line = int(np.searchsorted(edges, HELD_PAST_AXIS, side="right") - 1)
-    result: dict[str, Any] = {"bins_m": edges.tolist(), "line_m": HELD_PAST_AXIS, "materials": {}}
+    line = int(np.searchsorted(bounds, HELD_PAST_AXIS, side="right") - 1)
+    result: dict[str, Any] = {"bins_m": bounds.tolist(), "line_m": HELD_PAST_AXIS, "materials": {}}
     for mat, m in out.items():
         share = np.divide(m["found"], m["ends"], out=np.full(len(m["ends"]), np.nan), where=m["ends"] > 0)
         result["materials"][mat] = {
