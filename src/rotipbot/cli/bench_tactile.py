@@ -415,6 +415,10 @@ def bench_counting(
     console.print(f"wrote {json_path} and {png_path}")
 
 
+def _share(v: float | None) -> str:
+    return "-" if v is None else f"{v:.2f}"
+
+
 @bench.command("count-replay")
 def bench_count_replay(
     out: OutDir = Path("results/count-replay"),
@@ -506,12 +510,7 @@ def bench_count_replay(
         recall.add_row(
             mat,
             *[
-                "{} / {}; {}".format(
-                    *(
-                        "-" if v is None else f"{v:.2f}"
-                        for v in (d["recall_at_line"], d["recall_all"], d["false_share"])
-                    )
-                )
+                f"{_share(d['recall_at_line'])} / {_share(d['recall_all'])}; {_share(d['false_share'])}"
                 for d in (r["detector"]["materials"][mat] for r in result["replays"])
             ],
         )

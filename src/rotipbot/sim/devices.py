@@ -461,9 +461,8 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         self._roll_v = m.jnt_dofadr[cell.roll_joint[finger]]
         self._tick = -1
         self._slot = -1
-        self._exposure: list[
-            tuple[float, TouchScene]
-        ] = []  # (time, what the membrane touched) while spinning
+        # (time, what the membrane touched) while spinning
+        self._exposure: list[tuple[float, TouchScene]] = []
         cell.add_hook(self._expose)
         self._recent: list[tuple[TactileFrame, TactileTruth]] = []
         self.listeners: list[
@@ -556,12 +555,8 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         self._tick = tick
         T = self.undeformed_pose()
         depth, ids = self.indentation(T)
-        earlier = tuple(
-            self.indent(sc)[0]
-            for sc in [sc for t, sc in self._exposure if cell.time - 1.0 / self.RATE < t < cell.time][
-                -(self.EXPOSURE_SAMPLES - 1) :
-            ]
-        )
+        kept = [sc for t, sc in self._exposure if cell.time - 1.0 / self.RATE < t < cell.time]
+        earlier = tuple(self.indent(sc)[0] for sc in kept[-(self.EXPOSURE_SAMPLES - 1) :])
         image = self.renderer.render(depth, during=earlier, rng=self.rng).image
         T_E_C = se3.inverse(cell.ee_pose()) @ T @ se3.make(p=-cell.sensor_model.membrane.centre)
         frame = TactileFrame(
