@@ -115,3 +115,53 @@ def test_scored_edges_are_the_edges_with_their_scores_and_a_lower_threshold_only
         assert np.array_equal(low[low[:, 2] >= 0.25], own) and np.all(low[:, 2] >= 0.05)
         seen, extra = seen + len(own), extra + len(low) - len(own)
     assert seen > 0 and extra > 0
+
+
+def test_relative_image_maps_the_change_against_the_reference_to_grey_levels():
+    """No change is mid-grey; +0.5 of relative change (5 (I - R) / (R + 16)) is 25.5 levels
+    brighter; changes beyond +-2.5 saturate."""
+    from rotipbot.perception.learned import relative_image
+
+    ref = np.full((4, 4, 3), 84, np.uint8)  # R + 16 = 100
+    img = ref.copy()
+    img[0] = 94  # +10 levels: 5 * 10 / 100 = 0.5
+    img[1] = 255  # far beyond +2.5
+    img[2] = 0  # -84: -4.2, beyond -2.5
+    out = relative_image(img, ref)
+    assert out.dtype == np.uint8 and out.shape == img.shape
+    assert (out[3] == 128).all() and (out[0] == 153).all() and (out[1] == 255).all() and (out[2] == 0).all()
+
+
+def _detector_with_card(tmp_path, **card):
+    """The shipped detector's weights under a card changed by ``card``."""
+    import json
+    import shutil
+
+    src = shipped_detector()
+    shutil.copy(src, tmp_path / "det.onnx")
+    (tmp_path / "det.json").write_text(
+        json.dumps({**json.loads(src.with_suffix(".json").read_text()), **card})
+    )
+    return tmp_path / "det.onnx"
+
+
+@pytest.mark.skipif(shipped_detector() is None, reason="no shipped detector in this checkout")
+def test_a_relative_detector_sees_the_frame_against_its_reference(tmp_path):
+    """A detector whose card says ``relative`` refuses a frame without the sensor's reference,
+    and sees the same window as a detector fed the relative image itself: a frame equal to
+    its reference is a flat grey window to it, whatever the frame shows."""
+    from rotipbot.exceptions import InvalidInputError
+    from rotipbot.perception.learned import relative_image
+
+    rel = OnnxEdgeDetector(_detector_with_card(tmp_path, input_mode="relative"), conf=0.01)
+    assert rel.needs_reference and not OnnxEdgeDetector().needs_reference
+    rng = np.random.default_rng(3)
+    img = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    ref = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    with pytest.raises(InvalidInputError, match="reference"):
+        rel(img, (320.0, 240.0))
+    rgb = OnnxEdgeDetector(conf=0.01)
+    assert rel(img, (320.0, 240.0), reference=ref) == rgb(relative_image(img, ref), (320.0, 240.0))
+    assert rel(img, (320.0, 240.0), reference=img) == rgb(np.full_like(img, 128), (320.0, 240.0))
+    with pytest.raises(InvalidInputError, match="unknown detector input"):
+        OnnxEdgeDetector(_detector_with_card(tmp_path, input_mode="depth"))

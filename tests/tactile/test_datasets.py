@@ -2,7 +2,9 @@ import hashlib
 
 import cv2
 import numpy as np
+import pytest
 
+from rotipbot.exceptions import InvalidInputError
 from rotipbot.tactile import load_optics
 from rotipbot.tactile.datasets import (
     EdgeSetConfig,
@@ -81,10 +83,34 @@ def test_edge_manifest_merges_sources(model, tmp_path):
         materials=("printer",), sequences=1, frames_per_sequence=2, speeds_deg_s=(90.0,), val_fraction=0.0
     )
     write_edge_set(model, load_optics(), tmp_path, cfg)
-    merged = write_edge_manifest(tmp_path, {"source": "sim", "counts": {"train": 5, "val": 1}})
+    merged = write_edge_manifest(tmp_path, {"source": "sim", "counts": {"train": 5, "val": 1}}, "rgb")
     assert merged["counts"] == {"train": 7, "val": 1} and set(merged["parts"]) == {"analytic", "sim"}
     again = write_edge_set(model, load_optics(), tmp_path, cfg)  # rewriting one source replaces its part
-    assert again["counts"] == {"train": 7, "val": 1}
+    assert again["counts"] == {"train": 7, "val": 1} and again["input_mode"] == "rgb"
+    with pytest.raises(InvalidInputError, match="holds rgb windows; relative ones cannot join"):
+        write_edge_manifest(tmp_path, {"source": "sim", "counts": {"train": 5, "val": 1}}, "relative")
+
+
+def test_a_relative_edge_set_holds_the_windows_change_against_the_reference(model, tmp_path):
+    """Same seed, same frames and labels in both inputs' sets; the relative windows are
+    mid-grey (within camera noise) wherever nothing touches, most of the window, the rgb
+    ones show the membrane's shading there; a mode no detector knows is refused."""
+    base = dict(
+        materials=("coated",), sequences=1, frames_per_sequence=3, speeds_deg_s=(90.0,), val_fraction=0.0
+    )
+    write_edge_set(model, load_optics(), tmp_path / "rgb", EdgeSetConfig(**base))
+    man = write_edge_set(model, load_optics(), tmp_path / "rel", EdgeSetConfig(**base, input_mode="relative"))
+    assert man["input_mode"] == "relative"
+    pngs = sorted((tmp_path / "rel" / "images" / "train").glob("*.png"))
+    assert len(pngs) == 3
+    for png in pngs:
+        rel, rgb = cv2.imread(str(png)), cv2.imread(str(tmp_path / "rgb" / "images" / "train" / png.name))
+        still = [float((np.abs(im.astype(int) - 128) <= 16).all(axis=2).mean()) for im in (rel, rgb)]
+        assert still[0] > 0.8 and still[1] < 0.2
+        labels = [tmp_path / d / "labels" / "train" / f"{png.stem}.txt" for d in ("rel", "rgb")]
+        assert labels[0].read_text() == labels[1].read_text()
+    with pytest.raises(InvalidInputError, match="unknown detector input"):
+        EdgeSetConfig(input_mode="depth")
 
 
 def test_complete_feeding_moves_one_sheet_at_a_time(model, rng):

@@ -98,6 +98,16 @@ def data_edges(
     sim_sheets: Annotated[int, typer.Option(help="Sheets on the stand in each simulated feeding.")] = 6,
     sim_target: Annotated[int, typer.Option(help="Sheets each simulated feeding counts.")] = 4,
     workers: Annotated[int, typer.Option(help="Simulated feedings run in parallel.")] = 1,
+    sim_every: Annotated[
+        int, typer.Option(help="Keep every k-th frame of a simulated feeding in which the tip touches.")
+    ] = 3,
+    input_mode: Annotated[
+        str,
+        typer.Option(
+            "--input",
+            help="What the detector sees: rgb (the frame) or relative (its change against the no-contact frame).",
+        ),
+    ] = "rgb",
     seed: int = 0,
 ) -> None:
     """Sheet edge/corner frames during feeding with YOLO labels (printer, coated, plastic; 1x-3x speed);
@@ -111,13 +121,21 @@ def data_edges(
         model,
         optics,
         out,
-        EdgeSetConfig(sequences=sequences, seed=seed),
+        _run(EdgeSetConfig, sequences=sequences, input_mode=input_mode, seed=seed),
         progress=_progress("rendering"),
     )
     if sim_episodes:
         from rotipbot.sim.edge_frames import SimEdgeSetConfig, write_sim_edge_set
 
-        cfg = _run(SimEdgeSetConfig, episodes=sim_episodes, n_sheets=sim_sheets, target=sim_target, seed=seed)
+        cfg = _run(
+            SimEdgeSetConfig,
+            episodes=sim_episodes,
+            n_sheets=sim_sheets,
+            target=sim_target,
+            every=sim_every,
+            input_mode=input_mode,
+            seed=seed,
+        )
         manifest = _run(write_sim_edge_set, out, cfg, workers, progress=_progress("simulated feedings"))
     console.print(
         f"wrote {manifest['counts']['train']} training and {manifest['counts']['val']} validation frames to {out} (YOLO layout, data.yaml)"

@@ -8,6 +8,7 @@ onnxruntime; each model is an ``.onnx`` file with a ``.json`` card beside it.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import time
@@ -25,6 +26,7 @@ from rotipbot.perception.learned import (
     ModelNotFoundError,
     OnnxSegmenter,
     read_card,
+    relative_image,
     shipped_model,
 )
 from rotipbot.perception.segmentation import check_image
@@ -81,6 +83,19 @@ def check_score(value: float, name: str) -> float:
     if not 0.0 < value < 1.0:
         raise InvalidInputError(f"{name} is a detector score in (0, 1), got {value}")
     return value
+
+
+DETECTOR_INPUT_TEXT = {
+    "rgb": "RGB",
+    "relative": "the change against the no-contact frame (perception.learned.relative_image)",
+}
+DETECTOR_INPUTS = tuple(DETECTOR_INPUT_TEXT)  # what a detector's card says it sees (rgb when it does not say)
+
+
+def check_detector_input(mode: str, what: str = "input_mode") -> str:
+    if mode not in DETECTOR_INPUTS:
+        raise InvalidInputError(f"{what}: unknown detector input {mode!r}; expected one of {DETECTOR_INPUTS}")
+    return mode
 
 
 CROP = 320  # px: the window around the contact the detector sees, at the sensor's full resolution
@@ -157,21 +172,39 @@ class OnnxEdgeDetector:
         self.size = int(self.card["imgsz"])
         self.shape = tuple(self.card["image_shape"])
         self.conf, self.iou = DETECTOR_CONF if conf is None else check_score(conf, "conf"), iou
+        self.input_mode = check_detector_input(str(self.card.get("input_mode", "rgb")), p.name)
+
+    @property
+    def needs_reference(self) -> bool:
+        return self.input_mode == "relative"
 
     def __call__(
-        self, image: NDArray[np.uint8], centre: tuple[float, float] | None = None, conf: float | None = None
+        self,
+        image: NDArray[np.uint8],
+        centre: tuple[float, float] | None = None,
+        conf: float | None = None,
+        reference: NDArray[np.uint8] | None = None,
     ) -> list[Detection]:
         """Detections in sensor-image pixels; ``centre``: where the contact is (e.g. the
-        centroid of the segmented contact), for detectors trained on contact windows."""
+        centroid of the segmented contact), for detectors trained on contact windows;
+        ``reference``: the sensor's no-contact frame, for ``relative`` detectors."""
         img = check_image(image, self.shape)
+        if self.needs_reference:
+            if reference is None:
+                raise InvalidInputError(
+                    "this detector compares each frame with the sensor's no-contact frame: give the reference (TactileFrame.reference)"
+                )
+            ref = check_image(reference, self.shape)
         if self.card.get("crop"):
             if centre is None:
                 raise ValueError("this detector looks at a window around the contact: pass centre=(u, v)")
             win, (x0, y0) = crop_window(img, centre, int(self.card["crop"]))
+            if self.needs_reference:
+                win = relative_image(win, crop_window(ref, centre, int(self.card["crop"]))[0])
             x, r, pad = letterbox(win, self.size)
             shift = (pad[0] - x0 * r, pad[1] - y0 * r)  # map back to the full image
         else:
-            x, r, pad = letterbox(img, self.size)
+            x, r, pad = letterbox(relative_image(img, ref) if self.needs_reference else img, self.size)
             shift = (float(pad[0]), float(pad[1]))
         raw = self.session.run(None, {self.input_name: x})[0]
         return decode(raw, r, shift, self.conf if conf is None else conf, self.iou)
@@ -188,7 +221,8 @@ class ContactEdgeDetector:
         self.card, self.conf = detector.card, detector.conf
 
     def __call__(self, image: NDArray[np.uint8], conf: float | None = None) -> list[Detection]:
-        return self.detector(image, contact_centre(self.segmenter(image, self.reference)), conf=conf)
+        centre = contact_centre(self.segmenter(image, self.reference))
+        return self.detector(image, centre, conf=conf, reference=self.reference)
 
 
 def load_detector(
@@ -325,6 +359,8 @@ def train_edges(
         from ultralytics import YOLO
     except ImportError as exc:
         raise RotipbotError("training needs the extra: pip install -e '.[train]' (ultralytics)") from exc
+    manifest = data / "manifest.json"
+    input_mode = json.loads(manifest.read_text()).get("input_mode", "rgb") if manifest.is_file() else "rgb"
     t0 = time.perf_counter()
     if init is not None:
         if not init.is_file():
@@ -374,7 +410,8 @@ def train_edges(
         "imgsz": imgsz,
         "image_shape": [480, 640],
         "crop": CROP,
-        "input": f"RGB 0-1, a {CROP} px window around the contact centroid, grey 114 padding",
+        "input_mode": input_mode,
+        "input": f"{DETECTOR_INPUT_TEXT[input_mode]} 0-1, a {CROP} px window around the contact centroid, grey 114 padding",
         "epochs": epochs,
         "batch": batch,
         "seed": seed,

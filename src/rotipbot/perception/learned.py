@@ -104,6 +104,22 @@ def changed(image: NDArray[np.uint8], reference: NDArray[np.uint8]) -> NDArray[n
     return cv2.resize(near, (w, h), interpolation=cv2.INTER_NEAREST) > 0
 
 
+def relative_change(image: NDArray[np.float32], reference: NDArray[np.float32]) -> NDArray[np.float32]:
+    """``5 (I - R) / (R + 16)``, clipped to +-5: how each pixel changed against the sensor's
+    no-contact frame, the input of every ``relative`` model."""
+    return np.clip(5.0 * (image - reference) / (reference + 16.0), -5.0, 5.0)
+
+
+def relative_image(image: NDArray[np.uint8], reference: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """:func:`relative_change` as an 8-bit image for models trained from image files (the
+    YOLO detector): no change is mid-grey, +-2.5 are 0 and 255 (a contact's change stays
+    within that, and the faint step of a thin sheet's end keeps about two grey levels per
+    level of the frame)."""
+    rel = relative_change(image.astype(np.float32), reference.astype(np.float32))
+    out: NDArray[np.uint8] = np.clip(np.rint(127.5 + 51.0 * rel), 0, 255).astype(np.uint8)
+    return out
+
+
 def window_step(crop: int, hw: Sequence[int]) -> int:
     """Sensor pixels per network pixel of a model that looks at a ``crop`` window, or an
     error for a window the network does not tile evenly."""
@@ -139,7 +155,7 @@ def preprocess(
                 "this segmenter compares each frame with the sensor's no-contact frame: give the reference (TactileFrame.reference)"
             )
         r = shrink(reference, size, reference=crop is None)  # a window moves with the contact
-        x = np.clip(5.0 * (x - r) / (r + 16.0), -5.0, 5.0)
+        x = relative_change(x, r)
     else:
         raise RotipbotError(f"unknown segmenter input {input_mode!r}; expected one of {INPUTS}")
     return x.transpose(2, 0, 1)[None]

@@ -206,7 +206,7 @@ class LearnedPerception:
         (None: the detector's own threshold), so that a recording made at a low ``conf``
         can be replayed at any higher one. A segmenter's ends score 1: its threshold is fixed."""
         if self.detector is not None:
-            dets = self.detector(frame.image, contact_centre(contact), conf=conf)
+            dets = self.detector(frame.image, contact_centre(contact), conf=conf, reference=frame.reference)
             return np.array([(*d.centre, d.score) for d in dets], np.float64).reshape(-1, 3)
         assert self.ends is not None
         prob = None

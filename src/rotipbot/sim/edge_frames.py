@@ -24,6 +24,7 @@ from rotipbot._atomic import write_json
 from rotipbot.control.episode import Strategy
 from rotipbot.exceptions import InvalidInputError
 from rotipbot.hardware.interfaces import TactileFrame
+from rotipbot.perception.edges import check_detector_input
 from rotipbot.sensor.calibration import load_calibration
 from rotipbot.sim.cell import CellConfig
 from rotipbot.sim.devices import TactileTruth
@@ -44,9 +45,11 @@ class SimEdgeSetConfig:
     every: int = 3  # keep every k-th frame that touches: neighbours at 30 Hz are near copies
     centre_jitter_px: float = 40.0
     val_fraction: float = 0.25
+    input_mode: str = "rgb"  # or "relative": windows of the change against the no-contact frame
     seed: int = 0
 
     def __post_init__(self) -> None:
+        check_detector_input(self.input_mode)
         if min(self.episodes, self.every) < 1 or not 1 <= self.target <= self.n_sheets:
             raise InvalidInputError(
                 f"episodes and every must be >= 1 and 1 <= target <= n_sheets, got {self.episodes}, "
@@ -97,7 +100,15 @@ def _edge_episode(out: Path, cfg: SimEdgeSetConfig, j: int, job: tuple[str, floa
         ).astype(bool)
         boxes = sheet_boxes(cv2.resize(truth.object_id, (w, h), interpolation=cv2.INTER_NEAREST), mask)
         write_window(
-            out, split, f"{name}_{touching:04d}", frame.image, boxes, mask, rng, cfg.centre_jitter_px
+            out,
+            split,
+            f"{name}_{touching:04d}",
+            frame.image,
+            boxes,
+            mask,
+            rng,
+            cfg.centre_jitter_px,
+            frame.reference if cfg.input_mode == "relative" else None,
         )
         written += 1
 
@@ -133,7 +144,9 @@ def write_sim_edge_set(
     outcomes = map_episodes(_edge_episode, out, cfg, jobs, workers, progress)
     counts = {s: sum(e["windows"] for e in outcomes if e["split"] == s) for s in ("train", "val")}
     return write_edge_manifest(
-        out, {"source": "sim", "counts": counts, "config": asdict(cfg), "episodes": outcomes}
+        out,
+        {"source": "sim", "counts": counts, "config": asdict(cfg), "episodes": outcomes},
+        cfg.input_mode,
     )
 
 

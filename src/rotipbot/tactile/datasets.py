@@ -23,9 +23,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rotipbot._atomic import write_json
+from rotipbot.exceptions import InvalidInputError
 from rotipbot.geometry import rotation_about
 from rotipbot.materials import get_material
-from rotipbot.perception.edges import CROP
+from rotipbot.perception.edges import CROP, check_detector_input
+from rotipbot.perception.learned import relative_image
 from rotipbot.perception.window import contact_centre, crop_window
 from rotipbot.sensor.model import RoTipModel
 from rotipbot.tactile import scenes
@@ -209,7 +211,11 @@ class EdgeSetConfig:
         0.35  # sequences of straight sheet ends: corners alone leave the edge class rare
     )
     val_fraction: float = 0.3
+    input_mode: str = "rgb"  # or "relative": windows of the change against the no-contact frame
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        check_detector_input(self.input_mode)
 
 
 FPS = 30.0  # the sensor's stream (Sec. III-A)
@@ -352,6 +358,10 @@ def write_edge_set(
     """YOLO layout: images/{train,val}, labels/{train,val}, data.yaml (classes: edge, corner)."""
     rng = np.random.default_rng(cfg.seed)
     renderer = TactileRenderer(model, optics)
+    # drawn on a generator of its own, so that both inputs' sets hold the same frames
+    reference = (
+        renderer.reference(np.random.default_rng([cfg.seed, 1])) if cfg.input_mode == "relative" else None
+    )
     jobs = [(m, s, q) for m in cfg.materials for s in cfg.speeds_deg_s for q in range(cfg.sequences)]
     counts = {"train": 0, "val": 0}
     for material, speed, q in progress(jobs):
@@ -369,10 +379,13 @@ def write_edge_set(
                 mask,
                 rng,
                 cfg.centre_jitter_px,
+                reference,
             )
             counts[split] += 1
     return write_edge_manifest(
-        out, {"source": "analytic", "sensor": model.name, "counts": counts, "config": asdict(cfg)}
+        out,
+        {"source": "analytic", "sensor": model.name, "counts": counts, "config": asdict(cfg)},
+        cfg.input_mode,
     )
 
 
@@ -385,13 +398,16 @@ def write_window(
     mask: NDArray[np.bool_],
     rng: np.random.Generator,
     jitter_px: float,
+    reference: NDArray[np.uint8] | None = None,
 ) -> None:
     """One detector input and its YOLO labels: a window around the contact (its centroid,
-    jittered so that the detector does not rely on exact centring) at full resolution."""
+    jittered so that the detector does not rely on exact centring) at full resolution; with
+    the sensor's no-contact ``reference``, the window's change against it (``relative``)."""
     u, v = contact_centre(mask)
-    win, (x0, y0) = crop_window(
-        image, (u + rng.uniform(-jitter_px, jitter_px), v + rng.uniform(-jitter_px, jitter_px)), CROP
-    )
+    centre = (u + rng.uniform(-jitter_px, jitter_px), v + rng.uniform(-jitter_px, jitter_px))
+    win, (x0, y0) = crop_window(image, centre, CROP)
+    if reference is not None:
+        win = relative_image(win, crop_window(reference, centre, CROP)[0])
     write_png(out / "images" / split / f"{stem}.png", win)
     (out / "labels" / split).mkdir(parents=True, exist_ok=True)
     rows = [b.shifted(-x0, -y0).clipped(CROP, CROP) for b in boxes]
@@ -400,16 +416,22 @@ def write_window(
     )
 
 
-def write_edge_manifest(out: Path, manifest: dict[str, Any]) -> dict[str, Any]:
+def write_edge_manifest(out: Path, manifest: dict[str, Any], input_mode: str) -> dict[str, Any]:
     """``data.yaml`` for ultralytics and ``manifest.json``, merged with what the folder
-    already holds (analytic and simulated frames share one dataset)."""
+    already holds (analytic and simulated frames share one dataset, so they must show the
+    detector the same ``input_mode``)."""
+    path = out / "manifest.json"
+    held = json.loads(path.read_text()) if path.exists() else {}
+    if held.get("parts") and held.get("input_mode", "rgb") != input_mode:
+        raise InvalidInputError(
+            f"{out} holds {held.get('input_mode', 'rgb')} windows; {input_mode} ones cannot join them: use another --out"
+        )
     (out / "data.yaml").write_text(
         f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnames:\n  0: edge\n  1: corner\n"
     )
-    path = out / "manifest.json"
-    parts = json.loads(path.read_text()).get("parts", {}) if path.exists() else {}
+    parts = held.get("parts", {})
     parts[manifest["source"]] = manifest
     counts = {k: sum(p["counts"][k] for p in parts.values()) for k in ("train", "val")}
-    merged = {"kind": "edges", "counts": counts, "parts": parts}
+    merged = {"kind": "edges", "input_mode": input_mode, "counts": counts, "parts": parts}
     write_json(path, merged)
     return merged
