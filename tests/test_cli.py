@@ -208,11 +208,9 @@ def test_count_replay_scores_stored_feedings_without_simulating_them(tmp_path, s
     for f in range(80):
         ends = [-0.006 + (f - s) * 0.0006 for s in (0, 30) if f >= s]
         frames.append({"t": f / 30, "fed": sum(x > 0 for x in ends), "oracle": ends, "learned": ends})
-    from dataclasses import asdict
-
     from rotipbot.sim.feed_records import RECORD_VERSION, FeedRecordConfig, record_name
 
-    cfg = asdict(FeedRecordConfig(materials=("printer",), seeds=(1,), n_sheets=3, target=2))
+    cfg = FeedRecordConfig(materials=("printer",), seeds=(1,), n_sheets=3, target=2).to_dict()
     from rotipbot.experiments.counter_replay import record_code
 
     code = record_code(steer)  # recorded by this code: replayed, not recorded again
@@ -227,6 +225,7 @@ def test_count_replay_scores_stored_feedings_without_simulating_them(tmp_path, s
     assert r.exit_code == 0, r.output
     result = json.loads((tmp_path / "count-replay.json").read_text())
     assert result["steer"] == steer and [x["conf"] for x in result["replays"]] == [0.25, 0.4]
+    assert result["edges"] is None  # the shipped finder
     for x in result["replays"]:  # the record keeps no scores: every threshold replays the same edges
         assert x["materials"]["printer"]["learned"] == {"exact": 2, "targets": 2, "share": 1.0}
     assert (tmp_path / "count-replay.png").is_file()

@@ -36,3 +36,24 @@ def test_record_config_refuses_what_cannot_be_recorded():
         FeedRecordConfig(materials=("cardboard",))
     with pytest.raises(InvalidInputError, match="target"):
         FeedRecordConfig(n_sheets=3, target=5)
+
+
+def test_a_record_names_the_sheet_end_finder_it_was_made_with(tmp_path):
+    """Records of the shipped finder keep the config they always had (no ``edges`` key), so
+    they are replayed; another finder's file is in the config and in the code digest, so its
+    records are never taken for the shipped one's; a missing file is refused up front."""
+    from rotipbot.experiments.counter_replay import record_code
+    from rotipbot.perception.edges import shipped_detector
+
+    base = dict(materials=("printer",), seeds=(1,), n_sheets=3, target=2)
+    assert "edges" not in FeedRecordConfig(**base).to_dict()
+    det = shipped_detector()
+    if det is None:
+        pytest.skip("no shipped detector in this checkout")
+    other = tmp_path / "other.onnx"
+    other.write_bytes(det.read_bytes() + b"\0")
+    assert FeedRecordConfig(**base, edges=str(other)).to_dict()["edges"] == str(other)
+    assert set(record_code("oracle")) == {"models"}
+    assert record_code("oracle", str(other))["edges"] != record_code("oracle", str(det))["edges"]
+    with pytest.raises(InvalidInputError, match="no sheet-end model"):
+        FeedRecordConfig(**base, edges=str(tmp_path / "none.onnx"))

@@ -442,6 +442,13 @@ def bench_count_replay(
             "oracle-steered recordings keep them down to 0.05): the detector's threshold chosen on them."
         ),
     ] = str(DETECTOR_CONF),
+    edges: Annotated[
+        Path | None,
+        typer.Option(
+            help="The learned perception's sheet-end finder (.onnx: a YOLO11 detector or a segmenter with an "
+            "edge channel); default: the shipped one."
+        ),
+    ] = None,
 ) -> None:
     """The tactile counter on recorded feedings, at every target up to TARGET: one
     perception steers each episode, the other runs in its shadow on the same frames;
@@ -466,6 +473,7 @@ def bench_count_replay(
         seeds=seed_list,
         n_sheets=n_sheets,
         target=target,
+        edges=None if edges is None else str(edges),
     )
     out.mkdir(parents=True, exist_ok=True)
     records = _run(
@@ -475,9 +483,13 @@ def bench_count_replay(
         workers=workers,
         progress=_progress("recording feedings"),
         steer=steer,
-        code=record_code(steer),
+        code=record_code(steer, cfg.edges),
     )
-    result = {"steer": steer, "replays": [_run(run_counter_replay, records, conf=c) for c in confs]}
+    result = {
+        "steer": steer,
+        "edges": cfg.edges,  # None: the shipped sheet-end finder
+        "replays": [_run(run_counter_replay, records, conf=c) for c in confs],
+    }
     json_path, png_path = (
         write_json(out / "count-replay.json", result),
         plot_counter_replay(result, out / "count-replay.png"),

@@ -24,12 +24,15 @@ from rotipbot.perception.edges import DETECTOR_CONF, check_score
 PERCEPTIONS = {"learned": True, "oracle": False}  # name -> the counter re-finds lost edges
 
 
-def record_code(steer: str) -> dict[str, Any]:
-    """What the perceptions in a feeding record compute: the shipped models and, when the
-    learned perception steers (its counter decides when the feed stops), the counter's version."""
-    from rotipbot.experiments.system.runner import PERCEPTION_VERSION, learned_models_digest
+def record_code(steer: str, edges: str | None = None) -> dict[str, Any]:
+    """What the perceptions in a feeding record compute: the shipped models, another sheet-end
+    finder's file (``edges``) and, when the learned perception steers (its counter decides
+    when the feed stops), the counter's version."""
+    from rotipbot.experiments.system.runner import PERCEPTION_VERSION, file_digest, learned_models_digest
 
     code: dict[str, Any] = {"models": learned_models_digest()}
+    if edges is not None:
+        code["edges"] = file_digest(Path(edges))
     if steer == "learned":
         code["perception_version"] = PERCEPTION_VERSION
     return code

@@ -42,10 +42,21 @@ class FeedRecordConfig:
     n_sheets: int = 15
     target: int = 10
     speed_deg_s: float = 90.0
+    edges: str | None = None  # the learned perception's sheet-end finder (.onnx); None: the shipped one
+
+    def to_dict(self) -> dict[str, Any]:
+        """As a record keeps it; without ``edges`` for the shipped finder, as records did
+        before there was a choice."""
+        d = json.loads(json.dumps(asdict(self)))
+        if d["edges"] is None:
+            del d["edges"]
+        return d
 
     def __post_init__(self) -> None:
         if not self.materials or not self.seeds:
             raise InvalidInputError("give at least one material and one seed")
+        if self.edges is not None and not Path(self.edges).is_file():
+            raise InvalidInputError(f"edges: no sheet-end model at {self.edges}")
         for m in self.materials:
             get_material(m)  # names the known materials when unknown
         if not 1 <= self.target <= self.n_sheets:
@@ -65,7 +76,7 @@ def _record(
         kept = json.loads(path.read_text())
         if (
             kept.get("version") == RECORD_VERSION
-            and kept.get("config") == json.loads(json.dumps(asdict(cfg)))
+            and kept.get("config") == cfg.to_dict()
             and kept.get("code", {}) == code
         ):
             return kept
@@ -76,11 +87,14 @@ def _record(
         target=cfg.target,
         strategy=Strategy(roll_speed_deg_s=cfg.speed_deg_s),
         perception=steer,
+        edges=cfg.edges if steer == "learned" else None,
         seed=seed,
     )
     rig, ep, views = build_episode(ep_cfg)
     shadow = ShadowPerception(
-        ep.perception, make_perception(shadowed, rig), SCORE_FLOOR if shadowed == "learned" else None
+        ep.perception,
+        make_perception(shadowed, rig, cfg.edges if shadowed == "learned" else None),
+        SCORE_FLOOR if shadowed == "learned" else None,
     )
     ep.perception = shadow
     fed: dict[float, int] = {}
@@ -112,7 +126,7 @@ def _record(
         "seed": seed,
         "steer": steer,
         "code": code,
-        "config": asdict(cfg),
+        "config": cfg.to_dict(),
         "step_m": ep.counter.step if ep.counter is not None else None,
         "counted": res["counted"],
         "aborted": res["aborted"],

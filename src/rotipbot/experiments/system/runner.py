@@ -80,6 +80,11 @@ UNTACTILE_PRESS_VERSION = 2
 
 
 @functools.lru_cache(maxsize=1)
+def file_digest(path: Path) -> str:
+    """A model file's identity in stored results: the first 16 hex digits of its SHA-1."""
+    return hashlib.sha1(path.read_bytes()).hexdigest()[:16]
+
+
 def learned_models_digest() -> str:
     """What the shipped models compute, as a hash of their files: an episode run with other
     models is another result, never one to resume from."""
@@ -102,7 +107,7 @@ def _key(kind: str, cfg: Any) -> str:
     if strategy is not None and not strategy.tactile_adjustment:
         doc["press_version"] = UNTACTILE_PRESS_VERSION
     if getattr(cfg, "edges", None):  # another sheet-end finder: its file is part of the job
-        doc["edges_model"] = hashlib.sha1(Path(cfg.edges).read_bytes()).hexdigest()[:16]
+        doc["edges_model"] = file_digest(Path(cfg.edges))
     blob = json.dumps(doc, sort_keys=True, default=str)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
