@@ -165,3 +165,39 @@ def test_a_relative_detector_sees_the_frame_against_its_reference(tmp_path):
     assert rel(img, (320.0, 240.0), reference=img) == rgb(np.full_like(img, 128), (320.0, 240.0))
     with pytest.raises(InvalidInputError, match="unknown detector input"):
         OnnxEdgeDetector(_detector_with_card(tmp_path, input_mode="depth"))
+
+
+def _train_tiny_detector(data, out, workdir):
+    from rotipbot.perception.edges import train_edges
+
+    return train_edges(data, out, epochs=1, imgsz=64, batch=4, workdir=workdir, warmup_epochs=0.0)
+
+
+def test_a_detector_trained_on_relative_windows_needs_the_reference(model, tmp_path):
+    """End to end in the train extra: a relative edge set -> one epoch of YOLO11n -> an ONNX
+    detector whose card says what it saw, which then refuses frames without the reference."""
+    from importlib.util import find_spec
+
+    if find_spec("ultralytics") is None or find_spec("torch") is None:
+        pytest.skip("needs the train extra (ultralytics, torch)")
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from rotipbot.exceptions import InvalidInputError
+    from rotipbot.tactile import load_optics
+    from rotipbot.tactile.datasets import EdgeSetConfig, write_edge_set
+
+    cfg = EdgeSetConfig(materials=("printer",), sequences=2, frames_per_sequence=4, speeds_deg_s=(90.0,))
+    write_edge_set(
+        model, load_optics(), tmp_path / "data", EdgeSetConfig(**{**cfg.__dict__, "input_mode": "relative"})
+    )
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:  # torch apart from MuJoCo's EGL
+        card = pool.submit(
+            _train_tiny_detector, tmp_path / "data", tmp_path / "det.onnx", tmp_path / "run"
+        ).result()
+    assert card["input_mode"] == "relative" and card["warmup_epochs"] == 0.0
+    det = OnnxEdgeDetector(tmp_path / "det.onnx")
+    frame = np.zeros((480, 640, 3), np.uint8)
+    with pytest.raises(InvalidInputError, match="reference"):
+        det(frame, (320.0, 240.0))
+    assert isinstance(det(frame, (320.0, 240.0), reference=frame), list)

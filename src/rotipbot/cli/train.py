@@ -133,6 +133,9 @@ def train_edges_cmd(
     workdir: Annotated[
         Path, typer.Option(help="Where ultralytics writes the run (weights/last.pt, results.csv).")
     ] = Path("results/train/edges"),
+    warmup_epochs: Annotated[
+        float, typer.Option(help="Epochs over which the learning rate ramps up (ultralytics' default 3).")
+    ] = 3.0,
     seed: int = 0,
 ) -> None:
     """YOLO11n sheet edge/corner detector from yolo11n.yaml, fully offline, exported to ONNX."""
@@ -140,6 +143,16 @@ def train_edges_cmd(
 
     console.print(f"training YOLO11n for {epochs} epochs at {imgsz} px (ultralytics prints its own progress)")
     rep = _run(
-        train_edges, data_dir, out, epochs, imgsz, batch, seed, workdir=workdir, fraction=fraction, init=init
+        train_edges,
+        data_dir,
+        out,
+        epochs,
+        imgsz,
+        batch,
+        seed,
+        workdir=workdir,
+        fraction=fraction,
+        init=init,
+        warmup_epochs=warmup_epochs,
     )
     console.print(f"trained in {rep['train_seconds']:.0f} s; wrote {out}")

@@ -347,6 +347,7 @@ def train_edges(
     workdir: Path = Path("results/train/edges"),
     fraction: float = 1.0,
     init: Path | None = None,
+    warmup_epochs: float = 3.0,
 ) -> dict[str, Any]:
     """Train YOLO11n from ``yolo11n.yaml`` (no pretrained weights) or go on from the weights
     of an earlier run of this command (``init``: its ``.pt``, or a detector's ``.onnx``
@@ -390,6 +391,7 @@ def train_edges(
         plots=False,
         verbose=True,
         fraction=fraction,
+        warmup_epochs=warmup_epochs,
         fliplr=0.5,
         flipud=0.5,
         mosaic=0.5,
@@ -416,6 +418,7 @@ def train_edges(
         "batch": batch,
         "seed": seed,
         "fraction": fraction,
+        "warmup_epochs": warmup_epochs,
         "train_seconds": train_s,
         "data": str(data),
         "init": None if init is None else str(init),
