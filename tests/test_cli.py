@@ -316,3 +316,10 @@ def test_materials_keep_only_their_episodes_and_a_bench_without_them_is_told_so(
     )
     r = runner.invoke(app, ["bench", "contact", "--quick", "--out", str(tmp_path), "--materials", "printer"])
     assert r.exit_code == 2 and "its trials are not per material" in " ".join(r.output.split())
+
+
+def test_help_names_the_extras_to_install():
+    """The help text is rich markup: an unescaped '[train]' would vanish from it."""
+    r = runner.invoke(app, ["--help"], terminal_width=200)
+    assert r.exit_code == 0
+    assert "'.[train]'" in r.output and "'.[hardware]'" in r.output

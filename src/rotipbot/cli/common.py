@@ -22,10 +22,10 @@ sensor = typer.Typer(help="Inspect sensor calibrations.", no_args_is_help=True)
 sim_app = typer.Typer(help="The simulated cell (MuJoCo).", no_args_is_help=True)
 data_app = typer.Typer(help="Write tactile datasets with exact ground truth.", no_args_is_help=True)
 train_app = typer.Typer(
-    help="Train the learned perception (needs the extra: pip install -e '.[train]').", no_args_is_help=True
+    help="Train the learned perception (needs the extra: pip install -e '.\\[train]').", no_args_is_help=True
 )
 robot_app = typer.Typer(
-    help="A real cell (drivers need the extra: pip install -e '.[hardware]').", no_args_is_help=True
+    help="A real cell (drivers need the extra: pip install -e '.\\[hardware]').", no_args_is_help=True
 )
 console = Console()
 
