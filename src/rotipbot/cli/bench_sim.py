@@ -9,6 +9,7 @@ import numpy as np
 import typer
 
 from rotipbot.cli.common import (
+    EdgesOpt,
     OutDir,
     _progress,
     _run,
@@ -23,12 +24,15 @@ def bench_perception_cost(
     out: OutDir = Path("results/perception-cost"),
     frames: Annotated[int, typer.Option(min=3, help="Pairs of frames to time.")] = 60,
     material: str = "printer",
+    edges: EdgesOpt = None,
 ) -> None:
     """Milliseconds per pair of frames of each learned-perception stage while feeding, in the
     simulator's loop and on a 30 Hz stream of the same frames (what a real sensor gives)."""
     from rotipbot.experiments.perception_cost import perception_cost, write_perception_cost
 
-    cost = _run(perception_cost, frames=frames, material=material)
+    cost = _run(
+        perception_cost, frames=frames, material=material, edges=None if edges is None else str(edges)
+    )
     table = _table("Learned perception per pair of frames (ms)", "stage", "in the loop", "30 Hz stream")
     for stage, ms in cost["median_ms"].items():
         table.add_row(

@@ -12,6 +12,7 @@ import typer
 from rotipbot.cli.common import (
     DEFAULT_WORKERS,
     Backend,
+    EdgesOpt,
     OutDir,
     PerceptionOpt,
     Quick,
@@ -114,15 +115,6 @@ RepsOpt = Annotated[
         min=1,
         help="Episodes per cell of the table (seeds SEED, SEED+1, ...) instead of the bench's own number; "
         "the episodes stored by a smaller run are reused.",
-    ),
-]
-EdgesOpt = Annotated[
-    Path | None,
-    typer.Option(
-        help="A sheet-end finder (.onnx: a segmenter with an edge channel or a YOLO11 detector) for the learned "
-        "episodes instead of the shipped detector.",
-        exists=True,
-        dir_okay=False,
     ),
 ]
 MaterialsOpt = Annotated[

@@ -12,6 +12,7 @@ from rotipbot.cli.common import (
     BASELINE_EDGES,
     BASELINE_RGB,
     CalibrationOpt,
+    EdgesOpt,
     OutDir,
     _fail,
     _progress,
@@ -442,13 +443,7 @@ def bench_count_replay(
             "oracle-steered recordings keep them down to 0.05): the detector's threshold chosen on them."
         ),
     ] = str(DETECTOR_CONF),
-    edges: Annotated[
-        Path | None,
-        typer.Option(
-            help="The learned perception's sheet-end finder (.onnx: a YOLO11 detector or a segmenter with an "
-            "edge channel); default: the shipped one."
-        ),
-    ] = None,
+    edges: EdgesOpt = None,
 ) -> None:
     """The tactile counter on recorded feedings, at every target up to TARGET: one
     perception steers each episode, the other runs in its shadow on the same frames;

@@ -29,6 +29,15 @@ robot_app = typer.Typer(
 )
 console = Console()
 
+EdgesOpt = Annotated[
+    Path | None,
+    typer.Option(
+        help="A sheet-end finder (.onnx: a segmenter with an edge channel or a YOLO11 detector) for the learned "
+        "perception instead of the shipped detector.",
+        exists=True,
+        dir_okay=False,
+    ),
+]
 CalibrationOpt = Annotated[
     str, typer.Option("--calibration", "-c", help="Calibration file, sensor folder, or shipped sensor name.")
 ]

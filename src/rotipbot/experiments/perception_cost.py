@@ -121,6 +121,7 @@ def perception_cost(
         "stream_perception_ms": stream_whole[SIDE_BY_SIDE],
         "budget_ms": FRAME_BUDGET_MS,
         "frames": frames,
+        "edges": edges,
         "host": machine,
     }
 
