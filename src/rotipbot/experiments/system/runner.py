@@ -6,7 +6,6 @@ early leaves every cell of its table with about the same number of episodes."""
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import os
@@ -79,9 +78,9 @@ PERCEPTION_VERSION = (
 UNTACTILE_PRESS_VERSION = 2
 
 
-@functools.lru_cache(maxsize=1)
 def file_digest(path: Path) -> str:
-    """A model file's identity in stored results: the first 16 hex digits of its SHA-1."""
+    """A model file's identity in stored results: the first 16 hex digits of its SHA-1, read
+    each time (not cached: a model retrained in place is another model)."""
     return hashlib.sha1(path.read_bytes()).hexdigest()[:16]
 
 
