@@ -226,6 +226,7 @@ def test_count_replay_scores_stored_feedings_without_simulating_them(tmp_path, s
     result = json.loads((tmp_path / "count-replay.json").read_text())
     assert result["steer"] == steer and [x["conf"] for x in result["replays"]] == [0.25, 0.4]
     assert result["edges"] is None  # the shipped finder
+    assert result["environment"]["versions"]["onnxruntime"]  # the versions it replayed with
     for x in result["replays"]:  # the record keeps no scores: every threshold replays the same edges
         assert x["materials"]["printer"]["learned"] == {"exact": 2, "targets": 2, "share": 1.0}
     assert (tmp_path / "count-replay.png").is_file()

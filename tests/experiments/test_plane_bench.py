@@ -21,6 +21,10 @@ def test_sweep_meets_paper_and_writes_results(model, tmp_path):
     doc = json.loads(js.read_text())
     for key in ("angles_deg", "errors_deg", "mean_error_deg", "max_error_deg", "frames_per_second"):
         assert key in doc
+    from importlib import metadata
+
+    assert doc["environment"]["versions"]["numpy"] == metadata.version("numpy")  # what it ran with
+    assert doc["environment"]["time"].endswith("Z")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

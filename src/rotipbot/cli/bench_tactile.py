@@ -165,7 +165,7 @@ def bench_segmentation(
     models = model or [m for m in [shipped_model(), BASELINE_RGB] if m is not None and m.is_file()]
     segs = [_run(OnnxSegmenter, m) for m in models]
     if real:
-        from rotipbot._atomic import write_json
+        from rotipbot.experiments.provenance import write_result
         from rotipbot.experiments.real_frames import (
             fetch_taxim,
             plot_real,
@@ -183,7 +183,7 @@ def bench_segmentation(
             run_real_bench, packs, named, init, adapt, adapt_epochs, seed, progress=_progress("sensors")
         )
         json_path, png_path = (
-            write_json(out / "segmentation_real.json", result),
+            write_result(out / "segmentation_real.json", result),
             plot_real(result, out / "segmentation_real.png"),
         )
         table = _table(
@@ -263,8 +263,8 @@ def bench_edges(
     seed: int = 1000,
 ) -> None:
     """Sheet edge/corner detection per material: recall, AP50, AP50-95 (paper Table V)."""
-    from rotipbot._atomic import write_json
     from rotipbot.experiments.edges import plot_edges, run_edges_bench
+    from rotipbot.experiments.provenance import write_result
     from rotipbot.tactile import load_optics
 
     m, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
@@ -276,7 +276,7 @@ def bench_edges(
         seed=seed,
         progress=_progress("rendering + detecting"),
     )
-    json_path, png_path = write_json(out / "edges.json", result), plot_edges(result, out / "edges.png")
+    json_path, png_path = write_result(out / "edges.json", result), plot_edges(result, out / "edges.png")
     table = _table(
         "Edge detection on held-out feeding frames (paper in brackets)",
         "material",
@@ -320,8 +320,8 @@ def bench_sheet_ends(
     limit: int | None = None,
 ) -> None:
     """Sheet ends per held-out frame of simulated feeding: recall, precision and ms per frame of each finder."""
-    from rotipbot._atomic import write_json
     from rotipbot.experiments.edges import plot_sheet_ends, run_sheet_end_bench
+    from rotipbot.experiments.provenance import write_result
 
     paths: list[Path | None] = (
         list(edges) if edges else [None, *([BASELINE_EDGES] if BASELINE_EDGES.is_file() else [])]
@@ -332,7 +332,7 @@ def bench_sheet_ends(
         finders[f"{path or 'shipped'}: {label}"] = find  # two models of one kind stay apart
     result = _run(run_sheet_end_bench, data_dir, finders, limit, progress=_progress("finders"))
     json_path, png_path = (
-        write_json(out / "sheet_ends.json", result),
+        write_result(out / "sheet_ends.json", result),
         plot_sheet_ends(result, out / "sheet_ends.png"),
     )
     table = _table(
@@ -382,8 +382,8 @@ def bench_counting(
     seed: int = 2000,
 ) -> None:
     """Tactile counting accuracy per material at the paper's speed (90 deg/s), 2x and 3x (Sec. V-C-2)."""
-    from rotipbot._atomic import write_json
     from rotipbot.experiments.edges import plot_counting, run_counting_bench
+    from rotipbot.experiments.provenance import write_result
     from rotipbot.tactile import load_optics
 
     m, optics = _run(load_calibration, calibration), _run(load_optics, calibration)
@@ -396,7 +396,7 @@ def bench_counting(
         progress=_progress("feeding + counting"),
     )
     json_path, png_path = (
-        write_json(out / "counting.json", result),
+        write_result(out / "counting.json", result),
         plot_counting(result, out / "counting.png"),
     )
     speeds = [str(int(s)) for s in result["speeds_deg_s"]]
@@ -448,8 +448,8 @@ def bench_count_replay(
     """The tactile counter on recorded feedings, at every target up to TARGET: one
     perception steers each episode, the other runs in its shadow on the same frames;
     feedings already in OUT/feedings are replayed without simulating them again."""
-    from rotipbot._atomic import write_json
     from rotipbot.experiments.counter_replay import plot_counter_replay, record_code, run_counter_replay
+    from rotipbot.experiments.provenance import write_result
     from rotipbot.sim.feed_records import FeedRecordConfig, record_feedings
 
     try:
@@ -486,7 +486,7 @@ def bench_count_replay(
         "replays": [_run(run_counter_replay, records, conf=c) for c in confs],
     }
     json_path, png_path = (
-        write_json(out / "count-replay.json", result),
+        write_result(out / "count-replay.json", result),
         plot_counter_replay(result, out / "count-replay.png"),
     )
     table = _table(

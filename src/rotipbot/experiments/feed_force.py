@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
+from rotipbot.experiments.provenance import write_result
 from rotipbot.sim.cell import CellConfig, TipSpec
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 
@@ -103,4 +103,4 @@ def plot_feed_force(result: dict[str, Any], path: Path) -> Path:
 
 
 def write_feed_force(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
-    return write_json(out / "feed_force.json", result), plot_feed_force(result, out / "feed_force.png")
+    return write_result(out / "feed_force.json", result), plot_feed_force(result, out / "feed_force.png")

@@ -14,9 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
-from rotipbot.experiments.provenance import environment, host
+from rotipbot.experiments.provenance import host, write_result
 from rotipbot.hardware.interfaces import TactileFrame
 from rotipbot.perception.counting import EdgeCounter, along_feed, feed_counter
 from rotipbot.perception.pipeline import LearnedPerception, perceive_tips
@@ -159,5 +158,5 @@ def plot_perception_cost(cost: dict[str, Any], path: Path) -> Path:
 
 
 def write_perception_cost(cost: dict[str, Any], out: Path) -> tuple[Path, Path]:
-    json_path = write_json(out / "perception-cost.json", {**cost, "environment": environment()})
+    json_path = write_result(out / "perception-cost.json", cost)
     return json_path, plot_perception_cost(cost, out / "perception-cost.png")

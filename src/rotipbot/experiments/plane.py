@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.experiments.paper import PAPER_MEAN_ERROR_DEG
+from rotipbot.experiments.provenance import write_result
 from rotipbot.geometry import angle_between, rotation_about, se3
 from rotipbot.perception import estimate_contact_plane
 from rotipbot.perception.segmentation import ClassicalSegmenter
@@ -183,7 +183,7 @@ def plot_plane_sweep(result: dict[str, Any], path: Path) -> Path:
 
 
 def write_plane_results(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
-    return write_json(out / "plane.json", result), plot_plane_sweep(result, out / "plane.png")
+    return write_result(out / "plane.json", result), plot_plane_sweep(result, out / "plane.png")
 
 
 def run_by_modality(

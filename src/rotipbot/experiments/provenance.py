@@ -109,6 +109,14 @@ def environment() -> dict[str, Any]:
     return {**_static(), "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 
 
+def write_result(path: Path, result: dict[str, Any]) -> Path:
+    """A bench's result, written atomically with the environment it ran in (versions, commit,
+    machine, time), so that a stored number can be told from one of other code."""
+    from rotipbot._atomic import write_json
+
+    return write_json(path, {**result, "environment": environment()})
+
+
 def episodes_run(results: list[dict[str, Any]]) -> dict[str, Any]:
     """Which commits and when the stored episodes of a summary ran: a summary made later from
     stored episodes (``--stored``) says what it summarised, not only when."""

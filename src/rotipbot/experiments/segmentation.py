@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.experiments.paper import PAPER_TABLE_VII
+from rotipbot.experiments.provenance import write_result
 from rotipbot.perception.learned import OnnxSegmenter, miou, read_split
 from rotipbot.perception.segmentation import ClassicalSegmenter
 
@@ -72,4 +72,6 @@ def plot_segmentation(result: dict[str, Any], path: Path) -> Path:
 
 
 def write_segmentation(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
-    return write_json(out / "segmentation.json", result), plot_segmentation(result, out / "segmentation.png")
+    return write_result(out / "segmentation.json", result), plot_segmentation(
+        result, out / "segmentation.png"
+    )

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
+from rotipbot.experiments.provenance import write_result
 from rotipbot.sim.sheet3d import SheetSqueeze, SheetSqueezeConfig, planar_motion
 
 CASES: dict[str, dict[str, float]] = {
@@ -116,4 +116,4 @@ def plot_sheet_slip(result: dict[str, Any], path: Path) -> Path:
 
 
 def write_sheet_slip(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
-    return write_json(out / "sheet-slip.json", result), plot_sheet_slip(result, out / "sheet-slip.png")
+    return write_result(out / "sheet-slip.json", result), plot_sheet_slip(result, out / "sheet-slip.png")

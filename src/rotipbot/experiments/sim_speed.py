@@ -17,9 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from rotipbot._atomic import write_json
 from rotipbot.experiments.figures import pyplot, save_figure
-from rotipbot.experiments.provenance import host
+from rotipbot.experiments.provenance import host, write_result
 from rotipbot.sim.cell import CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
 
@@ -200,4 +199,4 @@ def plot_sim_speed(result: dict[str, Any], path: Path) -> Path:
 
 
 def write_sim_speed(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
-    return write_json(out / "sim-speed.json", result), plot_sim_speed(result, out / "sim-speed.png")
+    return write_result(out / "sim-speed.json", result), plot_sim_speed(result, out / "sim-speed.png")

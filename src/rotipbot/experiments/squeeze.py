@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rotipbot._atomic import write_json
 from rotipbot.exceptions import InvalidInputError
 from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.experiments.paper import PAPER_MAX_FORCE_N
+from rotipbot.experiments.provenance import write_result
 from rotipbot.materials import get_material
 from rotipbot.sim.cell import HALF_SPACING, CellConfig
 from rotipbot.sim.scenarios import PressRoll, SimRig, press, roll
@@ -248,4 +248,4 @@ def plot_squeeze(result: dict[str, Any], path: Path) -> Path:
 
 
 def write_squeeze(result: dict[str, Any], out: Path) -> tuple[Path, Path]:
-    return write_json(out / "squeeze.json", result), plot_squeeze(result, out / "squeeze.png")
+    return write_result(out / "squeeze.json", result), plot_squeeze(result, out / "squeeze.png")
