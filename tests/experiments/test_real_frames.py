@@ -65,6 +65,22 @@ def test_packs_unpack_and_score_against_their_circles(tmp_path):
     )
 
 
+def test_label_consistency_is_the_iou_of_concentric_circles(tmp_path):
+    """Each test label against a circle at its own centre with the adaptation frames' median
+    radius: concentric circles, so the IoU is (smaller radius / larger)^2."""
+    fake_wheel(tmp_path, n=8)
+    (pack_path,) = fetch_taxim(tmp_path, download=False)
+    res = run_real_bench([pack_path], {}, init=None, adapt=4)
+    sensor = res["sensors"]["fake_sensor"]
+    radii = np.load(pack_path)["touch_radius"].astype(float)
+    test = np.setdiff1d(np.arange(8), sensor["adaptation_frames"])
+    r = np.median(radii[sensor["adaptation_frames"]])
+    expected = np.mean([(min(r, ri) / max(r, ri)) ** 2 for ri in radii[test]])
+    got = sensor["label_consistency"]
+    assert got["radius_px"] == r and got["frames"] == len(test)
+    assert got["mean_iou"] == pytest.approx(expected, abs=0.03) and got["mean_iou"] < 1.0
+
+
 def test_adaptation_and_test_frames_never_overlap():
     train, test = split(24, 10, seed=0)
     assert len(train) == 10 and len(test) == 14 and not set(train) & set(test)

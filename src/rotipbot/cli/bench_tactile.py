@@ -205,6 +205,12 @@ def bench_segmentation(
                 ],
             )
         console.print(table)
+        for name, v in result["sensors"].items():
+            c = v["label_consistency"]
+            console.print(
+                f"{name}: the labels' own consistency (each test frame's labelled centre, the adaptation "
+                f"frames' median radius {c['radius_px']:.0f} px): {c['mean_iou']:.3f} (min {c['min_iou']:.2f})"
+            )
         for v in result["sensors"].values():
             for row, c in v["rows"].items():
                 if "skipped" in c:

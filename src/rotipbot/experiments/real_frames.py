@@ -8,7 +8,9 @@ vendored: the bench downloads the wheel with pip into a cache folder when asked 
 Rows: every segmenter given (the shipped reference-conditioned model, an RGB-only model,
 the classical background difference) and the shipped model after fine-tuning on at most
 ``adapt`` frames of that sensor (labels: their circles), all scored on the same remaining
-frames: mean IoU of the contact class per frame.
+frames: mean IoU of the contact class per frame. Beside them, how far the labels agree
+with themselves (``label_consistency``): hand-drawn circles of presses that look alike
+differ in radius, which caps the IoU any segmenter can reach.
 """
 
 from __future__ import annotations
@@ -54,6 +56,15 @@ class RealPack:
     reference: NDArray[np.uint8]  # HxWx3 RGB, no contact
     images: NDArray[np.uint8]  # N x H x W x 3 RGB
     masks: NDArray[np.bool_]  # N x H x W, the labelled circles
+    centres: NDArray[np.float64]  # N x 2, (x, y) pixels
+    radii: NDArray[np.float64]  # N, pixels
+
+
+def disc(shape: tuple[int, int], centre: NDArray[np.float64], radius: float) -> NDArray[np.bool_]:
+    """The pixels of a labelled contact circle."""
+    yy, xx = np.mgrid[0 : shape[0], 0 : shape[1]]
+    out: NDArray[np.bool_] = (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= radius**2
+    return out
 
 
 def fetch_taxim(cache: Path, download: bool = True) -> list[Path]:
@@ -113,10 +124,10 @@ def load_pack(path: Path) -> RealPack:
         raise RealFramesNotFoundError(
             f"{path}: unexpected layout (f0 {ref.shape}, imgs {imgs.shape}, {len(centres)} centres, {len(radii)} radii)"
         )
-    h, w = ref.shape[:2]
-    yy, xx = np.mgrid[0:h, 0:w]
-    masks = np.stack([(xx - cx) ** 2 + (yy - cy) ** 2 <= r**2 for (cx, cy), r in zip(centres, radii)])
-    return RealPack(path.parent.name, np.ascontiguousarray(ref), np.ascontiguousarray(imgs), masks)
+    masks = np.stack([disc(ref.shape[:2], c, r) for c, r in zip(centres, radii)])
+    return RealPack(
+        path.parent.name, np.ascontiguousarray(ref), np.ascontiguousarray(imgs), masks, centres, radii
+    )
 
 
 def contact_iou(pred: NDArray[np.bool_], truth: NDArray[np.bool_]) -> float:
@@ -141,6 +152,22 @@ def score(pack: RealPack, segment: Segment, frames: NDArray[np.int64]) -> dict[s
         "min_iou": float(np.min(ious)),
         "frames": len(frames),
         "frames_per_second": fps,
+    }
+
+
+def label_consistency(
+    pack: RealPack, adaptation: NDArray[np.int64], frames: NDArray[np.int64]
+) -> dict[str, Any]:
+    """IoU of each test frame's label with a circle at its labelled centre and the median
+    labelled radius of the adaptation frames: what a segmenter that finds every press
+    exactly, and learned the labeller's radius from those frames, would score."""
+    r = float(np.median(pack.radii[adaptation if len(adaptation) else frames]))
+    ious = [contact_iou(disc(pack.masks.shape[1:], pack.centres[i], r), pack.masks[i]) for i in frames]
+    return {
+        "mean_iou": float(np.mean(ious)),
+        "min_iou": float(np.min(ious)),
+        "frames": len(frames),
+        "radius_px": r,
     }
 
 
@@ -198,6 +225,7 @@ def run_real_bench(
             "adaptation_frames": train_idx.tolist(),
             "test_frames": len(test_idx),
             "rows": rows,
+            "label_consistency": label_consistency(pack, train_idx, test_idx),
         }
     return {
         "source": f"{TAXIM} calibration packs (real GelSight frames, labelled contact circles)",
@@ -215,6 +243,8 @@ def plot_real(result: dict[str, Any], path: Path) -> Path:
     for k, row in enumerate(rows):
         vals = [result["sensors"][n]["rows"].get(row, {}).get("mean_iou", np.nan) for n in names]
         ax.bar(np.arange(len(names)) + (k - (len(rows) - 1) / 2) * width, vals, width, label=row)
+    cap = [result["sensors"][n].get("label_consistency", {}).get("mean_iou", np.nan) for n in names]
+    ax.scatter(np.arange(len(names)), cap, marker="_", s=2000, color="k", label="the labels' own consistency")
     ax.axhline(0.70, color="k", ls=":", lw=1)
     ax.axhline(0.85, color="k", ls="--", lw=1)
     ax.set_xticks(np.arange(len(names)), names)
