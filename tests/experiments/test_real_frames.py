@@ -78,6 +78,7 @@ def test_label_consistency_is_the_iou_of_concentric_circles(tmp_path):
     expected = np.mean([(min(r, ri) / max(r, ri)) ** 2 for ri in radii[test]])
     got = sensor["label_consistency"]
     assert got["radius_px"] == r and got["frames"] == len(test)
+    assert got["labelled_radii_px"] == [radii.min(), radii.max()]
     assert got["mean_iou"] == pytest.approx(expected, abs=0.03) and got["mean_iou"] < 1.0
 
 

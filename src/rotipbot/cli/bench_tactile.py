@@ -209,7 +209,9 @@ def bench_segmentation(
             c = v["label_consistency"]
             console.print(
                 f"{name}: the labels' own consistency (each test frame's labelled centre, the adaptation "
-                f"frames' median radius {c['radius_px']:.0f} px): {c['mean_iou']:.3f} (min {c['min_iou']:.2f})"
+                f"frames' median radius {c['radius_px']:.0f} px; labelled radii "
+                f"{c['labelled_radii_px'][0]:.0f}-{c['labelled_radii_px'][1]:.0f} px): "
+                f"{c['mean_iou']:.3f} (min {c['min_iou']:.2f})"
             )
         for v in result["sensors"].values():
             for row, c in v["rows"].items():

@@ -168,6 +168,7 @@ def label_consistency(
         "min_iou": float(np.min(ious)),
         "frames": len(frames),
         "radius_px": r,
+        "labelled_radii_px": [float(pack.radii.min()), float(pack.radii.max())],
     }
 
 
