@@ -239,7 +239,7 @@ def plot_real(result: dict[str, Any], path: Path) -> Path:
     plt = pyplot()
     names = list(result["sensors"])
     rows = list(dict.fromkeys(r for s in result["sensors"].values() for r in s["rows"]))
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    fig, ax = plt.subplots(figsize=(10, 3.6))
     width = 0.8 / max(len(rows), 1)
     for k, row in enumerate(rows):
         vals = [result["sensors"][n]["rows"].get(row, {}).get("mean_iou", np.nan) for n in names]
@@ -250,5 +250,5 @@ def plot_real(result: dict[str, Any], path: Path) -> Path:
     ax.axhline(0.85, color="k", ls="--", lw=1)
     ax.set_xticks(np.arange(len(names)), names)
     ax.set(ylabel="mean contact IoU", ylim=(0, 1), title="Segmentation on real GelSight frames (taxim packs)")
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return save_figure(fig, path, dpi=110)
