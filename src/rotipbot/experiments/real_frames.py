@@ -245,7 +245,8 @@ def plot_real(result: dict[str, Any], path: Path) -> Path:
         vals = [result["sensors"][n]["rows"].get(row, {}).get("mean_iou", np.nan) for n in names]
         ax.bar(np.arange(len(names)) + (k - (len(rows) - 1) / 2) * width, vals, width, label=row)
     cap = [result["sensors"][n].get("label_consistency", {}).get("mean_iou", np.nan) for n in names]
-    ax.scatter(np.arange(len(names)), cap, marker="_", s=2000, color="k", label="the labels' own consistency")
+    at = np.arange(len(names))
+    ax.hlines(cap, at - 0.4, at + 0.4, colors="k", lw=2, label="the labels' own consistency")
     ax.axhline(0.70, color="k", ls=":", lw=1)
     ax.axhline(0.85, color="k", ls="--", lw=1)
     ax.set_xticks(np.arange(len(names)), names)
