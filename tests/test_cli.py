@@ -324,3 +324,32 @@ def test_help_names_the_extras_to_install():
     r = runner.invoke(app, ["--help"], terminal_width=200)
     assert r.exit_code == 0
     assert "'.[train]'" in r.output and "'.[hardware]'" in r.output
+
+
+def test_two_segmenters_of_one_name_keep_a_row_each(tmp_path, model):
+    """A retrained copy has the shipped card's name; the bench names each by its file instead
+    of letting one row replace the other."""
+    import shutil
+
+    from rotipbot.perception.learned import shipped_model
+    from rotipbot.tactile import load_optics
+    from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_set
+
+    write_segmentation_set(
+        model,
+        load_optics(),
+        tmp_path / "data",
+        SegmentationSetConfig(base_images=3, augmentations=1, scenes=(("flat", 1.0),), seed=1),
+    )
+    copies = [tmp_path / name / "segmentation.onnx" for name in ("a", "b")]
+    for copy in copies:
+        copy.parent.mkdir()
+        for suffix in (".onnx", ".json", ".npz"):
+            shutil.copy(shipped_model().with_suffix(suffix), copy.with_suffix(suffix))
+    args = ["bench", "segmentation", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "out")]
+    r = runner.invoke(app, [*args, "--model", str(copies[0]), "--model", str(copies[1])])
+    assert r.exit_code == 0, r.output
+    rows = json.loads((tmp_path / "out" / "segmentation.json").read_text())["rows"]
+    names = [row["segmenter"] for row in rows]
+    assert len(set(names)) == 3 and all(str(c) in n for c, n in zip(copies, names[1:]))
+    assert rows[1]["miou"] == rows[2]["miou"]  # the same weights score the same

@@ -164,6 +164,7 @@ def bench_segmentation(
 
     models = model or [m for m in [shipped_model(), BASELINE_RGB] if m is not None and m.is_file()]
     segs = [_run(OnnxSegmenter, m) for m in models]
+    labels = _model_labels([s.name for s in segs], models, shipped_model())
     if real:
         from rotipbot.experiments.provenance import write_result
         from rotipbot.experiments.real_frames import (
@@ -175,7 +176,7 @@ def bench_segmentation(
 
         packs = _run(fetch_taxim, cache, download)
         named = {
-            **{s.name + (" (shipped)" if m == shipped_model() else ""): s for s, m in zip(segs, models)},
+            **dict(zip(labels, segs)),
             "classical (background difference)": ClassicalSegmenter(),
         }
         init = shipped_model() if adapt > 0 else None
@@ -224,7 +225,7 @@ def bench_segmentation(
         write_segmentation,
     )
 
-    result = _run(run_segmentation_bench, data_dir, segs, limit)
+    result = _run(run_segmentation_bench, data_dir, list(zip(labels, segs)), limit)
     json_path, png_path = write_segmentation(result, out)
     table = _table(
         f"Contact segmentation, {result['val_images']} held-out images", "segmenter", "mIoU (%)", "frames/s"
@@ -233,6 +234,15 @@ def bench_segmentation(
         table.add_row(r["segmenter"], f"{100 * r['miou']:.2f}", f"{r['frames_per_second']:.0f}")
     console.print(table)
     console.print(f"paper: {result['paper']}; wrote {json_path} and {png_path}")
+
+
+def _model_labels(names: list[str], paths: list[Path], shipped: Path | None) -> list[str]:
+    """A row label per model: its card's name, "(shipped)" for the package's, and its file
+    where two models share a name (a retrained copy), so that no row replaces another."""
+    labels = [
+        n + (" (shipped)" if shipped is not None and p == shipped else "") for n, p in zip(names, paths)
+    ]
+    return [f"{lab} ({p})" if labels.count(lab) > 1 else lab for lab, p in zip(labels, paths)]
 
 
 def _edge_finder(edges: Path | None = None, segmenter: Path | None = None):

@@ -36,15 +36,12 @@ def evaluate(
 
 
 def run_segmentation_bench(
-    data: Path, models: list[OnnxSegmenter], limit: int | None = None
+    data: Path, models: list[tuple[str, OnnxSegmenter]], limit: int | None = None
 ) -> dict[str, Any]:
-    """Every segmenter, and the classical baseline, on the held-out split (each image with
-    its sensor's no-contact frame, augmented alike)."""
+    """Every (label, segmenter), and the classical baseline, on the held-out split (each
+    image with its sensor's no-contact frame, augmented alike)."""
     items = _val(data, limit)
-    segmenters: list[tuple[str, Any]] = [
-        ("classical (background difference)", ClassicalSegmenter()),
-        *[(m.name, m) for m in models],
-    ]
+    segmenters: list[tuple[str, Any]] = [("classical (background difference)", ClassicalSegmenter()), *models]
     rows = [evaluate(name, seg, items) for name, seg in segmenters]
     return {"rows": rows, "val_images": len(items), "data": str(data), "paper": PAPER_TABLE_VII}
 
