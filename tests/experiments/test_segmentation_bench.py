@@ -14,6 +14,7 @@ def test_bench_rows_and_files(model, tmp_path):
     res = run_segmentation_bench(tmp_path / "data", models=[])
     (row,) = res["rows"]
     assert set(row) >= {"segmenter", "miou", "frames_per_second"} and res["val_images"] == 4
+    assert res["host"]["reference_ms"] > 0  # how fast the machine was when it timed the rows
     assert (
         row["miou"] > 0.85
     )  # each image with its own sensor's reference, augmented alike: the baseline works

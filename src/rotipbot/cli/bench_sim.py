@@ -16,6 +16,7 @@ from rotipbot.cli.common import (
     _table,
     bench,
     console,
+    on_host,
 )
 
 
@@ -49,14 +50,10 @@ def bench_perception_cost(
         f"{cost['stream_perception_ms']:.1f}",
     )
     console.print(table)
-    console.print(_on_host(cost["host"]))
+    console.print(on_host(cost["host"]))
     console.print(
         f"budget at 30 Hz: {cost['budget_ms']:.1f} ms; wrote {', '.join(map(str, write_perception_cost(cost, out)))}"
     )
-
-
-def _on_host(h: dict) -> str:
-    return f"on {h['cpu']}, {h['cores']} cores; its reference workload took {h['reference_ms']:.0f} ms"
 
 
 @bench.command("sim-speed")
@@ -89,7 +86,7 @@ def bench_sim_speed(
         f"{fid['feed_mm_full']:.2f} +- {fid['feed_mm_std_full']:.2f} mm, mean forces within "
         f"{100 * max(fid['force_rel_diff'].values()):.0f} % -> {'PASS' if fid['within_20_percent'] else 'FAIL'} (20 % criterion)"
     )
-    console.print(_on_host(result["host"]))
+    console.print(on_host(result["host"]))
     console.print(f"wrote {json_path} and {png_path}")
 
 

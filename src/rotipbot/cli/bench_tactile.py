@@ -20,6 +20,7 @@ from rotipbot.cli.common import (
     _table,
     bench,
     console,
+    on_host,
 )
 from rotipbot.exceptions import RotipbotError
 from rotipbot.perception.edges import DETECTOR_CONF, check_score
@@ -233,6 +234,7 @@ def bench_segmentation(
     for r in result["rows"]:
         table.add_row(r["segmenter"], f"{100 * r['miou']:.2f}", f"{r['frames_per_second']:.0f}")
     console.print(table)
+    console.print(on_host(result["host"]))
     console.print(f"paper: {result['paper']}; wrote {json_path} and {png_path}")
 
 

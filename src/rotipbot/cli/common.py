@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -143,3 +143,8 @@ def _check_perception(name: str | None) -> str:
     if name not in PERCEPTIONS:
         raise typer.BadParameter(f"--perception must be one of {', '.join(PERCEPTIONS)}, got {name!r}")
     return name
+
+
+def on_host(h: dict[str, Any]) -> str:
+    """The machine a timing bench ran on and how fast it was then (``provenance.host``)."""
+    return f"on {h['cpu']}, {h['cores']} cores; its reference workload took {h['reference_ms']:.0f} ms"

@@ -11,7 +11,7 @@ import numpy as np
 
 from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.experiments.paper import PAPER_TABLE_VII
-from rotipbot.experiments.provenance import write_result
+from rotipbot.experiments.provenance import host, write_result
 from rotipbot.perception.learned import OnnxSegmenter, miou, read_split
 from rotipbot.perception.segmentation import ClassicalSegmenter
 
@@ -40,10 +40,17 @@ def run_segmentation_bench(
 ) -> dict[str, Any]:
     """Every (label, segmenter), and the classical baseline, on the held-out split (each
     image with its sensor's no-contact frame, augmented alike)."""
+    machine = host()  # before the timing, on the idle cores
     items = _val(data, limit)
     segmenters: list[tuple[str, Any]] = [("classical (background difference)", ClassicalSegmenter()), *models]
     rows = [evaluate(name, seg, items) for name, seg in segmenters]
-    return {"rows": rows, "val_images": len(items), "data": str(data), "paper": PAPER_TABLE_VII}
+    return {
+        "rows": rows,
+        "val_images": len(items),
+        "data": str(data),
+        "paper": PAPER_TABLE_VII,
+        "host": machine,
+    }
 
 
 def plot_segmentation(result: dict[str, Any], path: Path) -> Path:
