@@ -351,5 +351,5 @@ def test_two_segmenters_of_one_name_keep_a_row_each(tmp_path, model):
     assert r.exit_code == 0, r.output
     rows = json.loads((tmp_path / "out" / "segmentation.json").read_text())["rows"]
     names = [row["segmenter"] for row in rows]
-    assert len(set(names)) == 3 and all(str(c) in n for c, n in zip(copies, names[1:]))
-    assert rows[1]["miou"] == rows[2]["miou"]  # the same weights score the same
+    assert len(set(names)) == 4 and all(str(c) in n for c, n in zip(copies, names[2:]))
+    assert rows[2]["miou"] == rows[3]["miou"]  # the same weights score the same

@@ -12,8 +12,9 @@ def test_bench_rows_and_files(model, tmp_path):
         SegmentationSetConfig(base_images=6, augmentations=2, scenes=scenes, randomisation=None, seed=1),
     )
     res = run_segmentation_bench(tmp_path / "data", models=[])
-    (row,) = res["rows"]
+    row, otsu = res["rows"]
     assert set(row) >= {"segmenter", "miou", "frames_per_second"} and res["val_images"] == 4
+    assert otsu["segmenter"].startswith("Otsu") and 0.0 < otsu["miou"] <= 1.0
     assert res["host"]["reference_ms"] > 0  # how fast the machine was when it timed the rows
     assert (
         row["miou"] > 0.85

@@ -173,12 +173,13 @@ def bench_segmentation(
             plot_real,
             run_real_bench,
         )
-        from rotipbot.perception.segmentation import ClassicalSegmenter
+        from rotipbot.perception.segmentation import ClassicalSegmenter, OtsuBlobSegmenter
 
         packs = _run(fetch_taxim, cache, download)
         named = {
             **dict(zip(labels, segs)),
             "classical (background difference)": ClassicalSegmenter(),
+            "Otsu (blurred difference, Otsu threshold, largest blob)": OtsuBlobSegmenter(),
         }
         init = shipped_model() if adapt > 0 else None
         result = _run(

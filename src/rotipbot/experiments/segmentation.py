@@ -13,7 +13,7 @@ from rotipbot.experiments.figures import pyplot, save_figure
 from rotipbot.experiments.paper import PAPER_TABLE_VII
 from rotipbot.experiments.provenance import host, write_result
 from rotipbot.perception.learned import OnnxSegmenter, miou, read_split
-from rotipbot.perception.segmentation import ClassicalSegmenter
+from rotipbot.perception.segmentation import ClassicalSegmenter, OtsuBlobSegmenter
 
 
 def _val(data: Path, limit: int | None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -38,11 +38,15 @@ def evaluate(
 def run_segmentation_bench(
     data: Path, models: list[tuple[str, OnnxSegmenter]], limit: int | None = None
 ) -> dict[str, Any]:
-    """Every (label, segmenter), and the classical baseline, on the held-out split (each
+    """Every (label, segmenter), and the two classical baselines, on the held-out split (each
     image with its sensor's no-contact frame, augmented alike)."""
     machine = host()  # before the timing, on the idle cores
     items = _val(data, limit)
-    segmenters: list[tuple[str, Any]] = [("classical (background difference)", ClassicalSegmenter()), *models]
+    segmenters: list[tuple[str, Any]] = [
+        ("classical (background difference)", ClassicalSegmenter()),
+        ("Otsu (blurred difference, Otsu threshold, largest blob)", OtsuBlobSegmenter()),
+        *models,
+    ]
     rows = [evaluate(name, seg, items) for name, seg in segmenters]
     return {
         "rows": rows,

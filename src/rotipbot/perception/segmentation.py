@@ -2,7 +2,8 @@
 
 ``ClassicalSegmenter`` is the baseline of Appendix A's comparison: difference to the
 sensor's no-contact frame, threshold, morphology, and hole filling (a flat press changes
-the shading most at its rim, little at its centre).
+the shading most at its rim, little at its centre). ``OtsuBlobSegmenter`` is the naive
+difference a new user tries first on another sensor: no threshold to set, one blob.
 """
 
 from __future__ import annotations
@@ -58,3 +59,30 @@ class ClassicalSegmenter:
             if cv2.contourArea(c) >= self.min_area_px:
                 cv2.drawContours(filled, [c], -1, 1, thickness=-1)
         return filled.astype(bool)
+
+
+@dataclass(frozen=True)
+class OtsuBlobSegmenter:
+    """The summed absolute difference to the no-contact frame, blurred, split by Otsu's
+    threshold, and its largest blob: it adapts its threshold to each frame, so it needs no
+    tuning to a sensor, and assumes one contact."""
+
+    blur_sigma_px: float = 3.0
+
+    def __call__(self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None) -> NDArray[np.bool_]:
+        if reference is None:
+            raise InvalidInputError("the Otsu segmenter needs the sensor's no-contact frame (reference)")
+        ref = check_image(reference, np.shape(reference)[:2])
+        img = check_image(image, ref.shape[:2])
+        d = cv2.GaussianBlur(
+            np.abs(img.astype(np.float32) - ref.astype(np.float32)).sum(axis=2), (0, 0), self.blur_sigma_px
+        )
+        top = float(d.max())
+        if top <= 0.0:  # the frame is its reference: nothing touches
+            return np.zeros(d.shape, bool)
+        _, m = cv2.threshold((d * (255.0 / top)).astype(np.uint8), 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(m)
+        if n <= 1:
+            return np.zeros(d.shape, bool)
+        out: NDArray[np.bool_] = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        return out
