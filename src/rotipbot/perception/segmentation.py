@@ -34,6 +34,17 @@ def check_image(image: NDArray[Any], shape: tuple[int, int]) -> NDArray[np.uint8
     return img
 
 
+def frame_and_reference(
+    image: NDArray[Any], reference: NDArray[Any] | None, who: str
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """A frame and its sensor's no-contact frame of the same size, or an error naming what
+    ``who`` (a segmenter that compares the two) was not given."""
+    if reference is None:
+        raise InvalidInputError(f"{who} needs the sensor's no-contact frame (reference)")
+    ref = check_image(reference, np.shape(reference)[:2])
+    return check_image(image, ref.shape[:2]), ref
+
+
 @dataclass(frozen=True)
 class ClassicalSegmenter:
     """Called like every segmenter: ``(frame, the sensor's no-contact frame) -> mask``."""
@@ -42,10 +53,7 @@ class ClassicalSegmenter:
     min_area_px: int = 60
 
     def __call__(self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None) -> NDArray[np.bool_]:
-        if reference is None:
-            raise InvalidInputError("the classical segmenter needs the sensor's no-contact frame (reference)")
-        ref = check_image(reference, np.shape(reference)[:2])
-        img = check_image(image, ref.shape[:2])
+        img, ref = frame_and_reference(image, reference, "the classical segmenter")
         diff = np.abs(
             cv2.GaussianBlur(img.astype(np.int16), (5, 5), 0)
             - cv2.GaussianBlur(ref.astype(np.int16), (5, 5), 0)
@@ -70,10 +78,7 @@ class OtsuBlobSegmenter:
     blur_sigma_px: float = 3.0
 
     def __call__(self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None) -> NDArray[np.bool_]:
-        if reference is None:
-            raise InvalidInputError("the Otsu segmenter needs the sensor's no-contact frame (reference)")
-        ref = check_image(reference, np.shape(reference)[:2])
-        img = check_image(image, ref.shape[:2])
+        img, ref = frame_and_reference(image, reference, "the Otsu segmenter")
         d = cv2.GaussianBlur(
             np.abs(img.astype(np.float32) - ref.astype(np.float32)).sum(axis=2), (0, 0), self.blur_sigma_px
         )
