@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from rotipbot._atomic import write_json
+
 PACKAGES = (
     "rotipbot",
     "numpy",
@@ -112,8 +114,6 @@ def environment() -> dict[str, Any]:
 def write_result(path: Path, result: dict[str, Any]) -> Path:
     """A bench's result, written atomically with the environment it ran in (versions, commit,
     machine, time), so that a stored number can be told from one of other code."""
-    from rotipbot._atomic import write_json
-
     return write_json(path, {**result, "environment": environment()})
 
 

@@ -160,7 +160,8 @@ def label_consistency(
 ) -> dict[str, Any]:
     """IoU of each test frame's label with a circle at its labelled centre and the median
     labelled radius of the adaptation frames: what a segmenter that finds every press
-    exactly, and learned the labeller's radius from those frames, would score."""
+    exactly, and learned the labeller's radius from those frames, would score (without
+    adaptation frames, the test frames' own median radius)."""
     r = float(np.median(pack.radii[adaptation if len(adaptation) else frames]))
     ious = [contact_iou(disc(pack.masks.shape[1:], pack.centres[i], r), pack.masks[i]) for i in frames]
     return {

@@ -34,7 +34,7 @@ def check_image(image: NDArray[Any], shape: tuple[int, int]) -> NDArray[np.uint8
     return img
 
 
-def frame_and_reference(
+def _frame_and_reference(
     image: NDArray[Any], reference: NDArray[Any] | None, who: str
 ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
     """A frame and its sensor's no-contact frame of the same size, or an error naming what
@@ -53,7 +53,7 @@ class ClassicalSegmenter:
     min_area_px: int = 60
 
     def __call__(self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None) -> NDArray[np.bool_]:
-        img, ref = frame_and_reference(image, reference, "the classical segmenter")
+        img, ref = _frame_and_reference(image, reference, "the classical segmenter")
         diff = np.abs(
             cv2.GaussianBlur(img.astype(np.int16), (5, 5), 0)
             - cv2.GaussianBlur(ref.astype(np.int16), (5, 5), 0)
@@ -78,7 +78,7 @@ class OtsuBlobSegmenter:
     blur_sigma_px: float = 3.0
 
     def __call__(self, image: NDArray[np.uint8], reference: NDArray[np.uint8] | None) -> NDArray[np.bool_]:
-        img, ref = frame_and_reference(image, reference, "the Otsu segmenter")
+        img, ref = _frame_and_reference(image, reference, "the Otsu segmenter")
         d = cv2.GaussianBlur(
             np.abs(img.astype(np.float32) - ref.astype(np.float32)).sum(axis=2), (0, 0), self.blur_sigma_px
         )
