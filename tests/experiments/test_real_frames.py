@@ -54,7 +54,7 @@ def test_packs_unpack_and_score_against_their_circles(tmp_path):
             "classical": ClassicalSegmenter(min_area_px=10),
             "nothing": lambda im, ref: np.zeros(im.shape[:2], bool),
         },
-        init=None,
+        inits={},
         adapt=2,
     )
     rows = res["sensors"]["fake_sensor"]["rows"]
@@ -70,7 +70,7 @@ def test_label_consistency_is_the_iou_of_concentric_circles(tmp_path):
     radius: concentric circles, so the IoU is (smaller radius / larger)^2."""
     fake_wheel(tmp_path, n=8)
     (pack_path,) = fetch_taxim(tmp_path, download=False)
-    res = run_real_bench([pack_path], {}, init=None, adapt=4)
+    res = run_real_bench([pack_path], {}, inits={}, adapt=4)
     sensor = res["sensors"]["fake_sensor"]
     radii = np.load(pack_path)["touch_radius"].astype(float)
     test = np.setdiff1d(np.arange(8), sensor["adaptation_frames"])

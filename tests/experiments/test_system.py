@@ -356,6 +356,28 @@ def test_a_learned_episode_with_another_sheet_end_finder_is_another_job(tmp_path
         EpisodeConfig(perception="learned", edges=str(tmp_path / "missing.onnx"))
 
 
+def test_a_learned_episode_with_another_contact_segmenter_is_another_job(tmp_path):
+    """``EpisodeConfig.segmenter`` keys the job by the file's contents, leaves the shipped
+    episodes' keys alone, and is for learned contact (``learned``, ``learned-contact``) only."""
+    from rotipbot.experiments.system import runner
+    from rotipbot.sim.episode import EpisodeConfig
+
+    model = tmp_path / "seg.onnx"
+    model.write_bytes(b"one segmenter")
+    assert "segmenter" not in EpisodeConfig().to_dict()
+    shipped = runner._result_path(tmp_path, ("episode", EpisodeConfig(perception="learned")))
+    cfg = lambda p: EpisodeConfig(perception=p, segmenter=str(model))  # noqa: E731
+    first = runner._result_path(tmp_path, ("episode", cfg("learned")))
+    mixed = runner._result_path(tmp_path, ("episode", cfg("learned-contact")))
+    model.write_bytes(b"retrained")
+    second = runner._result_path(tmp_path, ("episode", cfg("learned")))
+    assert len({shipped, first, second, mixed}) == 4
+    with pytest.raises(InvalidInputError, match="segmenter .* is for learned perception"):
+        EpisodeConfig(perception="oracle", segmenter=str(model))
+    with pytest.raises(InvalidInputError, match="no contact-segmentation model"):
+        EpisodeConfig(perception="learned", segmenter=str(tmp_path / "missing.onnx"))
+
+
 def test_a_learned_episode_at_another_detector_threshold_is_another_job(tmp_path):
     """``EpisodeConfig.edge_conf`` keys the job when given and leaves the shipped episodes'
     keys as they were when not; it is a score, for learned perception only."""

@@ -11,6 +11,7 @@ from rotipbot.perception.learned import (
     ModelNotFoundError,
     OnnxSegmenter,
     miou,
+    mix_colours,
     shipped_model,
     shrink,
 )
@@ -196,3 +197,63 @@ def test_a_shrunk_reference_is_reused_only_for_the_same_array(rng):
     for k in range(20):  # many references later the first is still correct (recomputed or kept)
         shrink(np.full_like(ref, k), size, reference=True)
     assert np.array_equal(shrink(ref, size, reference=True), fresh)
+
+
+def test_colour_mixing_scrambles_colours_keeps_magnitude_and_flips_targets_alike():
+    rng = np.random.default_rng(3)
+    n, h, w = 64, 12, 20
+    y = np.zeros((n, h, w), np.float32)
+    y[:, 2:5, 3:9] = 1.0  # an off-centre patch: every flip moves it
+    direction = rng.standard_normal((n, 3)).astype(np.float32) * 0.5
+    x = direction[:, :, None, None] * y[:, None]
+    e = np.where(np.arange(n)[:, None, None] % 2 == 0, y, np.nan).astype(np.float32)
+    xo, yo, eo = mix_colours(x, y, e, np.random.default_rng(0))
+    norm_in = np.linalg.norm(direction, axis=1)
+    norm_out = np.linalg.norm(xo, axis=1)
+    # the change sits where the (flipped) target is, scaled by the gains' range only
+    np.testing.assert_array_equal(norm_out > 0, yo > 0)
+    ratio = norm_out.max(axis=(1, 2)) / norm_in
+    assert ratio.min() >= 0.6 - 1e-5 and ratio.max() <= 1.4 + 1e-5
+    flipped = np.array([not np.array_equal(a, b) for a, b in zip(yo, y)])
+    assert 0.5 < flipped.mean() < 0.95  # 3 of 4 samples flipped at least one way
+    np.testing.assert_array_equal(np.isnan(eo[:, 0, 0]), np.isnan(e[:, 0, 0]))
+    np.testing.assert_array_equal(eo[::2], yo[::2])  # edges flipped with their sample
+    # colours are scrambled: the mixed directions no longer point where the inputs did
+    cos = np.einsum("nc,nc->n", xo[:, :, :, :].sum(axis=(2, 3)), direction) / (
+        np.linalg.norm(xo.sum(axis=(2, 3)), axis=1) * norm_in
+    )
+    assert np.abs(cos).mean() < 0.8
+
+
+def test_colour_mixed_training_records_its_augmentation_and_refuses_rgb(tmp_path, model):
+    _needs_training_extra()
+    from rotipbot.perception.learned import train_segmentation
+    from rotipbot.tactile.datasets import SegmentationSetConfig, write_segmentation_set
+
+    write_segmentation_set(
+        model,
+        load_optics(),
+        tmp_path / "data",
+        SegmentationSetConfig(base_images=4, augmentations=2, scenes=(("flat", 1.0),)),
+    )
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        card = pool.submit(
+            train_segmentation,
+            tmp_path / "data",
+            tmp_path / "mix.onnx",
+            input_hw=(96, 128),
+            epochs=2,
+            batch_size=4,
+            colour_mix=True,
+        ).result()
+        with pytest.raises(Exception, match="colour mixing acts on the relative change"):
+            pool.submit(
+                train_segmentation,
+                tmp_path / "data",
+                tmp_path / "rgb.onnx",
+                input_mode="rgb",
+                colour_mix=True,
+            ).result()
+    assert "orthogonal" in card["augment"]
+    frame, ref, _ = _flat_press(model)
+    assert OnnxSegmenter(tmp_path / "mix.onnx")(frame, ref).shape == (480, 640)

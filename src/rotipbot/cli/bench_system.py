@@ -16,6 +16,7 @@ from rotipbot.cli.common import (
     OutDir,
     PerceptionOpt,
     Quick,
+    SegmenterOpt,
     Stored,
     Workers,
     _check_perception,
@@ -25,6 +26,19 @@ from rotipbot.cli.common import (
     console,
 )
 from rotipbot.exceptions import InvalidInputError
+
+
+def _with_models(cfg: Any, segmenter: Path | None, edges: Path | None, edge_conf: float | None) -> Any:
+    """An episode whose learned perception segments contact with ``segmenter`` and, where it
+    also finds the sheet ends (``learned``), finds them with ``edges`` at ``edge_conf``;
+    oracle episodes as they are."""
+    if cfg.perception == "oracle":
+        return cfg
+    if segmenter is not None:
+        cfg = replace(cfg, segmenter=str(segmenter))
+    if cfg.perception == "learned" and (edges is not None or edge_conf is not None):
+        cfg = replace(cfg, edges=None if edges is None else str(edges), edge_conf=edge_conf)
+    return cfg
 
 
 def _system_bench(
@@ -41,6 +55,7 @@ def _system_bench(
     reps: int | None = None,
     edge_conf: float | None = None,
     materials: str | None = None,
+    segmenter: Path | None = None,
 ) -> dict | None:
     """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
     ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
@@ -56,12 +71,9 @@ def _system_bench(
     jobs = bench_.jobs(quick, seed, perception, reps)
     if materials is not None:
         jobs = only_materials(jobs, tuple(m.strip() for m in materials.split(",")), name)
-    if edges is not None or edge_conf is not None:  # learned episodes find sheet ends this way instead
+    if edges is not None or edge_conf is not None or segmenter is not None:
         jobs = [
-            (k, replace(c, edges=None if edges is None else str(edges), edge_conf=edge_conf))
-            if k == "episode" and c.perception == "learned"
-            else (k, c)
-            for k, c in jobs
+            (k, _with_models(c, segmenter, edges, edge_conf)) if k == "episode" else (k, c) for k, c in jobs
         ]
     n_jobs = len(jobs)
     if stored:
@@ -78,7 +90,10 @@ def _system_bench(
     if name == "perception" and not stored:
         from rotipbot.experiments.perception_cost import perception_cost
 
-        summary["cost"] = perception_cost(edges=None if edges is None else str(edges))
+        summary["cost"] = perception_cost(
+            edges=None if edges is None else str(edges),
+            segmenter=None if segmenter is None else str(segmenter),
+        )
     from rotipbot.experiments.provenance import environment, episodes_run
 
     summary.update(
@@ -94,6 +109,7 @@ def _system_bench(
         else perception,
         wall_s=sum(r.get("wall_s", 0.0) for r in results),
         edges=None if edges is None else str(edges),
+        segmenter=None if segmenter is None else str(segmenter),
         edge_conf=edge_conf,
         only_materials=materials,  # not "materials": the fabrics summary's own key
         episodes_stored=len(jobs),
@@ -148,6 +164,7 @@ def _system_bench_command(name: str, doc: str) -> None:
         edge_conf: EdgeConfOpt = None,
         reps: RepsOpt = None,
         materials: MaterialsOpt = None,
+        segmenter: SegmenterOpt = None,
     ) -> None:
         _run(
             _system_bench,
@@ -163,6 +180,7 @@ def _system_bench_command(name: str, doc: str) -> None:
             reps=reps,
             edge_conf=edge_conf,
             materials=materials,
+            segmenter=segmenter,
         )
 
     _cmd.__doc__ = doc

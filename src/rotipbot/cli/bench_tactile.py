@@ -11,6 +11,7 @@ import typer
 from rotipbot.cli.common import (
     BASELINE_EDGES,
     BASELINE_RGB,
+    COLOUR_MIXED,
     CalibrationOpt,
     EdgesOpt,
     OutDir,
@@ -134,7 +135,7 @@ def bench_segmentation(
     model: Annotated[
         list[Path] | None,
         typer.Option(
-            help="ONNX model(s) to compare; default: the shipped one and, in a checkout, the RGB-only baseline."
+            help="ONNX model(s) to compare; default: the shipped one and, in a checkout, the colour-mixed and RGB-only models."
         ),
     ] = None,
     limit: int | None = None,
@@ -163,7 +164,9 @@ def bench_segmentation(
     """Contact segmentation: held-out mIoU and frames/s of each segmenter (Appendix A, Table VII), or with --real on real frames."""
     from rotipbot.perception.learned import OnnxSegmenter, shipped_model
 
-    models = model or [m for m in [shipped_model(), BASELINE_RGB] if m is not None and m.is_file()]
+    models = model or [
+        m for m in [shipped_model(), COLOUR_MIXED, BASELINE_RGB] if m is not None and m.is_file()
+    ]
     segs = [_run(OnnxSegmenter, m) for m in models]
     labels = _model_labels([s.name for s in segs], models, shipped_model())
     if real:
@@ -181,9 +184,13 @@ def bench_segmentation(
             "classical (background difference)": ClassicalSegmenter(),
             "Otsu (blurred difference, Otsu threshold, largest blob)": OtsuBlobSegmenter(),
         }
-        init = shipped_model() if adapt > 0 else None
+        inits = {
+            label: m
+            for label, m in (("shipped", shipped_model()), ("colour-mixed", COLOUR_MIXED))
+            if adapt > 0 and m is not None and m.is_file()
+        }
         result = _run(
-            run_real_bench, packs, named, init, adapt, adapt_epochs, seed, progress=_progress("sensors")
+            run_real_bench, packs, named, inits, adapt, adapt_epochs, seed, progress=_progress("sensors")
         )
         json_path, png_path = (
             write_result(out / "segmentation_real.json", result),

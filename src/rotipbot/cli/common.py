@@ -29,6 +29,15 @@ robot_app = typer.Typer(
 )
 console = Console()
 
+SegmenterOpt = Annotated[
+    Path | None,
+    typer.Option(
+        help="A contact segmenter (.onnx with its card, e.g. models/colour-mixed/segmentation.onnx) for the "
+        "learned perception instead of the shipped one.",
+        exists=True,
+        dir_okay=False,
+    ),
+]
 EdgesOpt = Annotated[
     Path | None,
     typer.Option(
@@ -87,6 +96,9 @@ def _progress(description: str):
 BASELINE_RGB = Path(
     "models/baselines/segmentation-rgb.onnx"
 )  # the former default: the frame alone, no reference
+COLOUR_MIXED = Path(
+    "models/colour-mixed/segmentation.onnx"
+)  # the shipped model's data and training, its colours mixed: for sensors never rendered
 BASELINE_EDGES = Path(
     "models/baselines/edges.onnx"
 )  # the former edge finder: YOLO11n boxes in a contact window

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from rotipbot.cli.common import (
+    COLOUR_MIXED,
     _fail,
     _progress,
     _run,
@@ -56,7 +57,8 @@ def train_segmentation_cmd(
     init: Annotated[
         str | None,
         typer.Option(
-            help="Fine-tune this model (.onnx with its card and .npz weights; 'shipped': the package's) instead of training from scratch."
+            help="Fine-tune this model (.onnx with its card and .npz weights; 'shipped': the package's; 'colour-mixed': the "
+            "checkout's model for sensors never rendered, the better start for another sensor) instead of training from scratch."
         ),
     ] = None,
     crop: Annotated[
@@ -66,6 +68,14 @@ def train_segmentation_cmd(
             "square and divide it) instead of the whole frame: for sheet-end finders behind the contact segmenter."
         ),
     ] = None,
+    colour_mix: Annotated[
+        bool,
+        typer.Option(
+            "--colour-mix",
+            help="Mix each sample's relative change across colour channels (random orthogonal matrix and gains) "
+            "and flip it: a model for sensors whose LEDs light contacts in other colours.",
+        ),
+    ] = False,
     seed: int = 0,
 ) -> None:
     """Contact (and sheet-end) segmentation (default: U-Net / MobileNetV2 on the relative change), exported to ONNX."""
@@ -80,9 +90,10 @@ def train_segmentation_cmd(
         assert len(hw) == 2 and min(hw) > 0
     except (ValueError, AssertionError):
         _fail(ValueError(f"--input-hw must be HEIGHTxWIDTH, e.g. 128x160; got {input_hw!r}"))
-    start = shipped_model() if init == "shipped" else (Path(init) if init else None)
-    if init == "shipped" and start is None:
-        _fail(RotipbotError("no shipped segmentation model in this checkout to fine-tune"))
+    named = {"shipped": shipped_model(), "colour-mixed": COLOUR_MIXED if COLOUR_MIXED.is_file() else None}
+    start = named[init] if init in named else (Path(init) if init else None)
+    if init in named and start is None:
+        _fail(RotipbotError(f"no {init} segmentation model in this checkout to fine-tune"))
     smp_arch = {**DEFAULT_ARCH, "arch": arch, "encoder_name": encoder, "encoder_depth": encoder_depth}
     if arch != DEFAULT_ARCH["arch"] or encoder_depth != DEFAULT_ARCH["encoder_depth"]:
         smp_arch.pop("decoder_channels")  # the architecture's own default
@@ -104,6 +115,7 @@ def train_segmentation_cmd(
         limit=limit,
         init=start,
         crop=crop,
+        colour_mix=colour_mix,
         progress=_progress("training"),
     )
     console.print(

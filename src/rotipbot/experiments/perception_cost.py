@@ -67,17 +67,22 @@ def _medians(times: list[tuple[float, ...]], names: tuple[str, ...]) -> dict[str
 
 
 def perception_cost(
-    frames: int = 60, material: str = "printer", seed: int = 0, edges: str | None = None
+    frames: int = 60,
+    material: str = "printer",
+    seed: int = 0,
+    edges: str | None = None,
+    segmenter: str | None = None,
 ) -> dict[str, Any]:
     """Median milliseconds per pair of frames (both tips) over ``frames`` frames of a
-    simulated feeding at 90 deg/s (``edges``: the sheet-end finder; None: the shipped one):
+    simulated feeding at 90 deg/s (``edges``, ``segmenter``: the sheet-end finder and the
+    contact segmenter; None: the shipped ones):
     each stage one after the other (``median_ms`` in the simulator's loop, ``stream_ms`` on
     the same frames replayed at 30 Hz), and the whole pair as the episode perceives it, the
     passive tip segmented beside the active tip's segmentation and sheet ends
     (``perception_ms``, ``stream_perception_ms``)."""
     machine = host()  # before the timing, on the idle cores
     rig = SimRig.create(CellConfig(material=material, n_sheets=8, seed=seed))
-    perception = LearnedPerception(edges=edges)
+    perception = LearnedPerception(segmenter=segmenter, edges=edges)
     model = rig.cell.sensor_model
     step = math.radians(90.0) * model.membrane.radius / 30
     pairs: list[Pair] = []
@@ -121,6 +126,7 @@ def perception_cost(
         "budget_ms": FRAME_BUDGET_MS,
         "frames": frames,
         "edges": edges,
+        "segmenter": segmenter,
         "host": machine,
     }
 

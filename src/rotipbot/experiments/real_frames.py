@@ -5,9 +5,9 @@ each a no-contact frame ``f0``, ball presses ``imgs`` and the labelled contact c
 every press (``touch_center`` (x, y), ``touch_radius``, pixels). Nothing of it is
 vendored: the bench downloads the wheel with pip into a cache folder when asked to.
 
-Rows: every segmenter given (the shipped reference-conditioned model, an RGB-only model,
-the classical background difference) and the shipped model after fine-tuning on at most
-``adapt`` frames of that sensor (labels: their circles), all scored on the same remaining
+Rows: every segmenter given (the shipped reference-conditioned model, one trained with its
+colours mixed, an RGB-only model, the classical background difference) and models after
+fine-tuning on at most ``adapt`` frames of that sensor (labels: their circles), all scored on the same remaining
 frames: mean IoU of the contact class per frame. Beside them, how far the labels agree
 with themselves (``label_consistency``): hand-drawn circles of presses that look alike
 differ in radius, which caps the IoU any segmenter can reach.
@@ -200,27 +200,28 @@ def adapted(
 def run_real_bench(
     packs: list[Path],
     segmenters: dict[str, Segment],
-    init: Path | None,
+    inits: dict[str, Path],
     adapt: int = 10,
     epochs: int = 15,
     seed: int = 0,
     workdir: Path | None = None,
     progress: Callable[[Any], Any] = lambda x: x,
 ) -> dict[str, Any]:
-    """Every segmenter on every pack's test frames; with ``init``, also that model adapted
-    to each pack on its adaptation frames (skipped, with the reason, without torch)."""
+    """Every segmenter on every pack's test frames, and each model of ``inits`` (row label:
+    model) adapted to each pack on its adaptation frames (skipped, with the reason,
+    without torch)."""
     sensors: dict[str, Any] = {}
     for path in progress(packs):
         pack = load_pack(path)
         train_idx, test_idx = split(len(pack.images), adapt, seed)
         rows = {name: score(pack, seg, test_idx) for name, seg in segmenters.items()}
-        if init is not None:
-            name = f"adapted on {len(train_idx)} frames"
+        for label, init in inits.items():
+            name = f"{label}, adapted on {len(train_idx)} frames"
             if not training_available():
                 rows[name] = {"skipped": "fine-tuning needs the train extra: pip install -e '.[train]'"}
             else:
                 with tempfile.TemporaryDirectory() as tmp:
-                    seg, info = adapted(pack, train_idx, init, Path(workdir or tmp), epochs, seed)
+                    seg, info = adapted(pack, train_idx, init, Path(workdir or tmp) / label, epochs, seed)
                     rows[name] = {**score(pack, seg, test_idx), **info}
         sensors[pack.name] = {
             "frames": len(pack.images),

@@ -198,7 +198,10 @@ class OnnxSegmenter:
             if self.crop
             else f"{self.input_hw[1]}x{self.input_hw[0]}"
         )
-        self.name = f"{self.card['architecture']} / {self.card['encoder']} @ {seen} ({self.input_mode})"
+        mixed = ", colour-mixed" if self.card.get("augment") == COLOUR_MIX else ""
+        self.name = (
+            f"{self.card['architecture']} / {self.card['encoder']} @ {seen} ({self.input_mode}{mixed})"
+        )
 
     @property
     def needs_reference(self) -> bool:
@@ -372,6 +375,33 @@ def _edge_threshold(model: Any, x: NDArray[np.float32], e: NDArray[np.float32]) 
     return round(best[1], 2)
 
 
+COLOUR_MIX = (
+    "per sample: the relative change's channels mixed by Q diag(g), Q a random orthogonal "
+    "3x3 matrix, g uniform in [0.6, 1.4]; flipped left-right and up-down with probability 1/2 each"
+)
+
+
+def mix_colours(
+    x: NDArray[np.float32], y: NDArray[np.float32], e: NDArray[np.float32], rng: np.random.Generator
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    """A batch (N, 3, h, w) of relative changes with each sample's colour channels mixed by
+    a random orthogonal matrix and gains (``COLOUR_MIX``), and sample and targets (N, h, w)
+    flipped alike. Another sensor's LEDs map a surface normal to other colours: an
+    orthogonal mix keeps how much a pixel changed and scrambles only in which colours."""
+    n = len(x)
+    q, r = np.linalg.qr(rng.standard_normal((n, 3, 3)))
+    q = q * np.sign(np.diagonal(r, axis1=1, axis2=2))[:, None, :]  # Haar-distributed
+    m = q * rng.uniform(0.6, 1.4, (n, 1, 3))
+    xo = np.clip(np.einsum("nij,njhw->nihw", m, x), -5.0, 5.0).astype(np.float32)
+    yo, eo = y.copy(), e.copy()
+    for axis in (1, 2):  # rows, columns of (N, h, w)
+        flip = rng.random(n) < 0.5
+        xo[flip] = np.flip(xo[flip], axis + 1)
+        yo[flip] = np.flip(yo[flip], axis)
+        eo[flip] = np.flip(eo[flip], axis)
+    return xo, yo, eo
+
+
 def train_segmentation(
     data: Path | Sequence[Path],
     out: Path,
@@ -387,6 +417,7 @@ def train_segmentation(
     limit: int | None = None,
     init: Path | None = None,
     crop: int | None = None,
+    colour_mix: bool = False,
     progress: Callable[[Iterable[Any]], Iterable[Any]] = lambda x: x,
 ) -> dict[str, Any]:
     """Train a segmentation-models-pytorch network (no pretrained weights: nothing is
@@ -398,7 +429,9 @@ def train_segmentation(
     (cross-entropy inside the contact plus a soft Dice term) beside the contact; ``data``:
     one folder or several; ``crop``: the model looks at a window of this many sensor pixels
     around the contact (the centroid of the contact the first segmenter found), seen at
-    ``input_hw``, so that the thin ends stay a few pixels wide."""
+    ``input_hw``, so that the thin ends stay a few pixels wide; ``colour_mix``: each
+    sample's change mixed across colour channels (:func:`mix_colours`) and flipped, so
+    that the model cannot lean on which LED colour lights which side of a contact."""
     try:
         import torch
     except ImportError as exc:
@@ -424,6 +457,8 @@ def train_segmentation(
     arch = dict(arch or DEFAULT_ARCH)
     if input_mode not in INPUTS:
         raise RotipbotError(f"input must be one of {INPUTS}, got {input_mode!r}")
+    if colour_mix and input_mode != "relative":
+        raise RotipbotError("colour mixing acts on the relative change: train it with input 'relative'")
     folders = [Path(data)] if isinstance(data, (str, os.PathLike)) else [Path(d) for d in data]
     if crop is not None:
         window_step(crop, input_hw)
@@ -494,7 +529,10 @@ def train_segmentation(
         idx = order[i : i + batch_size]
         if len(idx) < 2 and not freeze:  # batch norm needs two samples
             continue
-        xb, share = torch.from_numpy(x[idx]), torch.from_numpy(y[idx])
+        xi, yi, ei = x[idx], y[idx], e[idx]
+        if colour_mix:
+            xi, yi, ei = mix_colours(xi, yi, ei, rng)
+        xb, share = torch.from_numpy(xi), torch.from_numpy(yi)
         yb = torch.stack([1 - share, share], 1)  # class probabilities per pixel
         opt.zero_grad()
         out_b = model(xb)
@@ -502,7 +540,7 @@ def train_segmentation(
         lab = labelled[idx]
         if classes == 3 and lab.any():
             sel = torch.from_numpy(np.flatnonzero(lab))
-            loss = loss + edge_loss(out_b[sel, 2], torch.from_numpy(e[idx][lab]), share[sel])
+            loss = loss + edge_loss(out_b[sel, 2], torch.from_numpy(ei[lab]), share[sel])
         loss.backward()
         opt.step()
         if schedule is not None:
@@ -567,6 +605,7 @@ def train_segmentation(
         "schedule": "cosine" if schedule is not None else "constant",
         "epochs": epochs,
         "batch_size": batch_size,
+        "augment": COLOUR_MIX if colour_mix else None,
         "targets": "soft (area coverage)"
         + (
             "; edges: cross-entropy inside the contact (pos_weight %g) + soft Dice" % EDGE_POS_WEIGHT

@@ -50,6 +50,7 @@ class EpisodeConfig:
     # "learned": the shipped models on the rendered images; "oracle": the simulator's ground
     # truth (the upper bound); "learned-contact": learned contact, the oracle's edges
     perception: str = DEFAULT_PERCEPTION
+    segmenter: str | None = None  # learned perception's contact segmenter (.onnx); None: the shipped one
     edges: str | None = None  # learned perception's sheet-end finder (.onnx); None: the shipped one
     edge_conf: float | None = None  # the score its YOLO detections must reach; None: the detector's own
     seed: int = 0
@@ -68,13 +69,16 @@ class EpisodeConfig:
         check_stand(self.n_sheets, self.stand_tilt_deg)
         if not 1 <= self.target <= self.n_sheets:
             raise InvalidInputError(f"target must be 1..n_sheets ({self.n_sheets}), got {self.target}")
-        if self.edges is not None:
-            if self.perception != "learned":
+        for name, what in (("segmenter", "contact-segmentation"), ("edges", "sheet-end")):
+            path = getattr(self, name)
+            if path is None:
+                continue
+            if self.perception == "oracle" or (name == "edges" and self.perception != "learned"):
                 raise InvalidInputError(
-                    f"edges (a sheet-end finder) is for learned perception, not {self.perception!r}"
+                    f"{name} (a {what} model) is for learned perception, not {self.perception!r}"
                 )
-            if not Path(self.edges).is_file():
-                raise InvalidInputError(f"edges: no sheet-end model at {self.edges}")
+            if not Path(path).is_file():
+                raise InvalidInputError(f"{name}: no {what} model at {path}")
         if self.edge_conf is not None:
             if self.perception != "learned":
                 raise InvalidInputError(f"edge_conf is for learned perception, not {self.perception!r}")
@@ -84,20 +88,24 @@ class EpisodeConfig:
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
-        for k in ("edges", "edge_conf"):  # the shipped finder as shipped: stored episodes keep their keys
+        for k in ("segmenter", "edges", "edge_conf"):  # the shipped models: stored episodes keep their keys
             if d[k] is None:
                 del d[k]
         return d
 
 
 def make_perception(
-    name: str, rig: SimRig, edges: str | None = None, edge_conf: float | None = None
+    name: str,
+    rig: SimRig,
+    edges: str | None = None,
+    edge_conf: float | None = None,
+    segmenter: str | None = None,
 ) -> TactilePerception:
     if name == "oracle":
         return OraclePerception(rig.tactile)
-    key = (edges or "shipped", edge_conf)
+    key = (segmenter or "shipped", edges or "shipped", edge_conf)
     if key not in _LEARNED:
-        _LEARNED[key] = LearnedPerception(edges=edges, edge_conf=edge_conf)
+        _LEARNED[key] = LearnedPerception(segmenter=segmenter, edges=edges, edge_conf=edge_conf)
     if name == "learned-contact":
         return MixedPerception(contact=_LEARNED[key], edges=OraclePerception(rig.tactile))
     return _LEARNED[key]
@@ -147,7 +155,7 @@ def build_episode(
     cell = rig.cell
     ep = Episode(
         rig,
-        make_perception(cfg.perception, rig, cfg.edges, cfg.edge_conf),
+        make_perception(cfg.perception, rig, cfg.edges, cfg.edge_conf, cfg.segmenter),
         cfg.strategy,
         cfg.target,
         on_event,

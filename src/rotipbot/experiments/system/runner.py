@@ -105,8 +105,9 @@ def _key(kind: str, cfg: Any) -> str:
     strategy = getattr(cfg, "strategy", None)
     if strategy is not None and not strategy.tactile_adjustment:
         doc["press_version"] = UNTACTILE_PRESS_VERSION
-    if getattr(cfg, "edges", None):  # another sheet-end finder: its file is part of the job
-        doc["edges_model"] = file_digest(Path(cfg.edges))
+    for name in ("edges", "segmenter"):  # another sheet-end finder or segmenter: its file is part of the job
+        if getattr(cfg, name, None):
+            doc[f"{name}_model"] = file_digest(Path(getattr(cfg, name)))
     blob = json.dumps(doc, sort_keys=True, default=str)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
