@@ -440,3 +440,20 @@ def test_the_report_says_which_sheet_end_finder_threshold_and_materials_the_lear
     assert (
         "| x86_64, 2 cores, Linux, AMD EPYC | " in some and "Linux | " in plain
     )  # the CPU where it was recorded
+
+
+def test_other_models_go_only_where_the_episodes_perception_uses_them(tmp_path):
+    from rotipbot.sim.episode import EpisodeConfig
+
+    model = tmp_path / "m.onnx"
+    model.write_bytes(b"a model")
+    given = dict(segmenter=str(model), edges=str(model), edge_conf=0.3)
+    oracle = EpisodeConfig(perception="oracle")
+    assert oracle.with_models(**given) is oracle
+    mixed = EpisodeConfig(perception="learned-contact").with_models(**given)
+    assert (mixed.segmenter, mixed.edges, mixed.edge_conf) == (str(model), None, None)
+    learned = EpisodeConfig(perception="learned").with_models(**given)
+    assert (learned.segmenter, learned.edges, learned.edge_conf) == (str(model), str(model), 0.3)
+    assert EpisodeConfig(perception="learned").with_models(segmenter=None) == EpisodeConfig(
+        perception="learned"
+    )

@@ -219,7 +219,7 @@ def test_colour_mixing_scrambles_colours_keeps_magnitude_and_flips_targets_alike
     np.testing.assert_array_equal(np.isnan(eo[:, 0, 0]), np.isnan(e[:, 0, 0]))
     np.testing.assert_array_equal(eo[::2], yo[::2])  # edges flipped with their sample
     # colours are scrambled: the mixed directions no longer point where the inputs did
-    cos = np.einsum("nc,nc->n", xo[:, :, :, :].sum(axis=(2, 3)), direction) / (
+    cos = np.einsum("nc,nc->n", xo.sum(axis=(2, 3)), direction) / (
         np.linalg.norm(xo.sum(axis=(2, 3)), axis=1) * norm_in
     )
     assert np.abs(cos).mean() < 0.8

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -26,19 +25,6 @@ from rotipbot.cli.common import (
     console,
 )
 from rotipbot.exceptions import InvalidInputError
-
-
-def _with_models(cfg: Any, segmenter: Path | None, edges: Path | None, edge_conf: float | None) -> Any:
-    """An episode whose learned perception segments contact with ``segmenter`` and, where it
-    also finds the sheet ends (``learned``), finds them with ``edges`` at ``edge_conf``;
-    oracle episodes as they are."""
-    if cfg.perception == "oracle":
-        return cfg
-    if segmenter is not None:
-        cfg = replace(cfg, segmenter=str(segmenter))
-    if cfg.perception == "learned" and (edges is not None or edge_conf is not None):
-        cfg = replace(cfg, edges=None if edges is None else str(edges), edge_conf=edge_conf)
-    return cfg
 
 
 def _system_bench(
@@ -71,10 +57,12 @@ def _system_bench(
     jobs = bench_.jobs(quick, seed, perception, reps)
     if materials is not None:
         jobs = only_materials(jobs, tuple(m.strip() for m in materials.split(",")), name)
-    if edges is not None or edge_conf is not None or segmenter is not None:
-        jobs = [
-            (k, _with_models(c, segmenter, edges, edge_conf)) if k == "episode" else (k, c) for k, c in jobs
-        ]
+    models = {
+        "segmenter": None if segmenter is None else str(segmenter),
+        "edges": None if edges is None else str(edges),
+        "edge_conf": edge_conf,
+    }
+    jobs = [(k, c.with_models(**models)) if k == "episode" else (k, c) for k, c in jobs]
     n_jobs = len(jobs)
     if stored:
         jobs = stored_jobs(jobs, out)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +33,9 @@ from rotipbot.sim.scenarios import SimRig, camera_view_pose
 
 VIEW_DISTANCES = (0.2, 0.17, 0.23, 0.15)  # m above the marker's expected place, tried in turn
 PERCEPTIONS = ("oracle", "learned", "learned-contact")
+# the perceptions that use each of learned perception's models: "learned-contact" finds
+# the sheet ends with the oracle
+USED_BY = {"segmenter": ("learned", "learned-contact"), "edges": ("learned",), "edge_conf": ("learned",)}
 # The API's default is the labelled oracle, the fast upper bound for studies of the strategy
 # alone; the command line runs the shipped models (`rotipbot.cli.common.CLI_PERCEPTION`).
 DEFAULT_PERCEPTION = "oracle"
@@ -73,18 +76,24 @@ class EpisodeConfig:
             path = getattr(self, name)
             if path is None:
                 continue
-            if self.perception == "oracle" or (name == "edges" and self.perception != "learned"):
+            if self.perception not in USED_BY[name]:
                 raise InvalidInputError(
                     f"{name} (a {what} model) is for learned perception, not {self.perception!r}"
                 )
             if not Path(path).is_file():
                 raise InvalidInputError(f"{name}: no {what} model at {path}")
         if self.edge_conf is not None:
-            if self.perception != "learned":
+            if self.perception not in USED_BY["edge_conf"]:
                 raise InvalidInputError(f"edge_conf is for learned perception, not {self.perception!r}")
             check_score(self.edge_conf, "edge_conf")
         if not 0.0 <= self.drop_tactile <= 1.0:
             raise InvalidInputError(f"drop_tactile is a share of frames in [0, 1], got {self.drop_tactile}")
+
+    def with_models(self, **models: Any) -> EpisodeConfig:
+        """This episode with the given learned-perception models (``segmenter``, ``edges``,
+        ``edge_conf``; None: left as it is), each only where its perception uses it."""
+        given = {k: v for k, v in models.items() if v is not None and self.perception in USED_BY[k]}
+        return replace(self, **given) if given else self
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
