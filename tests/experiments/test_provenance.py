@@ -43,12 +43,17 @@ def test_a_summary_of_stored_episodes_says_which_commits_ran_them_and_when():
         [
             env("b2", "2026-01-02T00:00:00Z"),
             env("a1", "2026-01-01T00:00:00Z"),
-            env("b2", "2026-01-03T00:00:00Z"),
+            {**env("b2", "2026-01-03T00:00:00Z"), "results_version": 9},  # summarised from an older run
         ]
         + [{"wall_s": 1.0}]  # a result from before episodes recorded their environment
     )
-    assert ran == {"commits": ["a1", "b2"], "first": "2026-01-01T00:00:00Z", "last": "2026-01-03T00:00:00Z"}
-    assert episodes_run([]) == {"commits": [], "first": None, "last": None}
+    assert ran == {
+        "commits": ["a1", "b2"],
+        "first": "2026-01-01T00:00:00Z",
+        "last": "2026-01-03T00:00:00Z",
+        "results_versions": [9],
+    }
+    assert episodes_run([]) == {"commits": [], "first": None, "last": None, "results_versions": []}
 
 
 def test_the_cpu_is_named_with_its_clock(tmp_path):

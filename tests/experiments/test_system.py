@@ -7,7 +7,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from rotipbot.exceptions import InvalidInputError  # noqa: E402
 from rotipbot.experiments.system.contact import contact_jobs  # noqa: E402
-from rotipbot.experiments.system.runner import run_jobs, stored_jobs  # noqa: E402
+from rotipbot.experiments.system.runner import run_jobs, stored_results  # noqa: E402
 
 JOBS = [("contact", ("vision", 3, 5.0)), ("contact", ("vision+force+tactile", 3, 5.0))]
 
@@ -34,11 +34,29 @@ def test_resume_and_local_workers_give_identical_results(tmp_path):
     files[0].write_text(files[0].read_text()[:40])
     files[1].write_text(json.dumps({**json.loads(files[1].read_text()), "job": "0123456789abcdef"}))
     with pytest.warns(RuntimeWarning, match=files[0].name):
-        assert stored_jobs(JOBS, tmp_path / "a") == []
+        assert stored_results(JOBS, tmp_path / "a") == ([], [])
     assert sorted(p.name for p in (tmp_path / "a" / "episodes" / "corrupt").glob("*.json")) == [
         f.name for f in files
     ]
     assert _strip(run_jobs(JOBS, tmp_path / "a", workers=1)) == _strip(a)
+
+
+def test_results_of_an_earlier_version_are_summarised_as_such_and_never_resumed(tmp_path, monkeypatch):
+    """A summary of stored episodes (--stored) takes each job's result from the newest
+    results version stored and says which; a bench run never resumes from an older one."""
+    from rotipbot.experiments.system import runner
+
+    old = run_jobs(JOBS[:1], tmp_path, workers=1)
+    monkeypatch.setattr(runner, "RESULTS_VERSION", runner.RESULTS_VERSION + 1)
+    jobs, results = stored_results(JOBS, tmp_path)
+    assert jobs == JOBS[:1] and results[0]["results_version"] == runner.RESULTS_VERSION - 1
+    assert _strip([{k: v for k, v in results[0].items() if k != "results_version"}]) == _strip(old)
+    stamp = next((tmp_path / "episodes").glob("*.json"))
+    stamp.write_text(json.dumps({**json.loads(stamp.read_text()), "resumed": True}))
+    again = run_jobs(JOBS, tmp_path, workers=1)
+    assert not any(r.get("resumed") for r in again)  # the old result ran again under the new version
+    jobs, results = stored_results(JOBS, tmp_path)
+    assert jobs == JOBS and {r["results_version"] for r in results} == {runner.RESULTS_VERSION}
 
 
 def test_a_stored_episode_whose_world_restarted_runs_again(tmp_path):
@@ -294,7 +312,7 @@ def test_fewer_repetitions_are_the_first_ones_and_their_episodes_are_reused(tmp_
             repetitions(bad, 10)
     jobs = BENCHES["contact"].jobs(quick=True, reps=1)[:1]
     run_jobs(jobs, tmp_path, workers=1)
-    assert stored_jobs(BENCHES["contact"].jobs(quick=True, reps=3), tmp_path) == jobs
+    assert stored_results(BENCHES["contact"].jobs(quick=True, reps=3), tmp_path)[0] == jobs
 
 
 def test_learned_episodes_are_keyed_by_the_models_they_ran_with(tmp_path, monkeypatch):

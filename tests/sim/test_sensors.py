@@ -166,3 +166,59 @@ def test_an_exposure_instant_is_kept_as_it_was(make_rig):
     again, again_ids = sensor.indent(scene)
     np.testing.assert_array_equal(again, depth)
     np.testing.assert_array_equal(again_ids, ids)
+
+
+def test_penetration_is_the_depth_beneath_the_sheet_along_its_normal():
+    """Against analytic geometry: beneath a flat sheet it is the height difference; beside a
+    vertical face (a fed sheet buckled up next to the tip) it is the distance through the
+    face, and the points below the face's top on the tip's side are not inside the sheet at
+    all (a height field indented them by the face's whole height); beyond the free end and
+    further than the reach nothing touches."""
+    from rotipbot.sim.devices import PENETRATION_REACH, penetration, smooth_polyline
+
+    # free end at x = 0, flat to x = 20 mm, then straight up to z = 20 mm (tangent turns left)
+    flat = np.column_stack([np.linspace(0, 0.02, 9), np.zeros(9), np.zeros(9)])
+    up = np.column_stack([np.full(8, 0.02), np.zeros(8), np.linspace(0.0025, 0.02, 8)])
+    poly = smooth_polyline(np.vstack([flat, up]), passes=2)[:, [0, 2]]
+    q = np.array(
+        [
+            [0.010, -0.0015],  # 1.5 mm beneath the flat part
+            [0.010, 0.0010],  # 1 mm above it
+            [0.0195, 0.010],  # 0.5 mm short of the face, on the tip's side (the height field: 10 mm deep)
+            [0.0203, 0.010],  # 0.3 mm through the face
+            [-0.002, -0.001],  # beyond the free end
+            [0.010, -0.5 * PENETRATION_REACH - 0.004],  # beyond the reach
+        ]
+    )
+    below, alongside = penetration(q, poly)
+    np.testing.assert_allclose(below[[0, 2, 3]], [0.0015, -0.0005, 0.0003], atol=2e-5)
+    assert alongside[[0, 2, 3]].all() and not alongside[4:].any()
+    assert not (alongside[1] and below[1] > 0)  # above the sheet: untouched
+
+
+def test_a_sheet_buckled_up_beside_the_tip_touches_only_its_side(pressed_rig):
+    """A fed sheet buckled up steeply (80 deg) beside a pressed tip, its face 1 mm into the
+    membrane's side (the strips may enter the membrane's volume before the tip's core stops
+    them): it indents the membrane by that 1 mm, not by the 1 / cos(80 deg) = 5.8 mm a height
+    field gives a steep face, and the press under the tip stays as it was."""
+    from rotipbot.sim.devices import TouchScene
+
+    sensor, cell = pressed_rig.tactile["active"], pressed_rig.cell
+    pose = sensor.undeformed_pose()  # the membrane as if it had not yielded: its centre at the origin
+    scene = sensor.scene(pose)
+    flat_depth, _ = sensor.indent(scene)
+    c, r = cell.to_stand(pose[None, :3, 3])[0, [0, 2]], cell.sensor_model.membrane.radius
+    theta = np.radians(80.0)
+    t, n = np.array([np.cos(theta), np.sin(theta)]), np.array([-np.sin(theta), np.cos(theta)])
+    top = max(scene.joints)
+    s = (np.arange(len(scene.joints[top])) - 2.0) * cell.cfg.segment
+    face_xz = c - (r - 1e-3) * n + s[:, None] * t
+    face = np.column_stack([face_xz[:, 0], np.full(len(s), scene.joints[top][0, 1]), face_xz[:, 1]])
+    depth, ids = sensor.indent(TouchScene(scene.T_W_tip, {**scene.joints, top + 1: face}, scene.block_top))
+    on_face = ids == top + 1
+    assert on_face.sum() > 20
+    h = cell.material.thickness
+    assert depth[on_face].max() == pytest.approx(1e-3 + h / 2, abs=1.5e-4)
+    pressed = (flat_depth > 2e-4) & ~on_face
+    assert pressed.sum() > 80
+    np.testing.assert_allclose(depth[pressed], flat_depth[pressed], atol=1e-6)

@@ -49,7 +49,7 @@ def _system_bench(
     from rotipbot._atomic import write_atomic, write_json
     from rotipbot.experiments.system import BENCHES
     from rotipbot.experiments.system.report import markdown_report
-    from rotipbot.experiments.system.runner import only_materials, run_jobs, stored_jobs
+    from rotipbot.experiments.system.runner import only_materials, run_jobs, stored_results
 
     if name != "perception" or perception is not None:  # the perception bench runs all three by default
         perception = _check_perception(perception)
@@ -65,15 +65,16 @@ def _system_bench(
     jobs = [(k, c.with_models(**models)) if k == "episode" else (k, c) for k, c in jobs]
     n_jobs = len(jobs)
     if stored:
-        jobs = stored_jobs(jobs, out)
+        jobs, results = stored_results(jobs, out)
         if not jobs:
             if missing_ok:
                 console.print(f"{name}: no stored episodes in {out / 'episodes'}, left out of the report")
                 return None
             raise InvalidInputError(f"no stored episodes of bench {name} in {out / 'episodes'}")
-    results = run_jobs(
-        jobs, out, workers, progress=_progress(f"{name}: {len(jobs)} episodes"), backend=backend
-    )
+    else:
+        results = run_jobs(
+            jobs, out, workers, progress=_progress(f"{name}: {len(jobs)} episodes"), backend=backend
+        )
     summary = bench_.summarise(jobs, results)
     if name == "perception" and not stored:
         from rotipbot.experiments.perception_cost import perception_cost

@@ -126,4 +126,6 @@ def episodes_run(results: list[dict[str, Any]]) -> dict[str, Any]:
         "commits": sorted({str(e["commit"]) for e in envs if e.get("commit")}),
         "first": times[0] if times else None,
         "last": times[-1] if times else None,
+        # episodes summarised from an earlier version of the simulation and strategy (--stored)
+        "results_versions": sorted({int(r["results_version"]) for r in results if "results_version" in r}),
     }

@@ -10,9 +10,11 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import cv2
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from rotipbot.exceptions import InvalidInputError, InvalidPoseError
 from rotipbot.geometry import rotation_about, se3
@@ -420,6 +422,69 @@ def smooth_polyline(poly: NDArray[np.float64], passes: int = SMOOTHING_PASSES) -
     return p
 
 
+# m: wider than the smoothed polyline's spacing (0.75 mm), so the cells it passes through touch
+GRID_CELL = 0.001
+# m: deeper than a membrane yields (about 2 mm at 4 N); points further from a sheet miss it
+PENETRATION_REACH = 0.0035
+
+
+def penetration(
+    q_xz: NDArray[np.float64], poly_xz: NDArray[np.float64], reach: float = PENETRATION_REACH
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """How far each point lies beneath a sheet's mid-surface, measured along the surface's
+    normal at the nearest point (positive: through it), and whether that nearest point lies
+    alongside the sheet rather than beyond either end (False, too, for points further than
+    ``reach`` from it). The polyline runs from the sheet's free end towards the stack, so
+    its upper side is the tangent turned by +90 deg: for a flat sheet this is the height
+    difference a height field gives, and where a fed sheet buckles up beside the tip, the
+    membrane meets its face, not everything below its top (a height field made that a mesa
+    many millimetres deep). The polyline must be dense (a smoothed one): the nearest point
+    is sought on the two segments beside the nearest joint."""
+    below = np.full(len(q_xz), -np.inf)
+    alongside = np.zeros(len(q_xz), bool)
+    if len(poly_xz) < 2 or not len(q_xz):
+        return below, alongside
+    # a cheap first cut: only the points in cells of side GRID_CELL within ``reach`` (and a
+    # cell) of a cell the sheet passes through can be within ``reach`` of it, ...
+    lo = q_xz.min(axis=0) - reach - GRID_CELL
+    hi = q_xz.max(axis=0) + reach + GRID_CELL
+    kept = np.flatnonzero(((poly_xz >= lo) & (poly_xz <= hi)).all(axis=1))
+    local = poly_xz[kept]
+    if not len(local):
+        return below, alongside
+    shape = tuple(((hi - lo) * (1.0 / GRID_CELL)).astype(int) + 1)
+    grid = np.zeros(shape, np.uint8)
+    cells = ((local - lo) * (1.0 / GRID_CELL)).astype(int)
+    grid[cells[:, 0], cells[:, 1]] = 1
+    k = 2 * math.ceil(reach / GRID_CELL) + 3
+    grid = cv2.dilate(grid, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    # ... and none above the sheet's highest point in its column (a point above a sheet
+    # that is nearly flat there lies above its upper side)
+    top = np.full(shape[0], -np.inf)
+    np.maximum.at(top, cells[:, 0], local[:, 1])
+    top = cv2.dilate(top[:, None], np.ones((3, 1), np.uint8))[:, 0]
+    cq = ((q_xz - lo) * (1.0 / GRID_CELL)).astype(int)  # q >= lo: truncation is the floor
+    cand = np.flatnonzero(grid[cq[:, 0], cq[:, 1]].astype(bool) & (q_xz[:, 1] < top[cq[:, 0]] + GRID_CELL))
+    dist, nearest = cKDTree(local).query(q_xz[cand], distance_upper_bound=reach)
+    found = np.isfinite(dist)
+    ok, j = cand[found], kept[nearest[found]]
+    q, last = q_xz[ok], len(poly_xz) - 2
+    best = np.full(len(ok), np.inf)
+    for k in (np.clip(j - 1, 0, last), np.clip(j, 0, last)):
+        a, d = poly_xz[k], poly_xz[k + 1] - poly_xz[k]
+        length2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+        t_raw = np.einsum("ij,ij->i", q - a, d) / length2
+        r = q - (a + np.clip(t_raw, 0.0, 1.0)[:, None] * d)
+        dist2 = np.einsum("ij,ij->i", r, r)
+        closer = dist2 < best
+        best[closer] = dist2[closer]
+        normal = np.column_stack([-d[:, 1], d[:, 0]]) / np.sqrt(length2)[:, None]
+        below[ok[closer]] = -np.einsum("ij,ij->i", r, normal)[closer]
+        beyond = ((k == 0) & (t_raw < 0.0)) | ((k == last) & (t_raw > 1.0))
+        alongside[ok[closer]] = ~beyond[closer]
+    return below, alongside
+
+
 class SimTactileSensor(_SimDevice, TactileSensor):
     """One RoTip: its camera image, rendered from the sheets' geometry at 30 Hz of simulated
     time. While the tip spins, the exposure integrates the scene at several instants of the
@@ -501,29 +566,31 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         p_low = cell.to_stand(pts[low] @ T_W_tip[:3, :3].T + T_W_tip[:3, 3])
         below_top = p_low[:, 2] < z_max
         near, q = low[below_top], p_low[below_top]
-        surface = np.full(len(q), -np.inf)
+        # how deep each point lies beneath the top of what it touches
+        deepest = np.full(len(q), -np.inf)
         owner = np.full(len(q), -1, dtype=np.int16)
         lateral = np.abs(q[:, 1])
         on_block = lateral < 0.16
-        surface[on_block] = scene.block_top
+        deepest[on_block] = scene.block_top - q[on_block, 2]
         owner[on_block] = -2
         lay, mid = cell.layout, cell.cfg.segment / 2
-        below = surface.copy()  # the top of what lies under each point so far, sheets bottom first
+        # ... beneath the top of what lies under each point so far, sheets bottom first
+        below = deepest.copy()
         for i, poly in sorted(sheets):
-            inside = (q[:, 0] >= poly[0, 0]) & (q[:, 0] <= poly[-1, 0])
+            under, inside = penetration(q[:, [0, 2]], poly[:, [0, 2]])
             # the width travels with the material: a corner's V-shaped edges move with the sheet
             w = np.interp(q[:, 0], joints[i][:-1, 0] + mid, lay.widths)
             inside &= lateral <= w / 2
             # a sheet lies on the ones beneath it (the contact solver lets strips sink into each
             # other by part of a thickness): its end is a step of one thickness onto the next
-            z = np.maximum(np.interp(q[:, 0], poly[:, 0], poly[:, 2]) + h / 2, below + h)
+            z = np.maximum(under + h / 2, below + h)
             below[inside] = z[inside]
-            top = inside & (z > surface)
-            surface[top] = z[top]
+            top = inside & (z > deepest)
+            deepest[top] = z[top]
             owner[top] = i
         depth = np.zeros(len(pts))
         ids = np.full(len(pts), -1, dtype=np.int16)
-        depth[near] = np.clip(surface - q[:, 2], 0.0, None)
+        depth[near] = np.clip(deepest, 0.0, None)
         ids[near] = np.where(depth[near] > 0, owner, -1)
         dmap = np.zeros(self._valid.shape, np.float32)
         omap = np.full(self._valid.shape, -1, np.int16)

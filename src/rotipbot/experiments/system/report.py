@@ -229,8 +229,11 @@ def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = Fal
                 how += f"; detector threshold {r['edge_conf']:g}"
             if r.get("only_materials"):
                 how += f"; only {r['only_materials']}"
+            on = ", ".join(ran.get("commits", [])) or "-"
+            if ran.get("results_versions"):
+                on += " (results version " + ", ".join(map(str, ran["results_versions"])) + ")"
             lines.append(
-                f"| {n} | {how} | {', '.join(ran.get('commits', [])) or '-'} | "
+                f"| {n} | {how} | {on} | "
                 f"{span} | {e['commit']} | {v['rotipbot']} | {v['mujoco']} | {v['onnxruntime']} | "
                 f"{e['machine']}{', ' + e['cpu'] if e.get('cpu') else ''} | {e['time']} |"
             )

@@ -66,7 +66,7 @@ def only_materials(
 
 # Part of every stored result's key: bump it when a change alters what an episode does, so
 # that a resumed bench never mixes results of the old code with the new.
-RESULTS_VERSION = 9  # 9: the arm stands still while a second tactile frame confirms a touch
+RESULTS_VERSION = 10  # 10: the simulated membrane is indented along each sheet's normal, no height-field mesa beside a buckle
 # The same for episodes on learned perception only: bump it when the code between the models
 # and the strategy (the segmenter's post-processing, the counter for detectors that lose
 # edges) or the simulated sensor's images change what they do; oracle episodes keep their keys.
@@ -93,11 +93,11 @@ def learned_models_digest() -> str:
     return h.hexdigest()[:16]
 
 
-def _key(kind: str, cfg: Any) -> str:
+def _key(kind: str, cfg: Any, version: int | None = None) -> str:
     doc = {
         "kind": kind,
         "cfg": cfg.to_dict() if hasattr(cfg, "to_dict") else list(cfg),
-        "version": RESULTS_VERSION,
+        "version": RESULTS_VERSION if version is None else version,
     }
     if getattr(cfg, "perception", "oracle") != "oracle":
         doc["models"] = learned_models_digest()
@@ -173,9 +173,22 @@ def _restarted(res: dict[str, Any]) -> bool:
     return any(b < a for a, b in zip(t, t[1:])) or any(f < 0 for f in res.get("fed_at_s", []))
 
 
-def stored_jobs(jobs: list[tuple[str, Any]], out: Path) -> list[tuple[str, Any]]:
-    """The jobs whose results ``run_jobs`` has already written to ``out/episodes`` (readable ones)."""
-    return [j for j in jobs if read_stored(_result_path(out, j), _key(*j)) is not None]
+def stored_results(
+    jobs: list[tuple[str, Any]], out: Path
+) -> tuple[list[tuple[str, Any]], list[dict[str, Any]]]:
+    """The jobs with a result in ``out/episodes`` and those results: each from this code, or
+    else from the newest earlier ``RESULTS_VERSION`` stored, marked with the version it ran
+    under (``results_version``). A summary of an older run (``--stored``) so says what it
+    summarises; ``run_jobs`` never resumes from such a result, it runs the job again."""
+    found: list[tuple[tuple[str, Any], dict[str, Any]]] = []
+    for j in jobs:
+        for version in range(RESULTS_VERSION, 0, -1):
+            key = _key(*j, version=version)
+            res = read_stored(out / "episodes" / f"{key}.json", key)
+            if res is not None:
+                found.append((j, {**res, "results_version": version}))
+                break
+    return [j for j, _ in found], [r for _, r in found]
 
 
 def run_jobs(
