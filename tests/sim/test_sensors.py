@@ -190,10 +190,16 @@ def test_penetration_is_the_depth_beneath_the_sheet_along_its_normal():
             [0.010, -0.5 * PENETRATION_REACH - 0.004],  # beyond the reach
         ]
     )
-    below, alongside = penetration(q, poly)
+    tip = np.array([0.010, 0.012])  # the tip's axis above the sheet, beside the face
+    below, alongside = penetration(q, poly, tip)
     np.testing.assert_allclose(below[[0, 2, 3]], [0.0015, -0.0005, 0.0003], atol=2e-5)
     assert alongside[[0, 2, 3]].all() and not alongside[4:].any()
     assert not (alongside[1] and below[1] > 0)  # above the sheet: untouched
+    # the same sheet carried over a tip beneath it (as the last fed sheet is carried round the
+    # rolling tip): touched from below, so a point 1.5 mm beneath it is 1.5 mm short of it
+    below, alongside = penetration(q[:2], poly, np.array([0.010, -0.012]))
+    assert alongside[0] and below[0] == pytest.approx(-0.0015, abs=2e-5)
+    assert below[1] == pytest.approx(0.0010, abs=2e-5) or not alongside[1]
 
 
 def test_a_sheet_buckled_up_beside_the_tip_touches_only_its_side(pressed_rig):

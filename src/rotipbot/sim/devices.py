@@ -429,17 +429,21 @@ PENETRATION_REACH = 0.0035
 
 
 def penetration(
-    q_xz: NDArray[np.float64], poly_xz: NDArray[np.float64], reach: float = PENETRATION_REACH
+    q_xz: NDArray[np.float64],
+    poly_xz: NDArray[np.float64],
+    centre_xz: NDArray[np.float64],
+    reach: float = PENETRATION_REACH,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """How far each point lies beneath a sheet's mid-surface, measured along the surface's
-    normal at the nearest point (positive: through it), and whether that nearest point lies
-    alongside the sheet rather than beyond either end (False, too, for points further than
-    ``reach`` from it). The polyline runs from the sheet's free end towards the stack, so
-    its upper side is the tangent turned by +90 deg: for a flat sheet this is the height
-    difference a height field gives, and where a fed sheet buckles up beside the tip, the
-    membrane meets its face, not everything below its top (a height field made that a mesa
-    many millimetres deep). The polyline must be dense (a smoothed one): the nearest point
-    is sought on the two segments beside the nearest joint."""
+    """How far each membrane point lies through a sheet's mid-surface from the side of the
+    tip's axis (``centre_xz``), measured along the surface's normal at the nearest point
+    (positive: through it), and whether that nearest point lies alongside the sheet rather
+    than beyond either end (False, too, for points further than ``reach`` from it). For a
+    tip pressed on a flat sheet this is the height difference a height field gives; where a
+    fed sheet buckles up beside the tip, the membrane meets its face, not everything below
+    its top (a height field made that a mesa many millimetres deep); and a sheet carried
+    round over the tip is touched from below. The polyline runs from the sheet's free end
+    towards the stack (its upper side: the tangent turned by +90 deg) and must be dense (a
+    smoothed one): the nearest point is sought on the two segments beside the nearest joint."""
     below = np.full(len(q_xz), -np.inf)
     alongside = np.zeros(len(q_xz), bool)
     if len(poly_xz) < 2 or not len(q_xz):
@@ -479,7 +483,9 @@ def penetration(
         closer = dist2 < best
         best[closer] = dist2[closer]
         normal = np.column_stack([-d[:, 1], d[:, 0]]) / np.sqrt(length2)[:, None]
-        below[ok[closer]] = -np.einsum("ij,ij->i", r, normal)[closer]
+        foot = q - r
+        side = np.where(np.einsum("ij,ij->i", centre_xz - foot, normal) >= 0.0, 1.0, -1.0)
+        below[ok[closer]] = -(side * np.einsum("ij,ij->i", r, normal))[closer]
         beyond = ((k == 0) & (t_raw < 0.0)) | ((k == last) & (t_raw > 1.0))
         alongside[ok[closer]] = ~beyond[closer]
     return below, alongside
@@ -566,6 +572,7 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         p_low = cell.to_stand(pts[low] @ T_W_tip[:3, :3].T + T_W_tip[:3, 3])
         below_top = p_low[:, 2] < z_max
         near, q = low[below_top], p_low[below_top]
+        centre = cell.to_stand(T_W_tip[None, :3, 3])[0]  # the membrane's centre, on the tip's axis
         # how deep each point lies beneath the top of what it touches
         deepest = np.full(len(q), -np.inf)
         owner = np.full(len(q), -1, dtype=np.int16)
@@ -577,7 +584,7 @@ class SimTactileSensor(_SimDevice, TactileSensor):
         # ... beneath the top of what lies under each point so far, sheets bottom first
         below = deepest.copy()
         for i, poly in sorted(sheets):
-            under, inside = penetration(q[:, [0, 2]], poly[:, [0, 2]])
+            under, inside = penetration(q[:, [0, 2]], poly[:, [0, 2]], centre[[0, 2]])
             # the width travels with the material: a corner's V-shaped edges move with the sheet
             w = np.interp(q[:, 0], joints[i][:-1, 0] + mid, lay.widths)
             inside &= lateral <= w / 2
