@@ -460,8 +460,8 @@ def penetration(
     grid = np.zeros(shape, np.uint8)
     cells = ((local - lo) * (1.0 / GRID_CELL)).astype(int)
     grid[cells[:, 0], cells[:, 1]] = 1
-    k = 2 * math.ceil(reach / GRID_CELL) + 3
-    grid = cv2.dilate(grid, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    size = 2 * math.ceil(reach / GRID_CELL) + 3
+    grid = cv2.dilate(grid, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
     # ... and none above the sheet's highest point in its column (a point above a sheet
     # that is nearly flat there lies above its upper side)
     top = np.full(shape[0], -np.inf)

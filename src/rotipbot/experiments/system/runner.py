@@ -12,7 +12,7 @@ import os
 import threading
 import time
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
@@ -93,12 +93,10 @@ def learned_models_digest() -> str:
     return h.hexdigest()[:16]
 
 
-def _key(kind: str, cfg: Any, version: int | None = None) -> str:
-    doc = {
-        "kind": kind,
-        "cfg": cfg.to_dict() if hasattr(cfg, "to_dict") else list(cfg),
-        "version": RESULTS_VERSION if version is None else version,
-    }
+def _keys(kind: str, cfg: Any, versions: Sequence[int]) -> list[str]:
+    """The job's key under each results version: what the job is (its config, models and
+    code versions) is read once, its model files hashed once."""
+    doc: dict[str, Any] = {"kind": kind, "cfg": cfg.to_dict() if hasattr(cfg, "to_dict") else list(cfg)}
     if getattr(cfg, "perception", "oracle") != "oracle":
         doc["models"] = learned_models_digest()
         doc["perception_version"] = PERCEPTION_VERSION
@@ -108,8 +106,14 @@ def _key(kind: str, cfg: Any, version: int | None = None) -> str:
     for name in ("edges", "segmenter"):  # another sheet-end finder or segmenter: its file is part of the job
         if getattr(cfg, name, None):
             doc[f"{name}_model"] = file_digest(Path(getattr(cfg, name)))
-    blob = json.dumps(doc, sort_keys=True, default=str)
-    return hashlib.sha1(blob.encode()).hexdigest()[:16]
+    return [
+        hashlib.sha1(json.dumps({**doc, "version": v}, sort_keys=True, default=str).encode()).hexdigest()[:16]
+        for v in versions
+    ]
+
+
+def _key(kind: str, cfg: Any) -> str:
+    return _keys(kind, cfg, (RESULTS_VERSION,))[0]
 
 
 def _run_one(job: tuple[str, Any]) -> dict[str, Any]:
@@ -181,9 +185,9 @@ def stored_results(
     under (``results_version``). A summary of an older run (``--stored``) so says what it
     summarises; ``run_jobs`` never resumes from such a result, it runs the job again."""
     found: list[tuple[tuple[str, Any], dict[str, Any]]] = []
+    versions = range(RESULTS_VERSION, 0, -1)
     for j in jobs:
-        for version in range(RESULTS_VERSION, 0, -1):
-            key = _key(*j, version=version)
+        for version, key in zip(versions, _keys(*j, versions)):
             res = read_stored(out / "episodes" / f"{key}.json", key)
             if res is not None:
                 found.append((j, {**res, "results_version": version}))
