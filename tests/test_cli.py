@@ -264,6 +264,27 @@ def test_the_demo_and_the_benches_run_on_the_shipped_models_unless_told(monkeypa
     assert seen == ["learned", "oracle", {"learned"}]
 
 
+def test_the_demo_grasps_its_target_from_a_deeper_stack(monkeypatch, tmp_path):
+    import rotipbot.experiments.demo as demo_module
+
+    seen = []
+
+    class Seen(Exception):
+        pass
+
+    def take_demo(out, cfg, *a, **kw):
+        seen.append((cfg.n_sheets, cfg.target))
+        raise Seen
+
+    monkeypatch.setattr(demo_module, "run_demo", take_demo)
+    for args in ([], ["--sheets", "6", "--target", "6"]):
+        r = runner.invoke(app, ["demo", *args, "--out", str(tmp_path / "out")])
+        assert isinstance(r.exception, Seen), r.output
+    assert seen == [(15, 10), (6, 6)]
+    r = runner.invoke(app, ["demo", "--sheets", "5", "--target", "6", "--out", str(tmp_path / "out")])
+    assert r.exit_code != 0 and "target must be 1..n_sheets (5), got 6" in " ".join(r.output.split())
+
+
 class JobsSeen(Exception):
     """Raised instead of running a bench's episodes, once the jobs it was given were noted."""
 

@@ -18,7 +18,13 @@ from rotipbot.cli.common import (
 
 def demo(
     out: OutDir = Path("results/demo"),
-    sheets: int = 10,
+    sheets: Annotated[int, typer.Option(help="Sheets on the stand.")] = 15,
+    target: Annotated[
+        int,
+        typer.Option(
+            help="Sheets to count and grasp (at most --sheets; the stack's last is the hardest to count)."
+        ),
+    ] = 10,
     material: str = "printer",
     tilt: Annotated[float, typer.Option(help="Stand tilt (deg).")] = 0.0,
     seed: int = 0,
@@ -43,21 +49,22 @@ def demo(
 
     perception = _check_perception(perception)
     console.print(
-        f"episode: {sheets} {material} sheets at {tilt} deg, target {sheets}, perception {perception} (simulated time; wall time is longer)"
+        f"episode: {sheets} {material} sheets at {tilt} deg, target {target}, perception {perception} (simulated time; wall time is longer)"
     )
     res = _run(
-        run_demo,
-        out,
-        EpisodeConfig(
-            material=material,
-            n_sheets=sheets,
-            target=sheets,
-            stand_tilt_deg=tilt,
-            seed=seed,
-            perception=perception,
-        ),
-        show,
-        log,
+        lambda: run_demo(
+            out,
+            EpisodeConfig(
+                material=material,
+                n_sheets=sheets,
+                target=target,
+                stand_tilt_deg=tilt,
+                seed=seed,
+                perception=perception,
+            ),
+            show,
+            log,
+        )
     )
     status = (
         f"[red]aborted in {res['aborted']['phase']}: {res['aborted']['reason']}[/]"
