@@ -325,6 +325,15 @@ def test_edge_conf_reaches_the_learned_episodes_only_and_a_bad_one_is_named(perc
     assert code == 2 and "edge_conf is a detector score in (0, 1), got 1.5" in said
 
 
+def test_the_physics_step_reaches_every_episode_of_a_bench_and_a_bad_one_is_named(perception_jobs):
+    assert perception_jobs(lambda c: (c.perception, c.timestep), "--timestep", "0.0005") == {
+        ("oracle", 0.0005),
+        ("learned", 0.0005),
+    }
+    code, said = perception_jobs(None, "--timestep", "0.5")
+    assert code == 2 and "timestep must be a number of seconds in [1e-05, 0.01], got 0.5" in said
+
+
 def test_materials_keep_only_their_episodes_and_a_bench_without_them_is_told_so(perception_jobs, tmp_path):
     assert perception_jobs(lambda c: (c.perception, c.material), "--materials", "coated, plastic") == {
         (p, m) for p in ("oracle", "learned") for m in ("coated", "plastic")

@@ -412,6 +412,25 @@ def test_a_learned_episode_at_another_detector_threshold_is_another_job(tmp_path
         EpisodeConfig(perception="learned-contact", edge_conf=0.3)
 
 
+def test_an_episode_at_another_physics_step_is_another_job_run_at_that_step(tmp_path):
+    """``EpisodeConfig.timestep`` keys the job when given, leaves every stored episode's key
+    as it was when not, reaches the cell's MuJoCo model, and is refused outside the cell's range."""
+    from rotipbot.experiments.system import runner
+    from rotipbot.sim.episode import EpisodeConfig, build_episode
+
+    key = lambda **kw: runner._result_path(tmp_path, ("episode", EpisodeConfig(**kw)))  # noqa: E731
+    assert "timestep" not in EpisodeConfig().to_dict()
+    assert len({key(), key(timestep=0.0005), key(timestep=0.00025)}) == 3
+    rig, _, _ = build_episode(EpisodeConfig(n_sheets=2, target=1, timestep=0.0005))
+    try:
+        assert rig.cell.model.opt.timestep == 0.0005
+    finally:
+        rig.close()
+    for bad in (0.0, 0.02, float("nan"), True, "1ms"):
+        with pytest.raises(InvalidInputError, match="timestep must be a number of seconds"):
+            EpisodeConfig(timestep=bad)
+
+
 def test_the_perception_report_says_why_each_material_missed():
     from rotipbot.experiments.system.report import markdown_report
 

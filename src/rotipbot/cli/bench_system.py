@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -42,6 +43,7 @@ def _system_bench(
     edge_conf: float | None = None,
     materials: str | None = None,
     segmenter: Path | None = None,
+    timestep: float | None = None,
 ) -> dict | None:
     """Run one system bench's episodes (resuming from DIR/episodes) and write DIR/<name>.json;
     ``stored``: run nothing, summarise the episodes already in DIR/episodes (none there: an
@@ -63,6 +65,8 @@ def _system_bench(
         "edge_conf": edge_conf,
     }
     jobs = [(k, c.with_models(**models)) if k == "episode" else (k, c) for k, c in jobs]
+    if timestep is not None:
+        jobs = [(k, replace(c, timestep=timestep)) if k == "episode" else (k, c) for k, c in jobs]
     n_jobs = len(jobs)
     if stored:
         jobs, results = stored_results(jobs, out)
@@ -100,6 +104,7 @@ def _system_bench(
         edges=None if edges is None else str(edges),
         segmenter=None if segmenter is None else str(segmenter),
         edge_conf=edge_conf,
+        timestep=timestep,
         only_materials=materials,  # not "materials": the fabrics summary's own key
         episodes_stored=len(jobs),
         episodes_total=n_jobs,
@@ -129,6 +134,13 @@ MaterialsOpt = Annotated[
         "material of the bench's table).",
     ),
 ]
+TimestepOpt = Annotated[
+    float | None,
+    typer.Option(
+        help="The physics step of the episodes (s; default: the cell's 1 ms). 0.0005 lets fewer fed sheets "
+        "pass through the next, at twice the wall time; other steps are other results, stored apart.",
+    ),
+]
 EdgeConfOpt = Annotated[
     float | None,
     typer.Option(
@@ -154,6 +166,7 @@ def _system_bench_command(name: str, doc: str) -> None:
         reps: RepsOpt = None,
         materials: MaterialsOpt = None,
         segmenter: SegmenterOpt = None,
+        timestep: TimestepOpt = None,
     ) -> None:
         _run(
             _system_bench,
@@ -170,6 +183,7 @@ def _system_bench_command(name: str, doc: str) -> None:
             edge_conf=edge_conf,
             materials=materials,
             segmenter=segmenter,
+            timestep=timestep,
         )
 
     _cmd.__doc__ = doc

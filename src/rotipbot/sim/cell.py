@@ -43,6 +43,7 @@ from rotipbot.sensor.calibration import load_calibration
 
 MAX_SHEETS = 15  # what the stand holds
 MAX_STAND_TILT_DEG = 75.0
+MIN_TIMESTEP, MAX_TIMESTEP = 1e-5, 0.01  # s, the physics step a cell accepts
 TIP_VARIANTS = ("rotip", "rigid", "tacrot")
 LOCATIONS = ("corner", "corner_edge", "edge", "centre")
 _BLOCK, _PASSIVE, _ACTIVE, _STAND = 1 << 20, 1 << 21, 1 << 22, 1 << 23
@@ -145,7 +146,7 @@ class CellConfig:
         if self.deformable is not None and self.deformable < 1:
             raise InvalidInputError("deformable must be >= 1 or None")
         for name, lo, hi in (
-            ("timestep", 1e-5, 0.01),
+            ("timestep", MIN_TIMESTEP, MAX_TIMESTEP),
             ("segment", 1e-3, 0.05),
             ("strip_length", 0.02, 0.5),
             ("bending_halfwidth", 0.005, 0.3),

@@ -26,7 +26,7 @@ from rotipbot.hardware.interfaces import (
 from rotipbot.materials import get_material
 from rotipbot.perception.edges import check_score
 from rotipbot.perception.pipeline import LearnedPerception, TactilePerception
-from rotipbot.sim.cell import TIP_VARIANTS, CellConfig, TipSpec, check_stand
+from rotipbot.sim.cell import MAX_TIMESTEP, MIN_TIMESTEP, TIP_VARIANTS, CellConfig, TipSpec, check_stand
 from rotipbot.sim.devices import SimTactileSensor, TactileTruth
 from rotipbot.sim.oracle import MixedPerception, OraclePerception
 from rotipbot.sim.scenarios import SimRig, camera_view_pose
@@ -57,6 +57,9 @@ class EpisodeConfig:
     edges: str | None = None  # learned perception's sheet-end finder (.onnx); None: the shipped one
     edge_conf: float | None = None  # the score its YOLO detections must reach; None: the detector's own
     seed: int = 0
+    # the physics step (s); None: the cell's own 1 ms. At 0.5 ms fewer fed sheets pass through
+    # the next in one step (35-um capsules), at twice the cost of an episode
+    timestep: float | None = None
     occlude_marker: bool = False  # fault injection
     stall_tip: bool = False  # fault injection: the active tip's motor stops turning
     drop_tactile: float = (
@@ -86,6 +89,14 @@ class EpisodeConfig:
             if self.perception not in USED_BY["edge_conf"]:
                 raise InvalidInputError(f"edge_conf is for learned perception, not {self.perception!r}")
             check_score(self.edge_conf, "edge_conf")
+        if self.timestep is not None and not (
+            isinstance(self.timestep, int | float)
+            and not isinstance(self.timestep, bool)
+            and MIN_TIMESTEP <= self.timestep <= MAX_TIMESTEP
+        ):
+            raise InvalidInputError(
+                f"timestep must be a number of seconds in [{MIN_TIMESTEP:g}, {MAX_TIMESTEP:g}], got {self.timestep!r}"
+            )
         if not 0.0 <= self.drop_tactile <= 1.0:
             raise InvalidInputError(f"drop_tactile is a share of frames in [0, 1], got {self.drop_tactile}")
 
@@ -97,7 +108,7 @@ class EpisodeConfig:
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
-        for k in ("segmenter", "edges", "edge_conf"):  # the shipped models: stored episodes keep their keys
+        for k in ("segmenter", "edges", "edge_conf", "timestep"):  # unset: stored episodes keep their keys
             if d[k] is None:
                 del d[k]
         return d
@@ -159,6 +170,7 @@ def build_episode(
         stand_tilt_deg=cfg.stand_tilt_deg,
         tip=TipSpec(variant=cfg.tip),
         seed=cfg.seed,
+        **({} if cfg.timestep is None else {"timestep": cfg.timestep}),
     )
     rig = SimRig.create(cell_cfg)
     cell = rig.cell
