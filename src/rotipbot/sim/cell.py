@@ -74,6 +74,16 @@ def check_stand(n_sheets: int, stand_tilt_deg: float) -> None:
         )
 
 
+def check_timestep(timestep: float) -> None:
+    """The physics step a cell accepts, checked where a config is made (a cell's, an episode's)."""
+    if isinstance(timestep, bool) or not (
+        isinstance(timestep, int | float) and MIN_TIMESTEP <= timestep <= MAX_TIMESTEP  # NaN fails too
+    ):
+        raise InvalidInputError(
+            f"timestep must be a number of seconds in [{MIN_TIMESTEP:g}, {MAX_TIMESTEP:g}], got {timestep!r}"
+        )
+
+
 def _q_of_width(width: float, tip_radius: float) -> float:
     """Active slide position for an opening ``width`` between the tip surfaces (2F-85 stroke 0-85 mm)."""
     return (TIP_AXIS_SPACING - (width + 2 * tip_radius)) / 2
@@ -145,8 +155,8 @@ class CellConfig:
             raise InvalidInputError(f"unknown location '{self.location}' (known: {', '.join(LOCATIONS)})")
         if self.deformable is not None and self.deformable < 1:
             raise InvalidInputError("deformable must be >= 1 or None")
+        check_timestep(self.timestep)
         for name, lo, hi in (
-            ("timestep", MIN_TIMESTEP, MAX_TIMESTEP),
             ("segment", 1e-3, 0.05),
             ("strip_length", 0.02, 0.5),
             ("bending_halfwidth", 0.005, 0.3),

@@ -26,7 +26,7 @@ from rotipbot.hardware.interfaces import (
 from rotipbot.materials import get_material
 from rotipbot.perception.edges import check_score
 from rotipbot.perception.pipeline import LearnedPerception, TactilePerception
-from rotipbot.sim.cell import MAX_TIMESTEP, MIN_TIMESTEP, TIP_VARIANTS, CellConfig, TipSpec, check_stand
+from rotipbot.sim.cell import TIP_VARIANTS, CellConfig, TipSpec, check_stand, check_timestep
 from rotipbot.sim.devices import SimTactileSensor, TactileTruth
 from rotipbot.sim.oracle import MixedPerception, OraclePerception
 from rotipbot.sim.scenarios import SimRig, camera_view_pose
@@ -89,14 +89,8 @@ class EpisodeConfig:
             if self.perception not in USED_BY["edge_conf"]:
                 raise InvalidInputError(f"edge_conf is for learned perception, not {self.perception!r}")
             check_score(self.edge_conf, "edge_conf")
-        if self.timestep is not None and not (
-            isinstance(self.timestep, int | float)
-            and not isinstance(self.timestep, bool)
-            and MIN_TIMESTEP <= self.timestep <= MAX_TIMESTEP
-        ):
-            raise InvalidInputError(
-                f"timestep must be a number of seconds in [{MIN_TIMESTEP:g}, {MAX_TIMESTEP:g}], got {self.timestep!r}"
-            )
+        if self.timestep is not None:
+            check_timestep(self.timestep)
         if not 0.0 <= self.drop_tactile <= 1.0:
             raise InvalidInputError(f"drop_tactile is a share of frames in [0, 1], got {self.drop_tactile}")
 
