@@ -264,7 +264,7 @@ def test_the_demo_and_the_benches_run_on_the_shipped_models_unless_told(monkeypa
     assert seen == ["learned", "oracle", {"learned"}]
 
 
-def test_the_demo_grasps_its_target_from_a_deeper_stack(monkeypatch, tmp_path):
+def test_the_demo_grasps_its_target_from_a_deeper_stack_at_the_given_step(monkeypatch, tmp_path):
     import rotipbot.experiments.demo as demo_module
 
     seen = []
@@ -273,14 +273,14 @@ def test_the_demo_grasps_its_target_from_a_deeper_stack(monkeypatch, tmp_path):
         pass
 
     def take_demo(out, cfg, *a, **kw):
-        seen.append((cfg.n_sheets, cfg.target))
+        seen.append((cfg.n_sheets, cfg.target, cfg.timestep))
         raise Seen
 
     monkeypatch.setattr(demo_module, "run_demo", take_demo)
-    for args in ([], ["--sheets", "6", "--target", "6"]):
+    for args in ([], ["--sheets", "6", "--target", "6", "--timestep", "0.001"]):
         r = runner.invoke(app, ["demo", *args, "--out", str(tmp_path / "out")])
         assert isinstance(r.exception, Seen), r.output
-    assert seen == [(15, 10), (6, 6)]
+    assert seen == [(15, 10, 0.0005), (6, 6, 0.001)]
     r = runner.invoke(app, ["demo", "--sheets", "5", "--target", "6", "--out", str(tmp_path / "out")])
     assert r.exit_code != 0 and "target must be 1..n_sheets (5), got 6" in " ".join(r.output.split())
 
@@ -326,12 +326,26 @@ def test_edge_conf_reaches_the_learned_episodes_only_and_a_bad_one_is_named(perc
 
 
 def test_the_physics_step_reaches_every_episode_of_a_bench_and_a_bad_one_is_named(perception_jobs):
-    assert perception_jobs(lambda c: (c.perception, c.timestep), "--timestep", "0.0005") == {
-        ("oracle", 0.0005),
-        ("learned", 0.0005),
+    assert perception_jobs(lambda c: (c.perception, c.timestep), "--timestep", "0.001") == {
+        ("oracle", 0.001),
+        ("learned", 0.001),
     }
     code, said = perception_jobs(None, "--timestep", "0.5")
     assert code == 2 and "timestep must be a number of seconds in [1e-05, 0.01], got 0.5" in said
+
+
+def test_bench_all_runs_its_episodes_at_the_given_physics_step(monkeypatch, tmp_path):
+    import rotipbot.experiments.system.runner as runner_module
+
+    steps: set = set()
+
+    def take_jobs(jobs, *a, **kw):
+        steps.update(c.timestep for _, c in jobs)  # Table II's trials first
+        raise JobsSeen
+
+    monkeypatch.setattr(runner_module, "run_jobs", take_jobs)
+    r = runner.invoke(app, ["bench", "all", "--quick", "--timestep", "0.001", "--out", str(tmp_path)])
+    assert isinstance(r.exception, JobsSeen) and steps == {0.001}
 
 
 def test_materials_keep_only_their_episodes_and_a_bench_without_them_is_told_so(perception_jobs, tmp_path):

@@ -20,7 +20,18 @@ def test_bench_all_stored_writes_the_shipped_results_page_again(tmp_path):
         tar.extractall(tmp_path / "stored", filter="data")
     page = tmp_path / "results.md"
     r = CliRunner().invoke(
-        app, ["bench", "all", "--stored", "--out", str(tmp_path / "stored"), "--docs", str(page)]
+        app,
+        [
+            "bench",
+            "all",
+            "--stored",
+            "--timestep",
+            "0.001",
+            "--out",
+            str(tmp_path / "stored"),
+            "--docs",
+            str(page),
+        ],
     )
     assert r.exit_code == 0, r.output
     assert _numbers(page.read_text()) == _numbers((DOCS / "results.md").read_text())

@@ -413,20 +413,28 @@ def test_a_learned_episode_at_another_detector_threshold_is_another_job(tmp_path
 
 
 def test_an_episode_at_another_physics_step_is_another_job_run_at_that_step(tmp_path):
-    """``EpisodeConfig.timestep`` keys the job when given, leaves every stored episode's key
-    as it was when not, reaches the cell's MuJoCo model, and is refused outside the cell's range."""
+    """``EpisodeConfig.timestep`` keys the job (the cell's default step too), leaves a 1 ms
+    episode's key as the stored ones have it, reaches the cell's MuJoCo model, and is refused
+    outside the cell's range."""
     from rotipbot.experiments.system import runner
-    from rotipbot.sim.episode import EpisodeConfig, build_episode
+    from rotipbot.sim.cell import DEFAULT_TIMESTEP, CellConfig
+    from rotipbot.sim.episode import DEFAULT_PERCEPTION, ContactTrial, EpisodeConfig, build_episode
 
     key = lambda **kw: runner._result_path(tmp_path, ("episode", EpisodeConfig(**kw)))  # noqa: E731
-    assert "timestep" not in EpisodeConfig().to_dict()
-    assert len({key(), key(timestep=0.0005), key(timestep=0.00025)}) == 3
-    rig, _, _ = build_episode(EpisodeConfig(n_sheets=2, target=1, timestep=0.0005))
-    try:
-        assert rig.cell.model.opt.timestep == 0.0005
-    finally:
-        rig.close()
-    for bad in (0.0, 0.02, float("nan"), True, "1ms"):
+    assert EpisodeConfig().timestep == CellConfig().timestep == DEFAULT_TIMESTEP == 0.0005
+    assert EpisodeConfig().to_dict()["timestep"] == 0.0005
+    assert "timestep" not in EpisodeConfig(timestep=0.001).to_dict()
+    assert key() == key(timestep=0.0005)
+    assert len({key(), key(timestep=0.001), key(timestep=0.00025)}) == 3
+    assert ContactTrial("vision", 3, timestep=0.001).key_fields() == ["vision", 3, 5.0, 5, DEFAULT_PERCEPTION]
+    assert ContactTrial("vision", 3).key_fields()[-1] == 0.0005
+    for step in (0.001, 0.00025):
+        rig, _, _ = build_episode(EpisodeConfig(n_sheets=2, target=1, timestep=step))
+        try:
+            assert rig.cell.model.opt.timestep == step
+        finally:
+            rig.close()
+    for bad in (0.0, 0.02, float("nan"), True, "1ms", None):
         with pytest.raises(InvalidInputError, match="timestep must be a number of seconds"):
             EpisodeConfig(timestep=bad)
 

@@ -18,6 +18,7 @@ from rotipbot.cli.common import (
     Quick,
     SegmenterOpt,
     Stored,
+    TimestepOpt,
     Workers,
     _check_perception,
     _progress,
@@ -66,7 +67,10 @@ def _system_bench(
     }
     jobs = [(k, c.with_models(**models)) if k == "episode" else (k, c) for k, c in jobs]
     if timestep is not None:
-        jobs = [(k, replace(c, timestep=timestep)) if k == "episode" else (k, c) for k, c in jobs]
+        jobs = [
+            (k, replace(c, timestep=timestep) if k == "episode" else c._replace(timestep=timestep))
+            for k, c in jobs
+        ]
     n_jobs = len(jobs)
     if stored:
         jobs, results = stored_results(jobs, out)
@@ -104,7 +108,7 @@ def _system_bench(
         edges=None if edges is None else str(edges),
         segmenter=None if segmenter is None else str(segmenter),
         edge_conf=edge_conf,
-        timestep=timestep,
+        timestep=sorted({c.timestep for _, c in jobs}),
         only_materials=materials,  # not "materials": the fabrics summary's own key
         episodes_stored=len(jobs),
         episodes_total=n_jobs,
@@ -132,13 +136,6 @@ MaterialsOpt = Annotated[
     typer.Option(
         help="Comma-separated materials: only their episodes run and are reported (default: every "
         "material of the bench's table).",
-    ),
-]
-TimestepOpt = Annotated[
-    float | None,
-    typer.Option(
-        help="The physics step of the episodes (s; default: the cell's 1 ms). 0.0005 lets fewer fed sheets "
-        "pass through the next, at twice the wall time; other steps are other results, stored apart.",
     ),
 ]
 EdgeConfOpt = Annotated[
@@ -241,6 +238,7 @@ def bench_all(
     edges: EdgesOpt = None,
     edge_conf: EdgeConfOpt = None,
     reps: RepsOpt = None,
+    timestep: TimestepOpt = None,
     docs: Annotated[
         Path | None,
         typer.Option(
@@ -275,6 +273,7 @@ def bench_all(
             edges=edges,
             reps=reps,
             edge_conf=edge_conf,
+            timestep=timestep,
         )
         for n in ("contact", "feeding", "grasp", "ablation", "fabrics")
     }

@@ -15,6 +15,7 @@ from rotipbot.cli.common import (
     CalibrationOpt,
     EdgesOpt,
     OutDir,
+    TimestepOpt,
     _fail,
     _progress,
     _run,
@@ -472,6 +473,7 @@ def bench_count_replay(
         ),
     ] = str(DETECTOR_CONF),
     edges: EdgesOpt = None,
+    timestep: TimestepOpt = None,
 ) -> None:
     """The tactile counter on recorded feedings, at every target up to TARGET: one
     perception steers each episode, the other runs in its shadow on the same frames;
@@ -497,6 +499,7 @@ def bench_count_replay(
         n_sheets=n_sheets,
         target=target,
         edges=None if edges is None else str(edges),
+        **({} if timestep is None else {"timestep": timestep}),
     )
     out.mkdir(parents=True, exist_ok=True)
     records = _run(

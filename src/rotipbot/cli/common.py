@@ -38,6 +38,14 @@ SegmenterOpt = Annotated[
         dir_okay=False,
     ),
 ]
+TimestepOpt = Annotated[
+    float | None,
+    typer.Option(
+        help="The physics step of the simulated episodes (s; default 0.0005, the cell's). At 0.001 the tables of "
+        "results versions up to 10 come out again, and a buckled sheet passes through the next more often; "
+        "other steps are other results, stored apart.",
+    ),
+]
 EdgesOpt = Annotated[
     Path | None,
     typer.Option(

@@ -10,6 +10,7 @@ import typer
 from rotipbot.cli.common import (
     CalibrationOpt,
     OutDir,
+    TimestepOpt,
     _fail,
     _progress,
     _run,
@@ -109,6 +110,7 @@ def data_edges(
         ),
     ] = "rgb",
     seed: int = 0,
+    timestep: TimestepOpt = None,
 ) -> None:
     """Sheet edge/corner frames during feeding with YOLO labels (printer, coated, plastic; 1x-3x speed);
     the simulated feedings resume."""
@@ -135,6 +137,7 @@ def data_edges(
             every=sim_every,
             input_mode=input_mode,
             seed=seed,
+            **({} if timestep is None else {"timestep": timestep}),
         )
         manifest = _run(write_sim_edge_set, out, cfg, workers, progress=_progress("simulated feedings"))
     console.print(

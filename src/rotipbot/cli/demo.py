@@ -10,6 +10,7 @@ import typer
 from rotipbot.cli.common import (
     OutDir,
     PerceptionOpt,
+    TimestepOpt,
     _check_perception,
     _run,
     console,
@@ -36,6 +37,7 @@ def demo(
         ),
     ] = False,
     perception: PerceptionOpt = None,
+    timestep: TimestepOpt = None,
 ) -> None:
     """One full simulated episode: vision, tactile adjustment, counted feeding, grasp; video + report."""
     from rotipbot.experiments.demo import run_demo
@@ -61,6 +63,7 @@ def demo(
                 stand_tilt_deg=tilt,
                 seed=seed,
                 perception=perception,
+                **({} if timestep is None else {"timestep": timestep}),
             ),
             show,
             log,

@@ -44,6 +44,9 @@ from rotipbot.sensor.calibration import load_calibration
 MAX_SHEETS = 15  # what the stand holds
 MAX_STAND_TILT_DEG = 75.0
 MIN_TIMESTEP, MAX_TIMESTEP = 1e-5, 0.01  # s, the physics step a cell accepts
+# At 1 ms a sheet corner buckled up into the tip moves faster than its 35-um capsules can stop
+# in one step, passes through the next sheet, and the crossed pair can lock under the tip
+DEFAULT_TIMESTEP = 0.0005
 TIP_VARIANTS = ("rotip", "rigid", "tacrot")
 LOCATIONS = ("corner", "corner_edge", "edge", "centre")
 _BLOCK, _PASSIVE, _ACTIVE, _STAND = 1 << 20, 1 << 21, 1 << 22, 1 << 23
@@ -143,7 +146,7 @@ class CellConfig:
     bending_halfwidth: float = 0.05  # lateral extent that bends with the strip (m)
     mass_scale: float = 1e4
     placement_noise: float = 0.002  # std of the stack corner position (m)
-    timestep: float = 0.001
+    timestep: float = DEFAULT_TIMESTEP
     stand_friction: float | None = None  # sheet-on-stand friction; None: the material's mu_table
     seed: int = 0
     sensor: str = "rotip_default"

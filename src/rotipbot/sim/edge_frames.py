@@ -26,7 +26,7 @@ from rotipbot.exceptions import InvalidInputError
 from rotipbot.hardware.interfaces import TactileFrame
 from rotipbot.perception.edges import check_detector_input
 from rotipbot.sensor.calibration import load_calibration
-from rotipbot.sim.cell import CellConfig
+from rotipbot.sim.cell import DEFAULT_TIMESTEP, CellConfig, check_timestep
 from rotipbot.sim.devices import TactileTruth
 from rotipbot.sim.episode import EpisodeConfig, run_sim_episode
 from rotipbot.tactile.datasets import Progress, write_augmented, write_edge_manifest, write_window
@@ -47,9 +47,11 @@ class SimEdgeSetConfig:
     val_fraction: float = 0.25
     input_mode: str = "rgb"  # or "relative": windows of the change against the no-contact frame
     seed: int = 0
+    timestep: float = DEFAULT_TIMESTEP  # the feedings' physics step (s)
 
     def __post_init__(self) -> None:
         check_detector_input(self.input_mode)
+        check_timestep(self.timestep)
         if min(self.episodes, self.every) < 1 or not 1 <= self.target <= self.n_sheets:
             raise InvalidInputError(
                 f"episodes and every must be >= 1 and 1 <= target <= n_sheets, got {self.episodes}, "
@@ -120,6 +122,7 @@ def _edge_episode(out: Path, cfg: SimEdgeSetConfig, j: int, job: tuple[str, floa
         strategy=Strategy(roll_speed_deg_s=speed),
         perception="oracle",
         seed=cfg.seed * 1000 + j,
+        timestep=cfg.timestep,
     )
     res = run_sim_episode(ep_cfg, on_active_tactile=record)
     info = {

@@ -7,7 +7,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,7 +26,7 @@ from rotipbot.hardware.interfaces import (
 from rotipbot.materials import get_material
 from rotipbot.perception.edges import check_score
 from rotipbot.perception.pipeline import LearnedPerception, TactilePerception
-from rotipbot.sim.cell import TIP_VARIANTS, CellConfig, TipSpec, check_stand, check_timestep
+from rotipbot.sim.cell import DEFAULT_TIMESTEP, TIP_VARIANTS, CellConfig, TipSpec, check_stand, check_timestep
 from rotipbot.sim.devices import SimTactileSensor, TactileTruth
 from rotipbot.sim.oracle import MixedPerception, OraclePerception
 from rotipbot.sim.scenarios import SimRig, camera_view_pose
@@ -39,6 +39,16 @@ USED_BY = {"segmenter": ("learned", "learned-contact"), "edges": ("learned",), "
 # The API's default is the labelled oracle, the fast upper bound for studies of the strategy
 # alone; the command line runs the shipped models (`rotipbot.cli.common.CLI_PERCEPTION`).
 DEFAULT_PERCEPTION = "oracle"
+# episodes at 1 ms are keyed without their step, so the episodes stored at results versions up
+# to 10 (all at 1 ms) are found again by `--timestep 0.001`
+UNKEYED_TIMESTEP = 0.001
+
+
+def without_unkeyed_step(d: dict[str, Any]) -> dict[str, Any]:
+    """A config's stored form without its ``timestep`` where that is 1 ms."""
+    return {k: v for k, v in d.items() if not (k == "timestep" and v == UNKEYED_TIMESTEP)}
+
+
 _LEARNED: dict[tuple[str, float | None], LearnedPerception] = {}  # the ONNX sessions, loaded once per process
 
 
@@ -57,9 +67,7 @@ class EpisodeConfig:
     edges: str | None = None  # learned perception's sheet-end finder (.onnx); None: the shipped one
     edge_conf: float | None = None  # the score its YOLO detections must reach; None: the detector's own
     seed: int = 0
-    # the physics step (s); None: the cell's own 1 ms. At 0.5 ms fewer fed sheets pass through
-    # the next in one step (35-um capsules), at twice the cost of an episode
-    timestep: float | None = None
+    timestep: float = DEFAULT_TIMESTEP  # the physics step (s)
     occlude_marker: bool = False  # fault injection
     stall_tip: bool = False  # fault injection: the active tip's motor stops turning
     drop_tactile: float = (
@@ -89,8 +97,7 @@ class EpisodeConfig:
             if self.perception not in USED_BY["edge_conf"]:
                 raise InvalidInputError(f"edge_conf is for learned perception, not {self.perception!r}")
             check_score(self.edge_conf, "edge_conf")
-        if self.timestep is not None:
-            check_timestep(self.timestep)
+        check_timestep(self.timestep)
         if not 0.0 <= self.drop_tactile <= 1.0:
             raise InvalidInputError(f"drop_tactile is a share of frames in [0, 1], got {self.drop_tactile}")
 
@@ -102,10 +109,10 @@ class EpisodeConfig:
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
-        for k in ("segmenter", "edges", "edge_conf", "timestep"):  # unset: stored episodes keep their keys
+        for k in ("segmenter", "edges", "edge_conf"):  # unset: stored episodes keep their keys
             if d[k] is None:
                 del d[k]
-        return d
+        return without_unkeyed_step(d)
 
 
 def make_perception(
@@ -164,7 +171,7 @@ def build_episode(
         stand_tilt_deg=cfg.stand_tilt_deg,
         tip=TipSpec(variant=cfg.tip),
         seed=cfg.seed,
-        **({} if cfg.timestep is None else {"timestep": cfg.timestep}),
+        timestep=cfg.timestep,
     )
     rig = SimRig.create(cell_cfg)
     cell = rig.cell
@@ -279,12 +286,28 @@ def cell_sensor(rig: SimRig, name: str) -> SimTactileSensor:
     return t.inner if isinstance(t, _FaultyTactile) else t
 
 
+class ContactTrial(NamedTuple):
+    """A Table II trial as a bench's job: the arguments of ``run_contact_trial``."""
+
+    method: str
+    seed: int
+    vision_noise_deg: float = 5.0
+    n_sheets: int = 5
+    perception: str = DEFAULT_PERCEPTION
+    timestep: float = DEFAULT_TIMESTEP
+
+    def key_fields(self) -> list[Any]:
+        """What keys its stored result: at 1 ms without the step, as ``EpisodeConfig.to_dict``."""
+        return list(self)[:-1] if self.timestep == UNKEYED_TIMESTEP else list(self)
+
+
 def run_contact_trial(
     method: str,
     seed: int,
     vision_noise_deg: float = 5.0,
     n_sheets: int = 5,
     perception: str = DEFAULT_PERCEPTION,
+    timestep: float = DEFAULT_TIMESTEP,
 ) -> dict[str, Any]:
     """Table II in the simulated cell (the methods: ``rotipbot.control.baselines``)."""
     cfg = EpisodeConfig(
@@ -293,6 +316,7 @@ def run_contact_trial(
         strategy=Strategy(vision_noise_deg=vision_noise_deg, vision_noise_mm=1.0),
         perception=perception,
         seed=seed,
+        timestep=timestep,
     )
     rig, ep, views = build_episode(cfg)
     try:

@@ -25,9 +25,16 @@ from rotipbot.hardware.interfaces import TactileFrame
 from rotipbot.materials import get_material
 from rotipbot.perception.counting import along_feed
 from rotipbot.perception.pipeline import ShadowPerception
+from rotipbot.sim.cell import DEFAULT_TIMESTEP, check_timestep
 from rotipbot.sim.devices import TactileTruth
 from rotipbot.sim.edge_frames import map_episodes
-from rotipbot.sim.episode import EpisodeConfig, build_episode, cell_sensor, make_perception
+from rotipbot.sim.episode import (
+    EpisodeConfig,
+    build_episode,
+    cell_sensor,
+    make_perception,
+    without_unkeyed_step,
+)
 from rotipbot.tactile.datasets import Progress
 
 RECORD_VERSION = 2  # bump when a record's content changes meaning
@@ -43,16 +50,18 @@ class FeedRecordConfig:
     target: int = 10
     speed_deg_s: float = 90.0
     edges: str | None = None  # the learned perception's sheet-end finder (.onnx); None: the shipped one
+    timestep: float = DEFAULT_TIMESTEP  # the episodes' physics step (s)
 
     def to_dict(self) -> dict[str, Any]:
-        """As a record keeps it; without ``edges`` for the shipped finder, as records did
-        before there was a choice."""
+        """As a record keeps it; without ``edges`` for the shipped finder and without a 1 ms
+        step, as records did before there was a choice."""
         d = json.loads(json.dumps(asdict(self)))
         if d["edges"] is None:
             del d["edges"]
-        return d
+        return without_unkeyed_step(d)
 
     def __post_init__(self) -> None:
+        check_timestep(self.timestep)
         if not self.materials or not self.seeds:
             raise InvalidInputError("give at least one material and one seed")
         if self.edges is not None and not Path(self.edges).is_file():
@@ -89,6 +98,7 @@ def _record(
         perception=steer,
         edges=cfg.edges if steer == "learned" else None,
         seed=seed,
+        timestep=cfg.timestep,
     )
     rig, ep, views = build_episode(ep_cfg)
     shadow = ShadowPerception(

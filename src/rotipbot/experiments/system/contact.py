@@ -12,16 +12,18 @@ from rotipbot.experiments.paper import (
 )
 from rotipbot.experiments.system.outcomes import mean_or_nan
 from rotipbot.experiments.system.runner import repetitions
-from rotipbot.sim.episode import (
-    DEFAULT_PERCEPTION,
-)
+from rotipbot.sim.episode import DEFAULT_PERCEPTION, ContactTrial
 
 
 def contact_jobs(
     quick: bool, seed: int = 0, perception: str = DEFAULT_PERCEPTION, reps: int | None = None
 ) -> list[tuple[str, Any]]:
     trials = repetitions(reps, 4 if quick else 20)
-    return [("contact", (m, seed + t, 5.0, 5, perception)) for t in range(trials) for m in CONTACT_METHODS]
+    return [
+        ("contact", ContactTrial(m, seed + t, perception=perception))
+        for t in range(trials)
+        for m in CONTACT_METHODS
+    ]
 
 
 def summarise_contact(jobs: list[tuple[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:

@@ -227,8 +227,8 @@ def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = Fal
                 how += f"; sheet ends: {Path(r['edges']).name}"
             if r.get("edge_conf") is not None:
                 how += f"; detector threshold {r['edge_conf']:g}"
-            if r.get("timestep") is not None:
-                how += f"; physics step {r['timestep'] * 1e3:g} ms"
+            if r.get("timestep"):
+                how += "; physics step " + " / ".join(f"{t * 1e3:g}" for t in r["timestep"]) + " ms"
             if r.get("only_materials"):
                 how += f"; only {r['only_materials']}"
             on = ", ".join(ran.get("commits", [])) or "-"

@@ -25,6 +25,7 @@ from rotipbot.materials import get_material
 from rotipbot.perception.edges import shipped_detector
 from rotipbot.perception.learned import shipped_model
 from rotipbot.sim.episode import (
+    ContactTrial,
     run_contact_trial,
     run_sim_episode,
 )
@@ -96,7 +97,10 @@ def learned_models_digest() -> str:
 def _keys(kind: str, cfg: Any, versions: Sequence[int]) -> list[str]:
     """The job's key under each results version: what the job is (its config, models and
     code versions) is read once, its model files hashed once."""
-    doc: dict[str, Any] = {"kind": kind, "cfg": cfg.to_dict() if hasattr(cfg, "to_dict") else list(cfg)}
+    doc: dict[str, Any] = {
+        "kind": kind,
+        "cfg": cfg.to_dict() if kind == "episode" else ContactTrial(*cfg).key_fields(),
+    }
     if getattr(cfg, "perception", "oracle") != "oracle":
         doc["models"] = learned_models_digest()
         doc["perception_version"] = PERCEPTION_VERSION
