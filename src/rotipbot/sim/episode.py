@@ -298,7 +298,7 @@ class ContactTrial(NamedTuple):
 
     def key_fields(self) -> list[Any]:
         """What keys its stored result: at 1 ms without the step, as ``EpisodeConfig.to_dict``."""
-        return list(self)[:-1] if self.timestep == UNKEYED_TIMESTEP else list(self)
+        return list(without_unkeyed_step(self._asdict()).values())
 
 
 def run_contact_trial(
