@@ -44,6 +44,7 @@ def test_a_summary_of_stored_episodes_says_which_commits_ran_them_and_when():
             env("b2", "2026-01-02T00:00:00Z"),
             env("a1", "2026-01-01T00:00:00Z"),
             {**env("b2", "2026-01-03T00:00:00Z"), "results_version": 9},  # summarised from an older run
+            {"perception_code": {"models": "0123abcd", "perception_version": 3}},  # earlier shipped models
         ]
         + [{"wall_s": 1.0}]  # a result from before episodes recorded their environment
     )
@@ -52,8 +53,15 @@ def test_a_summary_of_stored_episodes_says_which_commits_ran_them_and_when():
         "first": "2026-01-01T00:00:00Z",
         "last": "2026-01-03T00:00:00Z",
         "results_versions": [9],
+        "earlier_perception": ["models 0123abcd, perception version 3"],
     }
-    assert episodes_run([]) == {"commits": [], "first": None, "last": None, "results_versions": []}
+    assert episodes_run([]) == {
+        "commits": [],
+        "first": None,
+        "last": None,
+        "results_versions": [],
+        "earlier_perception": [],
+    }
 
 
 def test_the_cpu_is_named_with_its_clock(tmp_path):

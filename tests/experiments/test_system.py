@@ -59,6 +59,32 @@ def test_results_of_an_earlier_version_are_summarised_as_such_and_never_resumed(
     assert jobs == JOBS and {r["results_version"] for r in results} == {runner.RESULTS_VERSION}
 
 
+def test_learned_episodes_of_earlier_shipped_models_are_summarised_as_such_and_never_resumed(
+    tmp_path, monkeypatch
+):
+    """Shipping other models (or perception code) makes every learned episode another job;
+    a summary (--stored) still finds those of the earlier release and names it, the current
+    release's episode first when both are stored, and an oracle job never takes one."""
+    from rotipbot.experiments.system import runner
+    from rotipbot.sim.episode import EpisodeConfig
+
+    monkeypatch.setattr(runner, "EARLIER_PERCEPTION", (("0123456789abcdef", 3), ("fedcba9876543210", 2)))
+    learned, oracle = ("episode", EpisodeConfig(perception="learned")), ("episode", EpisodeConfig())
+    (tmp_path / "episodes").mkdir()
+    for who in runner.EARLIER_PERCEPTION:  # both earlier releases ran the learned job
+        key = runner._keys(*learned, (runner.RESULTS_VERSION,), who)[0]
+        (tmp_path / "episodes" / f"{key}.json").write_text(json.dumps({"job": key, "ran_with": who[0]}))
+        assert key != runner._key(*learned)  # a bench never resumes from it: its key is another
+    jobs, results = stored_results([learned, oracle], tmp_path)
+    assert jobs == [learned]
+    assert results[0]["ran_with"] == "0123456789abcdef"  # the newest earlier release
+    assert results[0]["perception_code"] == {"models": "0123456789abcdef", "perception_version": 3}
+    key = runner._key(*learned)
+    (tmp_path / "episodes" / f"{key}.json").write_text(json.dumps({"job": key, "ran_with": "current"}))
+    _, results = stored_results([learned], tmp_path)
+    assert results[0]["ran_with"] == "current" and "perception_code" not in results[0]
+
+
 def test_a_stored_episode_whose_world_restarted_runs_again(tmp_path):
     """A result whose clock ran backwards (MuJoCo reset the world after an unstable step,
     before the cell ended such episodes by name) is not an episode: it is set aside by name."""

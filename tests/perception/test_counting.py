@@ -1,8 +1,10 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
 from rotipbot.exceptions import InvalidInputError
-from rotipbot.perception.counting import EdgeCounter
+from rotipbot.perception.counting import EdgeCounter, feed_counter
 
 
 def synthetic_tracks(n_edges, rng, spacing=18, speed=6.0, drop=0.0, dup=0.0, jitter=1.5):
@@ -215,6 +217,25 @@ def test_the_next_sheet_crossing_soon_after_at_high_speed_is_a_new_sheet():
     for x in (-20.0, -2.0, 16.0):
         counter.update([[319.5 + x, 239.5]])
     assert counter.count == 2
+
+
+@pytest.mark.parametrize("back, expected", [(0.0015, 1), (0.001, 2)])
+def test_a_held_end_that_backs_off_near_the_line_is_not_a_second_sheet(back, expected):
+    """The feed counter on a printer feeding as the shipped detector saw it (mm): a sheet
+    end rolls past the line at 0.6 mm per frame and counts, then rests while the stack
+    settles, is lost for a frame and found again 1.1 mm behind where it was last boxed,
+    beside a false box 4.7 mm ahead. Refused its own detection (more than 1 mm back), the
+    held track took the false box and the detection started a track that counted the
+    sheet again."""
+    counter = dataclasses.replace(feed_counter(step=0.000628), back_px=back)
+    for x in (-4.3, -3.7, -3.1, -2.5, -1.9, -1.3, -0.7, -0.1, 0.5, 1.1, 1.7, 2.1, 2.1, 2.2, 2.5):
+        counter.update([[x * 1e-3, 0.0]])
+    assert counter.count == 1
+    counter.update([])
+    counter.update([[1.4e-3, 0.0], [7.2e-3, 0.0]])
+    for x in (1.4, 1.8, 2.5, 2.3, 2.5):
+        counter.update([[x * 1e-3, 0.0]])
+    assert counter.count == expected
 
 
 def test_a_flicker_seen_once_is_forgotten_sooner_than_an_edge_seen_twice():

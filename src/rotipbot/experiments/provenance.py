@@ -128,4 +128,12 @@ def episodes_run(results: list[dict[str, Any]]) -> dict[str, Any]:
         "last": times[-1] if times else None,
         # episodes summarised from an earlier version of the simulation and strategy (--stored)
         "results_versions": sorted({int(r["results_version"]) for r in results if "results_version" in r}),
+        # learned episodes summarised from earlier shipped models or perception code (--stored)
+        "earlier_perception": sorted(
+            {
+                f"models {c['models']}, perception version {c['perception_version']}"
+                for r in results
+                if isinstance(c := r.get("perception_code"), dict)
+            }
+        ),
     }

@@ -234,6 +234,11 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
     false box can pull a track ahead of its edge, which then starts a track of its own), not
     a new sheet; an edge lost far past the line is not vouched for, because there the next
     sheet's end appears.
+    A track's edge may seem to move back by up to 1.5 mm (``back_px``): an end resting near
+    the line backs off by about 0.5 mm as the stack settles (the oracle's ends on recorded
+    feedings), its boxes jitter by about as much again, and a held edge refused its own
+    detection there leaps onto a false box ahead while the detection starts a second track
+    that counts the same sheet again; a detection further behind is another edge.
     Edges need not roll in from the back of the contact (``min_run``): the next sheet's end
     can appear next to the line as the sheet above it uncovers it. Such a counter's count
     can lead its sheet (an edge carried unseen at its last speed, boxes that trail the true
@@ -249,7 +254,7 @@ def feed_counter(step: float, refind: bool = True, threshold: float = HELD_PAST_
         merge_px=FEED_MERGE_M,
         max_missed=20 if refind else 10,
         same_edge=0.0035,
-        back_px=0.001,
+        back_px=0.0015,
         step=step,
         refind=refind,
         coast_hits=2 if refind else 0,

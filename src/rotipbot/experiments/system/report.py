@@ -234,6 +234,8 @@ def markdown_report(sections: dict[str, dict[str, Any]], every_trend: bool = Fal
             on = ", ".join(ran.get("commits", [])) or "-"
             if ran.get("results_versions"):
                 on += " (results version " + ", ".join(map(str, ran["results_versions"])) + ")"
+            if ran.get("earlier_perception"):
+                on += " (learned episodes on " + "; ".join(ran["earlier_perception"]) + ")"
             lines.append(
                 f"| {n} | {how} | {on} | "
                 f"{span} | {e['commit']} | {v['rotipbot']} | {v['mujoco']} | {v['onnxruntime']} | "

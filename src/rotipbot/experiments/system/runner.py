@@ -71,9 +71,12 @@ RESULTS_VERSION = 10  # 10: the simulated membrane is indented along each sheet'
 # The same for episodes on learned perception only: bump it when the code between the models
 # and the strategy (the segmenter's post-processing, the counter for detectors that lose
 # edges) or the simulated sensor's images change what they do; oracle episodes keep their keys.
-PERCEPTION_VERSION = (
-    12  # 12: a track whose last detection leapt ahead faster than the tip feeds does not coast into a count
-)
+PERCEPTION_VERSION = 13  # 13: a track's edge may seem to move back 1.5 mm (1 mm before)
+# The learned perception that stored episodes may have run with before the current one,
+# newest first: (the shipped models' digest, PERCEPTION_VERSION) of each earlier release. A
+# summary of stored episodes (--stored) finds theirs and names what they ran with; a bench
+# never resumes from them. Add the pair in force whenever either of the two changes.
+EARLIER_PERCEPTION: tuple[tuple[str, int], ...] = (("5a1c3ecc882fd93b", 12),)
 # And for episodes without the tactile adjustment ("S", rigid tips): 2 since their press reads
 # the wrist's total alone, halved, as a robot without the tactile split must.
 UNTACTILE_PRESS_VERSION = 2
@@ -94,16 +97,22 @@ def learned_models_digest() -> str:
     return h.hexdigest()[:16]
 
 
-def _keys(kind: str, cfg: Any, versions: Sequence[int]) -> list[str]:
+def _learned(cfg: Any) -> bool:
+    return getattr(cfg, "perception", "oracle") != "oracle"
+
+
+def _keys(
+    kind: str, cfg: Any, versions: Sequence[int], perception: tuple[str, int] | None = None
+) -> list[str]:
     """The job's key under each results version: what the job is (its config, models and
-    code versions) is read once, its model files hashed once."""
+    code versions) is read once, its model files hashed once. ``perception``: the learned
+    perception's (models digest, PERCEPTION_VERSION) if not the current one's."""
     doc: dict[str, Any] = {
         "kind": kind,
         "cfg": cfg.to_dict() if kind == "episode" else ContactTrial(*cfg).key_fields(),
     }
-    if getattr(cfg, "perception", "oracle") != "oracle":
-        doc["models"] = learned_models_digest()
-        doc["perception_version"] = PERCEPTION_VERSION
+    if _learned(cfg):
+        doc["models"], doc["perception_version"] = perception or (learned_models_digest(), PERCEPTION_VERSION)
     strategy = getattr(cfg, "strategy", None)
     if strategy is not None and not strategy.tactile_adjustment:
         doc["press_version"] = UNTACTILE_PRESS_VERSION
@@ -186,16 +195,27 @@ def stored_results(
 ) -> tuple[list[tuple[str, Any]], list[dict[str, Any]]]:
     """The jobs with a result in ``out/episodes`` and those results: each from this code, or
     else from the newest earlier ``RESULTS_VERSION`` stored, marked with the version it ran
-    under (``results_version``). A summary of an older run (``--stored``) so says what it
+    under (``results_version``), and a learned one perhaps from earlier shipped models or
+    perception code (``EARLIER_PERCEPTION``), marked with them (``perception_code``). A summary of an older run (``--stored``) so says what it
     summarises; ``run_jobs`` never resumes from such a result, it runs the job again."""
     found: list[tuple[tuple[str, Any], dict[str, Any]]] = []
     versions = range(RESULTS_VERSION, 0, -1)
     for j in jobs:
-        for version, key in zip(versions, _keys(*j, versions)):
-            res = read_stored(out / "episodes" / f"{key}.json", key)
-            if res is not None:
-                found.append((j, {**res, "results_version": version}))
-                break
+        who: list[tuple[str, int] | None] = [None, *EARLIER_PERCEPTION] if _learned(j[1]) else [None]
+        keys = {p: _keys(*j, versions, p) for p in who}
+        hit = next(
+            (
+                (v, p, res)
+                for i, v in enumerate(versions)  # the newest simulation first, then the newest perception
+                for p in who
+                if (res := read_stored(out / "episodes" / f"{keys[p][i]}.json", keys[p][i])) is not None
+            ),
+            None,
+        )
+        if hit is not None:
+            v, p, res = hit
+            earlier = {} if p is None else {"perception_code": {"models": p[0], "perception_version": p[1]}}
+            found.append((j, {**res, "results_version": v, **earlier}))
     return [j for j, _ in found], [r for _, r in found]
 
 
