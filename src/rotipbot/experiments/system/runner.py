@@ -7,6 +7,7 @@ early leaves every cell of its table with about the same number of episodes."""
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import os
 import threading
@@ -195,27 +196,24 @@ def stored_results(
 ) -> tuple[list[tuple[str, Any]], list[dict[str, Any]]]:
     """The jobs with a result in ``out/episodes`` and those results: each from this code, or
     else from the newest earlier ``RESULTS_VERSION`` stored, marked with the version it ran
-    under (``results_version``), and a learned one perhaps from earlier shipped models or
-    perception code (``EARLIER_PERCEPTION``), marked with them (``perception_code``). A summary of an older run (``--stored``) so says what it
-    summarises; ``run_jobs`` never resumes from such a result, it runs the job again."""
+    under (``results_version``); a learned one perhaps from earlier shipped models or
+    perception code (``EARLIER_PERCEPTION``), marked with them (``perception_code``). A
+    summary of an older run (``--stored``) so says what it summarises; ``run_jobs`` never
+    resumes from such a result, it runs the job again."""
     found: list[tuple[tuple[str, Any], dict[str, Any]]] = []
     versions = range(RESULTS_VERSION, 0, -1)
     for j in jobs:
         who: list[tuple[str, int] | None] = [None, *EARLIER_PERCEPTION] if _learned(j[1]) else [None]
         keys = {p: _keys(*j, versions, p) for p in who}
-        hit = next(
-            (
-                (v, p, res)
-                for i, v in enumerate(versions)  # the newest simulation first, then the newest perception
-                for p in who
-                if (res := read_stored(out / "episodes" / f"{keys[p][i]}.json", keys[p][i])) is not None
-            ),
-            None,
-        )
-        if hit is not None:
-            v, p, res = hit
-            earlier = {} if p is None else {"perception_code": {"models": p[0], "perception_version": p[1]}}
-            found.append((j, {**res, "results_version": v, **earlier}))
+        # the newest simulation first, then the newest perception
+        for (i, version), p in itertools.product(enumerate(versions), who):
+            res = read_stored(out / "episodes" / f"{keys[p][i]}.json", keys[p][i])
+            if res is not None:
+                earlier = (
+                    {} if p is None else {"perception_code": {"models": p[0], "perception_version": p[1]}}
+                )
+                found.append((j, {**res, "results_version": version, **earlier}))
+                break
     return [j for j, _ in found], [r for _, r in found]
 
 
